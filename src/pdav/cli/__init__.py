@@ -1,0 +1,35 @@
+"""The ``pdav`` command line. Each command is one module; all register on one Typer app."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from ..errors import PdavError
+
+# command modules register themselves on import
+from . import simulate as _simulate  # noqa: F401
+from ._app import app
+
+__all__ = ["app", "main"]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the app; report user errors in one line with exit code 2."""
+    try:
+        app(args=argv, standalone_mode=False, prog_name="pdav")
+    except typer.Exit as e:
+        sys.exit(e.exit_code)
+    except (typer.Abort, KeyboardInterrupt):
+        print("pdav: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except typer.TyperException as e:  # click's usage and parameter errors
+        ctx = getattr(e, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        msg = e.format_message() if hasattr(e, "format_message") else str(e)
+        print(f"pdav: error: {' '.join(msg.split())}{hint}", file=sys.stderr)
+        sys.exit(2)
+    except PdavError as e:
+        print(f"pdav: error: {' '.join(str(e).split())}", file=sys.stderr)
+        sys.exit(2)

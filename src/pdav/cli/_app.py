@@ -1,0 +1,43 @@
+"""The Typer application and the helpers every command shares.
+
+Commands live one module each in :mod:`pdav.cli` and register on :data:`app`. Errors a
+user can fix are raised as :class:`pdav.PdavError` (or typer/click usage errors) and are
+reported by :func:`pdav.cli.main` as one line on stderr with exit code 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..params import Scenario
+from ..scenario import load_scenario
+
+app = typer.Typer(
+    name="pdav",
+    help="Simulate, linearize and analyse the geometric PDAV controller.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+
+@app.callback()
+def _root() -> None:
+    """Simulate, linearize and analyse the geometric PDAV controller."""
+
+
+ScenarioOption = typer.Option(
+    None, "--scenario", help="Scenario TOML file (default: the embedded paper scenario)."
+)
+JsonOption = typer.Option(False, "--json", help="Print one JSON object on stdout.")
+
+
+def get_scenario(path: Path | None) -> Scenario:
+    return load_scenario(path)
+
+
+def emit(text: str) -> None:
+    typer.echo(text)

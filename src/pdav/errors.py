@@ -1,0 +1,23 @@
+"""Exceptions pdav raises for bad input and failed computations."""
+
+from __future__ import annotations
+
+
+class PdavError(Exception):
+    """Base class: every error pdav raises on purpose derives from it."""
+
+
+class ParameterError(PdavError, ValueError):
+    """A parameter broke a rule; the message names the field, the value and the rule."""
+
+    def __init__(self, field: str, value: object, rule: str) -> None:
+        self.field, self.value, self.rule = field, value, rule
+        super().__init__(f"{field} = {value!r}: {rule}")
+
+
+class ScenarioError(PdavError, ValueError):
+    """A scenario file could not be read: bad TOML, an unknown key or a wrong type."""
+
+
+class IntegrationError(PdavError, RuntimeError):
+    """The integrated state stopped being finite."""

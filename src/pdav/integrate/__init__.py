@@ -1,0 +1,7 @@
+"""Integrators on SO(3) x R^3: Lie-group Runge-Kutta (fixed step) and adaptive references."""
+
+from .adaptive import adaptive_flow
+from .fixed import STEPPERS, sample_flow
+from .lie_rk import rkmk4_step
+
+__all__ = ["adaptive_flow", "sample_flow", "rkmk4_step", "STEPPERS"]

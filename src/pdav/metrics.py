@@ -1,0 +1,187 @@
+"""The paper's tracking metrics and one-sided amplitude spectra of a simulation.
+
+Spectra: the mean is removed, a Hann window applied, and the one-sided amplitude
+``2 |X_k| / sum(w)`` reported, so a sinusoid of amplitude ``a`` on a bin shows as ``a``.
+The bin spacing ``fs / N`` is the stated resolution; peak frequencies and amplitudes are
+refined below it from the three bins around each local maximum by the Hann main-lobe
+ratio (:func:`hann_interpolate`, exact for an isolated tone), or optionally by a parabola
+through the log-amplitudes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .simulate import SimulationResult
+
+__all__ = [
+    "Spectrum",
+    "SpectralPeak",
+    "amplitude_spectrum",
+    "find_peaks",
+    "hann_interpolate",
+    "signals",
+    "spectra",
+    "tracking_summary",
+    "EULER_MIN_THETA_DEG",
+]
+
+#: Euler-rate spectra use only samples with theta above this (phi_dot divides by sin(theta)).
+EULER_MIN_THETA_DEG = 5.0
+SIGNALS = ("theta_dot", "phi_dot", "omega1", "omega2", "u1", "u2", "u3")
+
+
+@dataclass(frozen=True)
+class SpectralPeak:
+    hz: float
+    amplitude: float
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """One-sided amplitude spectrum of one signal over a window ``[t0, t1]`` (s)."""
+
+    name: str
+    freqs: np.ndarray  # Hz
+    amplitude: np.ndarray  # signal units
+    resolution_hz: float
+    window_s: tuple[float, float]
+    peaks: tuple[SpectralPeak, ...]
+
+    def to_dict(self) -> dict:
+        return {
+            "peaks_hz": [p.hz for p in self.peaks],
+            "peaks": [{"hz": p.hz, "amplitude": p.amplitude} for p in self.peaks],
+            "resolution_hz": self.resolution_hz,
+            "window_s": list(self.window_s),
+        }
+
+
+def amplitude_spectrum(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hann-windowed one-sided amplitude spectrum of ``x`` sampled at ``fs`` Hz."""
+    x = np.asarray(x, dtype=float)
+    w = np.hanning(len(x))
+    X = np.fft.rfft((x - x.mean()) * w)
+    amp = 2.0 * np.abs(X) / w.sum()
+    return np.fft.rfftfreq(len(x), 1.0 / fs), amp
+
+
+def hann_interpolate(a_minus: float, a0: float, a_plus: float) -> tuple[float, float]:
+    """Sub-bin offset (bins) and amplitude of a tone from three Hann-window bin magnitudes.
+
+    For a Hann window (large N) a tone at bin ``k + d`` gives ``|X_{k+1}|/|X_k| = (1+d)/(2-d)``
+    and ``|X_{k-1}|/|X_k| = (1-d)/(2+d)``, so ``d = 2 (a+ - a-) / (a- + 2 a0 + a+)`` exactly,
+    and the main-lobe shape ``sinc(d) / (1 - d^2)`` gives the amplitude ``a0 (1 - d^2) / sinc(d)``.
+    """
+    den = a_minus + 2.0 * a0 + a_plus
+    d = 2.0 * (a_plus - a_minus) / den if den > 0.0 else 0.0
+    d = float(np.clip(d, -0.5, 0.5))
+    return d, float(a0 * (1.0 - d * d) / np.sinc(d))
+
+
+def find_peaks(
+    freqs: np.ndarray,
+    amp: np.ndarray,
+    *,
+    n: int = 5,
+    min_hz: float = 5.0,
+    rel: float = 1e-3,
+    method: str = "hann",
+    max_hz: float | None = None,
+) -> tuple[SpectralPeak, ...]:
+    """The ``n`` strongest local maxima in ``[min_hz, max_hz]`` and above ``rel`` times the largest.
+
+    ``method = "hann"`` (default) refines each peak by :func:`hann_interpolate`, exact for an
+    isolated tone under the Hann window of :func:`amplitude_spectrum`; ``"parabolic"`` fits a
+    parabola through the log-amplitudes of the bin and its two neighbours (exact for a
+    Gaussian lobe, biased by up to a few percent of a bin for Hann).
+    """
+    if method not in ("hann", "parabolic"):
+        raise ValueError(f"method = {method!r}: must be 'hann' or 'parabolic'")
+    a = np.asarray(amp)
+    if len(a) < 3:
+        return ()
+    df = freqs[1] - freqs[0]
+    inside = freqs[1:-1] >= min_hz
+    if max_hz is not None:
+        inside &= freqs[1:-1] <= max_hz
+    idx = np.where((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & inside)[0] + 1
+    if idx.size == 0:
+        return ()
+    top = a[idx].max()
+    idx = idx[a[idx] >= rel * top]
+    idx = idx[np.argsort(a[idx])[::-1]][:n]
+    peaks = []
+    tiny = np.finfo(float).tiny
+    for i in idx:
+        if method == "hann":
+            p, height = hann_interpolate(float(a[i - 1]), float(a[i]), float(a[i + 1]))
+            peaks.append(SpectralPeak(float(freqs[i] + p * df), height))
+            continue
+        la, lb, lc = np.log(np.maximum(a[i - 1 : i + 2], tiny))
+        den = la - 2.0 * lb + lc
+        p = 0.5 * (la - lc) / den if den < 0 else 0.0
+        peaks.append(SpectralPeak(float(freqs[i] + p * df), float(np.exp(lb - 0.25 * (la - lc) * p))))
+    return tuple(peaks)
+
+
+def signals(res: SimulationResult) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The spectral signals as ``name -> (t, x)``; Euler rates only where theta is clear of 0."""
+    rates = res.euler_rates
+    theta = res.euler[:, 1]
+    ok = np.sin(theta) > np.sin(np.deg2rad(EULER_MIN_THETA_DEG))
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    if ok.sum() >= 16:
+        # the longest run of consecutive valid samples
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+        starts, ends = edges[::2], edges[1::2]
+        k = int(np.argmax(ends - starts))
+        sl = slice(starts[k], ends[k])
+        out["theta_dot"] = (res.t[sl], rates[sl, 1])
+        out["phi_dot"] = (res.t[sl], rates[sl, 0])
+    out["omega1"] = (res.t, res.omega[:, 0])
+    out["omega2"] = (res.t, res.omega[:, 1])
+    for i in range(3):
+        out[f"u{i + 1}"] = (res.t, res.u[:, i])
+    return out
+
+
+def spectra(res: SimulationResult, *, n_peaks: int = 5, min_hz: float = 5.0) -> dict[str, Spectrum]:
+    """Amplitude spectra and dominant peaks of every signal in :data:`SIGNALS`."""
+    fs = res.scenario.integrator.sample_rate
+    out = {}
+    for name, (t, x) in signals(res).items():
+        f, a = amplitude_spectrum(x, fs)
+        out[name] = Spectrum(
+            name=name,
+            freqs=f,
+            amplitude=a,
+            resolution_hz=fs / len(x),
+            window_s=(float(t[0]), float(t[-1])),
+            peaks=find_peaks(f, a, n=n_peaks, min_hz=min_hz),
+        )
+    return out
+
+
+def tracking_summary(res: SimulationResult, spec: dict[str, Spectrum] | None = None) -> dict:
+    """The summary ``pdav simulate --json`` prints (maxima over every integration step)."""
+    m = res.step_max
+    spec = spectra(res) if spec is None else spec
+    spectra_json = {name: spec[name].to_dict() if name in spec else None for name in SIGNALS}
+    return {
+        "max_pointing_error_percent": float(100.0 * m[:, 0].max() / 2.0),  # Psi% = 100 Psi / 2
+        "max_spin_error": float(m[:, 1].max()),
+        "max_torque": float(m[:, 5].max()),
+        "max_torque_components": [float(v) for v in m[:, 2:5].max(axis=0)],
+        "orthogonality_error": res.orthogonality_error,
+        "steps": res.steps,
+        "step": res.step,
+        "duration": res.duration,
+        "wall_time": res.wall_time,
+        "method": res.method,
+        "reference": res.scenario.reference.kind,
+        "sample_rate": res.scenario.integrator.sample_rate,
+        "spectra": spectra_json,
+    }

@@ -1,0 +1,285 @@
+"""Validated, frozen parameter sets: plant, gains, reference, integrator, scenario.
+
+Every dataclass checks its fields on construction and raises :class:`ParameterError`
+naming the field, the value and the rule it broke. The numerical kernels do not take
+these objects directly; they take the plain arrays of :mod:`pdav.model_arrays`, so the
+validated objects never meet a JAX tracer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = [
+    "Plant",
+    "Gains",
+    "Segment",
+    "Reference",
+    "Integrator",
+    "Initial",
+    "Scenario",
+    "PAPER_INERTIA",
+]
+
+#: eq:Ji, the CAD inertia of the out-runner shell and propeller (kg m^2).
+PAPER_INERTIA: tuple[tuple[float, ...], ...] = (
+    (3.612e-5, 0.762e-5, 0.0),
+    (0.762e-5, 8.709e-5, 0.0),
+    (0.0, 0.0, 6.076e-5),
+)
+
+ReferenceKind = Literal["paper", "consistent"]
+IntegratorMethod = Literal["rkmk4", "adaptive"]
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, "must be a real number") from None
+    if not math.isfinite(v):
+        raise ParameterError(name, value, "must be finite")
+    return v
+
+
+def _positive(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ParameterError(name, value, "must be positive")
+    return v
+
+
+def _nonnegative(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v < 0.0:
+        raise ParameterError(name, value, "must be zero or positive")
+    return v
+
+
+def _vector(name: str, value: object, *, nonzero: bool = False) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, "must be a list of 3 real numbers") from None
+    if arr.shape != (3,):
+        raise ParameterError(name, value, "must be a list of 3 real numbers")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(name, value, "every component must be finite")
+    if nonzero and not np.linalg.norm(arr) > 0.0:
+        raise ParameterError(name, value, "must be a nonzero vector")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The rigid body on its pivot (eq:eom).
+
+    Attributes:
+        inertia: ``J`` about the centre of mass in body axes (kg m^2), symmetric positive
+            definite with principal moments obeying the triangle inequality.
+        mass: ``m`` (kg). arm: pivot-to-centre-of-mass distance ``d`` along ``e3`` (m).
+        gravity: ``g`` (m/s^2). propeller_torque: drag torque ``M_p`` in body axes (N m).
+        thrust: propeller thrust ``F_p`` in body axes (N); it acts at ``d e3``, so only
+            its components across ``e3`` give a torque about the pivot.
+    """
+
+    inertia: tuple[tuple[float, ...], ...] = PAPER_INERTIA
+    mass: float = 0.05
+    arm: float = 0.05
+    gravity: float = 9.81
+    propeller_torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    thrust: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        try:
+            j = np.asarray(self.inertia, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("inertia", self.inertia, "must be a 3x3 list of numbers") from None
+        if j.shape != (3, 3):
+            raise ParameterError("inertia", self.inertia, "must be a 3x3 list of numbers")
+        if not np.all(np.isfinite(j)):
+            raise ParameterError("inertia", self.inertia, "every entry must be finite")
+        scale = float(np.max(np.abs(j)))
+        if not np.allclose(j, j.T, rtol=0.0, atol=1e-12 * max(scale, 1e-300)):
+            raise ParameterError("inertia", self.inertia, "must be symmetric")
+        moments = np.linalg.eigvalsh(j)
+        if not moments[0] > 0.0:
+            raise ParameterError("inertia", self.inertia, "must be positive definite")
+        a, b, c = moments
+        if c > a + b + 1e-12 * c:
+            raise ParameterError(
+                "inertia",
+                self.inertia,
+                f"principal moments {moments.tolist()} violate the triangle inequality "
+                "(each must not exceed the sum of the other two)",
+            )
+        object.__setattr__(self, "inertia", tuple(tuple(float(x) for x in row) for row in j))
+        object.__setattr__(self, "mass", _nonnegative("mass", self.mass))
+        object.__setattr__(self, "arm", _finite("arm", self.arm))
+        object.__setattr__(self, "gravity", _finite("gravity", self.gravity))
+        object.__setattr__(
+            self, "propeller_torque", _vector("propeller_torque", self.propeller_torque)
+        )
+        object.__setattr__(self, "thrust", _vector("thrust", self.thrust))
+
+    @property
+    def J(self) -> np.ndarray:  # noqa: N802 - the paper's symbol
+        return np.asarray(self.inertia)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """PDAV gains of eq:u, the paper's values by default (eq:gains)."""
+
+    Lambda: float = 25e6  # noqa: N815 - the paper's symbol
+    eta: float = 12e3
+    gamma: float = 500.0
+
+    def __post_init__(self) -> None:
+        for name in ("Lambda", "eta", "gamma"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One rest-to-rest minimum-snap rotation of ``q_d`` about an inertial axis."""
+
+    axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    angle_deg: float = 90.0
+    duration: float = 2.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "axis", _vector("segment axis", self.axis, nonzero=True))
+        object.__setattr__(self, "angle_deg", _finite("segment angle_deg", self.angle_deg))
+        object.__setattr__(self, "duration", _positive("segment duration", self.duration))
+
+    @property
+    def unit_axis(self) -> np.ndarray:
+        a = np.asarray(self.axis)
+        return a / np.linalg.norm(a)
+
+
+PAPER_SEGMENTS = (
+    Segment(axis=(1.0, 0.0, 0.0), angle_deg=90.0, duration=2.0),
+    Segment(axis=(0.0, 0.0, 1.0), angle_deg=90.0, duration=2.0),
+)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The PDAV reference: minimum-snap pointing segments, a final hold and a spin.
+
+    ``kind = "paper"``: ``R_d`` is the pointing rotation alone, ``omega_d = spin e3`` and
+    ``omega_d_dot = 0`` (the paper's literal text). ``kind = "consistent"``: ``R_d`` also
+    spins about its own ``e3`` so that ``omega_d`` is its true body rate (DESIGN item 3).
+    Units: spin in rad/s, hold in s.
+    """
+
+    kind: ReferenceKind = "paper"
+    spin: float = 1000.0
+    hold: float = 0.5
+    segments: tuple[Segment, ...] = PAPER_SEGMENTS
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("paper", "consistent"):
+            raise ParameterError("reference kind", self.kind, "must be 'paper' or 'consistent'")
+        object.__setattr__(self, "spin", _finite("spin", self.spin))
+        object.__setattr__(self, "hold", _nonnegative("hold", self.hold))
+        segs = tuple(self.segments)
+        for s in segs:
+            if not isinstance(s, Segment):
+                raise ParameterError("segments", s, "each segment must be a Segment")
+        object.__setattr__(self, "segments", segs)
+
+    @property
+    def duration(self) -> float:
+        """Total time of the manoeuvre: all segments and the final hold (s)."""
+        return sum(s.duration for s in self.segments) + self.hold
+
+    def with_segment_duration(self, duration: float) -> Reference:
+        """The same reference with every segment lasting ``duration`` seconds."""
+        return replace(self, segments=tuple(replace(s, duration=duration) for s in self.segments))
+
+
+@dataclass(frozen=True)
+class Integrator:
+    """Integration settings: method, fixed step (s), output sample rate (Hz).
+
+    ``rkmk4`` is the fixed-step Lie-group Runge-Kutta-Munthe-Kaas method of order 4;
+    ``adaptive`` the Dopri8 reference (diffrax, ``rtol``/``atol`` below). The sample
+    interval must be a whole number of steps.
+    """
+
+    method: IntegratorMethod = "rkmk4"
+    step: float = 5e-6
+    sample_rate: float = 10_000.0
+    rtol: float = 1e-11
+    atol: float = 1e-13
+
+    def __post_init__(self) -> None:
+        if self.method not in ("rkmk4", "adaptive"):
+            raise ParameterError(
+                "integrator method", self.method, "must be 'rkmk4' or 'adaptive'"
+            )
+        object.__setattr__(self, "step", _positive("integrator step", self.step))
+        object.__setattr__(self, "sample_rate", _positive("sample_rate", self.sample_rate))
+        object.__setattr__(self, "rtol", _positive("rtol", self.rtol))
+        object.__setattr__(self, "atol", _positive("atol", self.atol))
+        ratio = 1.0 / (self.sample_rate * self.step)
+        if ratio < 1.0 - 1e-9:
+            raise ParameterError(
+                "sample_rate",
+                self.sample_rate,
+                f"must not exceed 1/step = {1.0 / self.step:g} Hz",
+            )
+        if abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ParameterError(
+                "sample_rate",
+                self.sample_rate,
+                f"1/(sample_rate*step) = {ratio:g} must be a whole number of steps",
+            )
+
+    @property
+    def steps_per_sample(self) -> int:
+        return int(round(1.0 / (self.sample_rate * self.step)))
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state: attitude as a rotation vector (rad) and body rate (rad/s).
+
+    ``omega = None`` means ``spin e3`` with the reference's spin (the paper's start).
+    """
+
+    rotation_vector: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    omega: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "rotation_vector", _vector("initial rotation_vector", self.rotation_vector)
+        )
+        if self.omega is not None:
+            object.__setattr__(self, "omega", _vector("initial omega", self.omega))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one closed-loop run needs. ``controller_model = None`` means the plant."""
+
+    plant: Plant = field(default_factory=Plant)
+    gains: Gains = field(default_factory=Gains)
+    reference: Reference = field(default_factory=Reference)
+    integrator: Integrator = field(default_factory=Integrator)
+    initial: Initial = field(default_factory=Initial)
+    controller_model: Plant | None = None
+
+    @property
+    def controller_plant(self) -> Plant:
+        """The plant the controller believes in."""
+        return self.plant if self.controller_model is None else self.controller_model

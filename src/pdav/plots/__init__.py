@@ -1,0 +1,1 @@
+"""Figures: matplotlib PNGs (and plotly HTML where interaction helps)."""

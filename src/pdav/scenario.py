@@ -1,0 +1,168 @@
+"""Scenario files (TOML): read, validate, write; the embedded paper scenario.
+
+Sections and keys (any left out take the paper's values)::
+
+    [plant]             inertia (3x3, kg m^2), mass, arm, gravity, propeller_torque, thrust
+    [controller_model]  the plant the controller believes in; same keys as [plant],
+                        each defaulting to the [plant] value
+    [gains]             Lambda, eta, gamma
+    [reference]         kind = "paper" | "consistent", spin (rad/s), hold (s),
+                        segments = [{axis = [1, 0, 0], angle_deg = 90, duration = 2.0}, ...]
+    [integrator]        method = "rkmk4" | "adaptive", step (s), sample_rate (Hz), rtol, atol
+    [initial]           rotation_vector (rad), omega (rad/s; default spin e3)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .errors import ParameterError, ScenarioError
+from .params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
+
+__all__ = ["load_scenario", "parse_scenario", "paper_scenario", "scenario_to_dict", "scenario_digest"]
+
+_SECTIONS: dict[str, type] = {
+    "plant": Plant,
+    "controller_model": Plant,
+    "gains": Gains,
+    "reference": Reference,
+    "integrator": Integrator,
+    "initial": Initial,
+}
+_SEGMENT_KEYS = {f.name for f in dataclasses.fields(Segment)}
+_STRING_KEYS = {("reference", "kind"), ("integrator", "method")}
+
+
+def _check_type(where: str, key: str, value: Any, *, string: bool) -> None:
+    if string:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where} {key} = {value!r}: must be a string")
+        return
+
+    def numeric(v: Any) -> bool:
+        if isinstance(v, bool) or isinstance(v, str):
+            return False
+        if isinstance(v, (int, float)):
+            return True
+        if isinstance(v, list):
+            return all(numeric(x) for x in v)
+        return False
+
+    if not numeric(value):
+        raise ScenarioError(f"{where} {key} = {value!r}: must be a number or a list of numbers")
+
+
+def _build(section: str, cls: type, table: dict[str, Any], base: dict[str, Any] | None = None):
+    where = f"[{section}]"
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where} must be a table (a [section] with key = value lines)")
+    known = {f.name for f in dataclasses.fields(cls)}
+    kwargs = dict(base or {})
+    for key, value in table.items():
+        if key not in known:
+            raise ScenarioError(
+                f"{where} unknown key {key!r}; known keys: {', '.join(sorted(known))}"
+            )
+        if section == "reference" and key == "segments":
+            kwargs[key] = _segments(value)
+            continue
+        _check_type(where, key, value, string=(section, key) in _STRING_KEYS)
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except ParameterError as e:
+        raise ScenarioError(f"{where} {e}") from None
+
+
+def _segments(value: Any) -> tuple[Segment, ...]:
+    if not isinstance(value, list):
+        raise ScenarioError("[reference] segments must be a list of tables {axis, angle_deg, duration}")
+    out = []
+    for i, seg in enumerate(value):
+        where = f"[reference] segments[{i}]"
+        if not isinstance(seg, dict):
+            raise ScenarioError(f"{where} must be a table {{axis = [...], angle_deg = ..., duration = ...}}")
+        for key, v in seg.items():
+            if key not in _SEGMENT_KEYS:
+                raise ScenarioError(
+                    f"{where} unknown key {key!r}; known keys: {', '.join(sorted(_SEGMENT_KEYS))}"
+                )
+            _check_type(where, key, v, string=False)
+        try:
+            out.append(Segment(**seg))
+        except ParameterError as e:
+            raise ScenarioError(f"{where} {e}") from None
+    return tuple(out)
+
+
+def parse_scenario(data: dict[str, Any]) -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML document (a dict of sections)."""
+    for name in data:
+        if name not in _SECTIONS:
+            raise ScenarioError(
+                f"unknown section [{name}]; known sections: {', '.join('[' + s + ']' for s in _SECTIONS)}"
+            )
+    plant = _build("plant", Plant, data.get("plant", {}))
+    model = None
+    if "controller_model" in data:
+        base = {f.name: getattr(plant, f.name) for f in dataclasses.fields(Plant)}
+        model = _build("controller_model", Plant, data["controller_model"], base)
+    return Scenario(
+        plant=plant,
+        controller_model=model,
+        gains=_build("gains", Gains, data.get("gains", {})),
+        reference=_build("reference", Reference, data.get("reference", {})),
+        integrator=_build("integrator", Integrator, data.get("integrator", {})),
+        initial=_build("initial", Initial, data.get("initial", {})),
+    )
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Read a scenario file; ``None`` gives the embedded paper scenario."""
+    if path is None:
+        text = resources.files("pdav").joinpath("scenarios/paper.toml").read_text()
+        name = "paper.toml (embedded)"
+    else:
+        p = Path(path)
+        name = str(p)
+        try:
+            text = p.read_text()
+        except FileNotFoundError:
+            raise ScenarioError(f"scenario file {name} does not exist") from None
+        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
+            raise ScenarioError(f"scenario file {name} cannot be read: {e}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{name}: TOML syntax error: {e}") from None
+    try:
+        return parse_scenario(data)
+    except ScenarioError as e:
+        raise ScenarioError(f"{name}: {e}") from None
+
+
+def paper_scenario() -> Scenario:
+    """The paper's tracking case (Sec. IV), as shipped in ``pdav/scenarios/paper.toml``."""
+    return load_scenario(None)
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """A JSON/TOML-ready dict of every parameter (the resolved scenario)."""
+    d = dataclasses.asdict(sc)
+    if d.get("controller_model") is None:
+        d.pop("controller_model", None)
+    if d["initial"]["omega"] is None:
+        d["initial"].pop("omega")
+    return d
+
+
+def scenario_digest(sc: Scenario) -> str:
+    """A content hash of the resolved scenario (SHA-256 of its canonical JSON)."""
+    blob = json.dumps(scenario_to_dict(sc), sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()

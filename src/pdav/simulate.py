@@ -1,0 +1,208 @@
+"""Closed-loop simulation of a PDAV manoeuvre: the integration and its sampled record.
+
+:func:`simulate` integrates the scenario's closed loop (true plant under eq:u computed from
+the controller's model) from its initial state over the whole reference, and returns a
+:class:`SimulationResult` with the states at the output sample rate, the control torque
+and errors at those samples, and the per-step maxima of the paper's metrics.
+
+``rkmk4`` runs the Numba-compiled fast path (:mod:`pdav.integrate.compiled`);
+``adaptive`` runs the diffrax Dopri8 reference (:mod:`pdav.integrate.adaptive`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import so3
+from .closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
+from .errors import IntegrationError
+from .params import Scenario
+
+__all__ = ["SimulationResult", "simulate", "initial_state", "sample_diagnostics"]
+
+#: ``progress(done, total)`` in simulated seconds.
+Progress = Callable[[float, float], None]
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A sampled closed-loop run. Arrays are NumPy float64; times in s, rates in rad/s.
+
+    Attributes:
+        t: sample times (n,), starting at 0.
+        R: attitudes (n, 3, 3), body to inertial. omega: body rates (n, 3).
+        u: control torque at the samples (n, 3), N m.
+        Psi: error function eq:psi (n,). e_omega: eq:eo (n, 3). q, q_d: (n, 3).
+        step_max: per-step maxima over each sample interval (n, 6) of ``Psi``,
+            ``|e_omega3|``, ``|u1|``, ``|u2|``, ``|u3|``, ``|u|`` (row 0: the initial state).
+        steps: integration steps taken. step: fixed step (s; NaN for adaptive).
+        wall_time: seconds spent integrating (compilation excluded).
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    u: np.ndarray
+    Psi: np.ndarray
+    e_omega: np.ndarray
+    q: np.ndarray
+    q_d: np.ndarray
+    step_max: np.ndarray
+    steps: int
+    step: float
+    wall_time: float
+    method: str
+
+    @property
+    def orthogonality_error(self) -> float:
+        """Max over the samples of ``||R^T R - I||_F``."""
+        return float(np.max(np.asarray(so3.orthogonality_error(jnp.asarray(self.R)))))
+
+    @property
+    def euler(self) -> np.ndarray:
+        """Euler 3-1-3 angles ``(phi, theta, psi)`` (n, 3), rad."""
+        return np.asarray(so3.euler313(jnp.asarray(self.R)))
+
+    @property
+    def euler_rates(self) -> np.ndarray:
+        """``(phi_dot, theta_dot, psi_dot)`` by eq:omegaeuler (n, 3), rad/s; NaN/inf at sin(theta)=0."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.asarray(so3.euler313_rates(jnp.asarray(self.euler), jnp.asarray(self.omega)))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+
+def initial_state(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """``(R0, omega0)`` of the scenario; ``omega0`` defaults to ``spin e3``."""
+    R0 = np.asarray(so3.expm_so3(jnp.asarray(sc.initial.rotation_vector)))
+    w0 = sc.initial.omega
+    if w0 is None:
+        w0 = (0.0, 0.0, sc.reference.spin)
+    return R0, np.asarray(w0, dtype=float)
+
+
+@jax.jit
+def _diagnostics(la, t, R, w):  # noqa: N803
+    def one(t, R, w):  # noqa: N803
+        u, err, ref = torque_and_errors(la, t, R, w)
+        return u, err.Psi, err.e_omega, ref.q_d
+
+    return jax.vmap(one)(t, R, w)
+
+
+def sample_diagnostics(sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray):
+    """Control torque, ``Psi``, ``e_omega`` and ``q_d`` at sampled states (vmapped JAX)."""
+    u, psi, e_w, q_d = _diagnostics(loop_arrays(sc), jnp.asarray(t), jnp.asarray(R), jnp.asarray(omega))
+    return np.asarray(u), np.asarray(psi), np.asarray(e_w), np.asarray(q_d)
+
+
+def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
+    bad = ~np.all(np.isfinite(w), axis=-1)
+    return float(t[np.argmax(bad)]) if bad.any() else None
+
+
+def _run_rkmk4(sc: Scenario, R0, w0, n_samples: int, progress: Progress | None):
+    from .integrate.compiled import pack, run_chunk
+
+    integ = sc.integrator
+    h, sps = integ.step, integ.steps_per_sample
+    packed = pack(loop_arrays(sc))
+    # compile (or load from Numba's cache) outside the timed region
+    run_chunk(0.0, 0, R0.reshape(9), w0, h, 1, 1, *packed)
+    n_chunks = max(1, min(50, n_samples // 200))
+    bounds = np.linspace(0, n_samples, n_chunks + 1).astype(int)
+    Rs, ws, amax = [], [], []
+    R, w, wall = R0.reshape(9), w0, 0.0
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        tic = time.perf_counter()
+        Rc, wc, ac = run_chunk(0.0, int(a) * sps, R, w, h, int(b - a), sps, *packed)
+        wall += time.perf_counter() - tic
+        Rs.append(Rc), ws.append(wc), amax.append(ac)
+        if len(wc) < b - a:  # the kernel stops at the first non-finite sample
+            break
+        R, w = Rc[-1], wc[-1]
+        if progress is not None:
+            progress(b * sps * h, n_samples * sps * h)
+    R_all = np.concatenate(Rs).reshape(-1, 3, 3)
+    return R_all, np.concatenate(ws), np.concatenate(amax), len(R_all) * sps, wall
+
+
+def _run_adaptive(sc: Scenario, R0, w0, ts: np.ndarray, progress: Progress | None):
+    from .integrate.adaptive import adaptive_flow
+
+    def field(la, t, R, w):  # noqa: N803
+        return closed_loop_rhs(la, t, R, w), None
+
+    tic = time.perf_counter()
+    R, w, nsteps = adaptive_flow(
+        field, loop_arrays(sc), 0.0, R0, w0, ts, rtol=sc.integrator.rtol, atol=sc.integrator.atol
+    )
+    wall = time.perf_counter() - tic
+    if progress is not None:
+        progress(float(ts[-1]), float(ts[-1]))
+    return np.asarray(R), np.asarray(w), None, nsteps, wall
+
+
+def simulate(sc: Scenario, *, duration: float | None = None, progress: Progress | None = None) -> SimulationResult:
+    """Integrate the closed loop of ``sc`` over ``duration`` (default: the whole reference).
+
+    Raises :class:`IntegrationError` if the state stops being finite, naming the time.
+    """
+    integ = sc.integrator
+    T = sc.reference.duration if duration is None else float(duration)
+    if not (math.isfinite(T) and T > 0.0):
+        raise IntegrationError(f"duration = {T!r}: must be positive and finite")
+    dt_sample = 1.0 / integ.sample_rate
+    n_samples = int(math.ceil(T / dt_sample - 1e-9))
+    t = np.arange(n_samples + 1) * dt_sample
+    R0, w0 = initial_state(sc)
+    if integ.method == "rkmk4":
+        R, w, amax, steps, wall = _run_rkmk4(sc, R0, w0, n_samples, progress)
+        step = integ.step
+    else:
+        R, w, amax, steps, wall = _run_adaptive(sc, R0, w0, t[1:], progress)
+        step = float("nan")
+    R = np.concatenate([R0[None], R])
+    w = np.concatenate([w0[None], w])
+    t = t[: len(w)]
+    bad = _first_nonfinite(t, w)
+    if bad is not None or not np.all(np.isfinite(R)):
+        when = bad if bad is not None else float(t[-1])
+        raise IntegrationError(
+            f"the state stopped being finite at t = {when:.6g} s; "
+            f"try a smaller integrator step (now {integ.step:g} s) or check the gains"
+        )
+    u, psi, e_w, q_d = sample_diagnostics(sc, t, R, w)
+    sample_max = np.column_stack(
+        [np.abs(psi), np.abs(e_w[:, 2]), np.abs(u), np.linalg.norm(u, axis=1)]
+    )
+    if amax is None:
+        amax = sample_max
+    else:
+        amax = np.concatenate([sample_max[:1], amax[: len(t) - 1]])
+    return SimulationResult(
+        scenario=sc,
+        t=t,
+        R=R,
+        omega=w,
+        u=u,
+        Psi=psi,
+        e_omega=e_w,
+        q=R[:, :, 2],
+        q_d=q_d,
+        step_max=amax,
+        steps=int(steps),
+        step=step,
+        wall_time=wall,
+        method=integ.method,
+    )
