@@ -144,11 +144,22 @@ def main() -> None:
 
     out = {
         "window_s": T,
-        "pdav": {"integration_s": t_pdav, "total_s": t_pdav_total,
-                 "s_per_simulated_s": t_pdav / T, "steps": res.steps, "step": res.step, **e_pdav,
-                 "orthogonality_error": res.orthogonality_error},  # fmt: skip
-        "scipy_dop853": {"s": t_scipy, "s_per_simulated_s": t_scipy / T, "nfev": int(sol.nfev),
-                         "rtol": args.rtol, **e_scipy},  # fmt: skip
+        "pdav": {
+            "integration_s": t_pdav,
+            "total_s": t_pdav_total,
+            "s_per_simulated_s": t_pdav / T,
+            "steps": res.steps,
+            "step": res.step,
+            **e_pdav,
+            "orthogonality_error": res.orthogonality_error,
+        },  # fmt: skip
+        "scipy_dop853": {
+            "s": t_scipy,
+            "s_per_simulated_s": t_scipy / T,
+            "nfev": int(sol.nfev),
+            "rtol": args.rtol,
+            **e_scipy,
+        },  # fmt: skip
         "speedup_integration": t_scipy / t_pdav,
         "speedup_total": t_scipy / t_pdav_total,
         "numpy_rhs_us_per_call": us_numpy,

@@ -32,7 +32,9 @@ def random_plant(rng):
 
 def random_reference(rng, kind):
     segs = tuple(
-        Segment(axis=tuple(rng.normal(size=3)), angle_deg=rng.uniform(-120, 120), duration=rng.uniform(0.3, 2))
+        Segment(
+            axis=tuple(rng.normal(size=3)), angle_deg=rng.uniform(-120, 120), duration=rng.uniform(0.3, 2)
+        )
         for _ in range(2)
     )
     return Reference(kind=kind, spin=rng.uniform(-1500, 1500), segments=segs, hold=0.1)
@@ -60,8 +62,8 @@ def test_closed_loop_does_not_depend_on_the_plant():
     ref = random_reference(rng, "consistent")
     R = np.asarray(so3.expm_so3(rng.normal(size=3)))
     w = rng.normal(size=3) * 100
-    outs = [np.asarray(closed_loop_rhs(loop_arrays(Scenario(plant=random_plant(rng), reference=ref)), 0.4, R, w))
-            for _ in range(3)]  # fmt: skip
+    scenarios = [Scenario(plant=random_plant(rng), reference=ref) for _ in range(3)]
+    outs = [np.asarray(closed_loop_rhs(loop_arrays(sc), 0.4, R, w)) for sc in scenarios]
     for o in outs[1:]:
         assert np.abs(o - outs[0]).max() <= 1e-12 * np.abs(outs[0]).max()
 
@@ -71,7 +73,9 @@ def test_model_mismatch_changes_the_loop():
     bad = Scenario(controller_model=Plant(mass=0.5, arm=0.08))
     R = np.asarray(so3.expm_so3(np.array([0.3, 0.1, 0.0])))
     w = np.array([1.0, 2.0, 1000.0])
-    diff = np.asarray(closed_loop_rhs(loop_arrays(sc), 0.5, R, w) - closed_loop_rhs(loop_arrays(bad), 0.5, R, w))
+    diff = np.asarray(
+        closed_loop_rhs(loop_arrays(sc), 0.5, R, w) - closed_loop_rhs(loop_arrays(bad), 0.5, R, w)
+    )
     # a wrong gravity model leaves the torque error -m d g e3 x (R^T E3) uncancelled
     assert np.abs(diff).max() > 1.0
 

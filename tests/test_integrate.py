@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdav import Initial, Integrator, IntegrationError, Reference, Scenario, Segment, so3
+from pdav import Initial, IntegrationError, Integrator, Reference, Scenario, Segment, so3
 from pdav.closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
 from pdav.integrate import adaptive_flow, sample_flow
 from pdav.integrate.compiled import pack, run_chunk
@@ -13,7 +13,9 @@ from pdav.simulate import initial_state
 
 # a short, demanding window: off the reference, moving reference, full spin
 SC = Scenario(
-    reference=Reference(kind="paper", segments=(Segment(axis=(1, 1, 0), angle_deg=60, duration=0.1),), hold=0.0),
+    reference=Reference(
+        kind="paper", segments=(Segment(axis=(1, 1, 0), angle_deg=60, duration=0.1),), hold=0.0
+    ),
     initial=Initial(rotation_vector=(0.05, -0.02, 0.4), omega=(8.0, -5.0, 980.0)),
 )
 T = 0.008

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pdav import Integrator, Reference
+from pdav import Integrator
 from pdav.metrics import amplitude_spectrum, find_peaks, spectra, tracking_summary
 from pdav.scenario import paper_scenario
 from pdav.simulate import simulate

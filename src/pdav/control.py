@@ -37,9 +37,9 @@ def errors(R: Array, omega: Array, ref: ReferenceState, gains: GainArrays) -> Er
     w_d_body = so3.matTvec(R, so3.matvec(ref.R_d, ref.omega_d))  # R^T R_d omega_d
     e_omega = omega - w_d_body  # eq:eo
     q_dot = so3.matvec(R, so3.cross(omega, _E3))  # eq:dq
-    e_q_dot = so3.matTvec(
-        R, so3.cross(ref.q_d_dot, q) + so3.cross(ref.q_d, q_dot)
-    ) - so3.cross(omega, e_q)  # eq:deq
+    e_q_dot = so3.matTvec(R, so3.cross(ref.q_d_dot, q) + so3.cross(ref.q_d, q_dot)) - so3.cross(
+        omega, e_q
+    )  # eq:deq
     # eq:dpsi is R e_q . R e_omega; R is orthogonal, so this is e_q . e_omega
     psi_dot = so3.dot(e_q, e_omega)
     alpha = so3.cross(omega, w_d_body) - so3.matTvec(R, so3.matvec(ref.R_d, ref.omega_d_dot))

@@ -33,10 +33,13 @@ def simulation_dataset(res: SimulationResult) -> xr.Dataset:
             "u": var(res.u, ("time", "axis"), "N m", "control torque (body)"),
             "Psi_percent": var(100.0 * res.Psi / 2.0, ("time",), "%", "percentage pointing error 100 Psi/2"),
             "e_omega": var(res.e_omega, ("time", "axis"), "rad s-1", "angular velocity error eq:eo (body)"),
-            "euler": var(res.euler, ("time", "angle"), "rad", "Euler 3-1-3 angles, R = Rz(phi) Rx(theta) Rz(psi)"),
+            "euler": var(
+                res.euler, ("time", "angle"), "rad", "Euler 3-1-3 angles, R = Rz(phi) Rx(theta) Rz(psi)"
+            ),
             "euler_rates": var(rates, ("time", "angle"), "rad s-1", "Euler 3-1-3 rates eq:omegaeuler"),
-            "step_max": var(res.step_max, ("time", "metric"), "mixed",
-                            "per-step maxima over each sample interval"),  # fmt: skip
+            "step_max": var(
+                res.step_max, ("time", "metric"), "mixed", "per-step maxima over each sample interval"
+            ),  # fmt: skip
         },
         coords={
             "time": ("time", res.t, {"units": "s"}),

@@ -123,9 +123,7 @@ class Plant:
         object.__setattr__(self, "mass", _nonnegative("mass", self.mass))
         object.__setattr__(self, "arm", _finite("arm", self.arm))
         object.__setattr__(self, "gravity", _finite("gravity", self.gravity))
-        object.__setattr__(
-            self, "propeller_torque", _vector("propeller_torque", self.propeller_torque)
-        )
+        object.__setattr__(self, "propeller_torque", _vector("propeller_torque", self.propeller_torque))
         object.__setattr__(self, "thrust", _vector("thrust", self.thrust))
 
     @property
@@ -224,9 +222,7 @@ class Integrator:
 
     def __post_init__(self) -> None:
         if self.method not in ("rkmk4", "adaptive"):
-            raise ParameterError(
-                "integrator method", self.method, "must be 'rkmk4' or 'adaptive'"
-            )
+            raise ParameterError("integrator method", self.method, "must be 'rkmk4' or 'adaptive'")
         object.__setattr__(self, "step", _positive("integrator step", self.step))
         object.__setattr__(self, "sample_rate", _positive("sample_rate", self.sample_rate))
         object.__setattr__(self, "rtol", _positive("rtol", self.rtol))
@@ -261,9 +257,7 @@ class Initial:
     omega: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "rotation_vector", _vector("initial rotation_vector", self.rotation_vector)
-        )
+        object.__setattr__(self, "rotation_vector", _vector("initial rotation_vector", self.rotation_vector))
         if self.omega is not None:
             object.__setattr__(self, "omega", _vector("initial omega", self.omega))
 

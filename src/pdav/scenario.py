@@ -66,9 +66,7 @@ def _build(section: str, cls: type, table: dict[str, Any], base: dict[str, Any] 
     kwargs = dict(base or {})
     for key, value in table.items():
         if key not in known:
-            raise ScenarioError(
-                f"{where} unknown key {key!r}; known keys: {', '.join(sorted(known))}"
-            )
+            raise ScenarioError(f"{where} unknown key {key!r}; known keys: {', '.join(sorted(known))}")
         if section == "reference" and key == "segments":
             kwargs[key] = _segments(value)
             continue

@@ -153,7 +153,9 @@ def _run_adaptive(sc: Scenario, R0, w0, ts: np.ndarray, progress: Progress | Non
     return np.asarray(R), np.asarray(w), None, nsteps, wall
 
 
-def simulate(sc: Scenario, *, duration: float | None = None, progress: Progress | None = None) -> SimulationResult:
+def simulate(
+    sc: Scenario, *, duration: float | None = None, progress: Progress | None = None
+) -> SimulationResult:
     """Integrate the closed loop of ``sc`` over ``duration`` (default: the whole reference).
 
     Raises :class:`IntegrationError` if the state stops being finite, naming the time.
@@ -183,9 +185,7 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: Progress 
             f"try a smaller integrator step (now {integ.step:g} s) or check the gains"
         )
     u, psi, e_w, q_d = sample_diagnostics(sc, t, R, w)
-    sample_max = np.column_stack(
-        [np.abs(psi), np.abs(e_w[:, 2]), np.abs(u), np.linalg.norm(u, axis=1)]
-    )
+    sample_max = np.column_stack([np.abs(psi), np.abs(e_w[:, 2]), np.abs(u), np.linalg.norm(u, axis=1)])
     if amax is None:
         amax = sample_max
     else:

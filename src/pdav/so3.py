@@ -76,20 +76,12 @@ def dot(a: Array, b: Array) -> Array:
 
 def matvec(m: Array, v: Array) -> Array:
     """``m @ v`` for 3x3 ``m`` (batched)."""
-    return (
-        m[..., :, 0] * v[..., None, 0]
-        + m[..., :, 1] * v[..., None, 1]
-        + m[..., :, 2] * v[..., None, 2]
-    )
+    return m[..., :, 0] * v[..., None, 0] + m[..., :, 1] * v[..., None, 1] + m[..., :, 2] * v[..., None, 2]
 
 
 def matTvec(m: Array, v: Array) -> Array:
     """``m.T @ v`` for 3x3 ``m`` (batched)."""
-    return (
-        m[..., 0, :] * v[..., 0, None]
-        + m[..., 1, :] * v[..., 1, None]
-        + m[..., 2, :] * v[..., 2, None]
-    )
+    return m[..., 0, :] * v[..., 0, None] + m[..., 1, :] * v[..., 1, None] + m[..., 2, :] * v[..., 2, None]
 
 
 def matmul(a: Array, b: Array) -> Array:
@@ -172,18 +164,14 @@ def rot_x(angle: Array) -> Array:
     """Rotation by ``angle`` (rad) about ``E1``."""
     c, s = jnp.cos(angle), jnp.sin(angle)
     o, z = jnp.ones_like(c), jnp.zeros_like(c)
-    return jnp.stack(
-        [jnp.stack([o, z, z], -1), jnp.stack([z, c, -s], -1), jnp.stack([z, s, c], -1)], -2
-    )
+    return jnp.stack([jnp.stack([o, z, z], -1), jnp.stack([z, c, -s], -1), jnp.stack([z, s, c], -1)], -2)
 
 
 def rot_z(angle: Array) -> Array:
     """Rotation by ``angle`` (rad) about ``E3``."""
     c, s = jnp.cos(angle), jnp.sin(angle)
     o, z = jnp.ones_like(c), jnp.zeros_like(c)
-    return jnp.stack(
-        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
-    )
+    return jnp.stack([jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2)
 
 
 def euler313(r: Array) -> Array:

@@ -37,8 +37,10 @@ def apply_overrides(
             integ = Integrator(**{**dataclasses.asdict(integ), "step": step})
         except ParameterError as e:
             raise ParameterError(
-                "--step", step, f"{e.rule}; pick a step that divides the sample interval "
-                f"1/sample_rate = {1.0 / integ.sample_rate:g} s"
+                "--step",
+                step,
+                f"{e.rule}; pick a step that divides the sample interval "
+                f"1/sample_rate = {1.0 / integ.sample_rate:g} s",
             ) from None
     return dataclasses.replace(sc, reference=ref, integrator=integ)
 

@@ -194,9 +194,7 @@ def _rhs(t, R, w, plant, model, gains, ref, r_start):
     w_db = _mtv(R, _mv(r_d, om_d))
     e_w = _sub(w, w_db)  # eq:eo
     q_dot = _mv(R, (w[1], -w[0], 0.0))  # eq:dq, R S(w) e3
-    e_q_dot = _sub(
-        _mtv(R, _axpy(1.0, _cross(q_d_dot, q), _cross(q_d, q_dot))), _cross(w, e_q)
-    )  # eq:deq
+    e_q_dot = _sub(_mtv(R, _axpy(1.0, _cross(q_d_dot, q), _cross(q_d, q_dot))), _cross(w, e_q))  # eq:deq
     psi_dot = _dot(e_q, e_w)  # eq:dpsi
     alpha = _sub(_cross(w, w_db), _mtv(R, _mv(r_d, om_d_dot)))
     lam = lam0 + psi
@@ -226,12 +224,20 @@ def run_chunk(t0, i0, R0, w0, h, n_samples, sps, plant, model, gains, ref, r_sta
     w = (w0[0], w0[1], w0[2])
     i = i0
     for k in range(n_samples):
-        a0 = 0.0; a1 = 0.0; a2 = 0.0; a3 = 0.0; a4 = 0.0; a5 = 0.0  # noqa: E702
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        a4 = 0.0
+        a5 = 0.0  # noqa: E702
         for _ in range(sps):
             t = t0 + i * h
             k1w, psi, ew3, u = _rhs(t, R, w, plant, model, gains, ref, r_start)
-            a0 = max(a0, abs(psi)); a1 = max(a1, abs(ew3))  # noqa: E702
-            a2 = max(a2, abs(u[0])); a3 = max(a3, abs(u[1])); a4 = max(a4, abs(u[2]))  # noqa: E702
+            a0 = max(a0, abs(psi))
+            a1 = max(a1, abs(ew3))  # noqa: E702
+            a2 = max(a2, abs(u[0]))
+            a3 = max(a3, abs(u[1]))
+            a4 = max(a4, abs(u[2]))  # noqa: E702
             a5 = max(a5, math.sqrt(_dot(u, u)))
             k1u = w
             u2 = _scale(0.5 * h, k1u)
@@ -253,9 +259,15 @@ def run_chunk(t0, i0, R0, w0, h, n_samples, sps, plant, model, gains, ref, r_sta
             i += 1
         for j in range(9):
             R_out[k, j] = R[j]
-        w_out[k, 0] = w[0]; w_out[k, 1] = w[1]; w_out[k, 2] = w[2]  # noqa: E702
-        a_out[k, 0] = a0; a_out[k, 1] = a1; a_out[k, 2] = a2  # noqa: E702
-        a_out[k, 3] = a3; a_out[k, 4] = a4; a_out[k, 5] = a5  # noqa: E702
+        w_out[k, 0] = w[0]
+        w_out[k, 1] = w[1]
+        w_out[k, 2] = w[2]  # noqa: E702
+        a_out[k, 0] = a0
+        a_out[k, 1] = a1
+        a_out[k, 2] = a2  # noqa: E702
+        a_out[k, 3] = a3
+        a_out[k, 4] = a4
+        a_out[k, 5] = a5  # noqa: E702
         if not (math.isfinite(w[0]) and math.isfinite(w[1]) and math.isfinite(w[2])):
             return R_out[: k + 1], w_out[: k + 1], a_out[: k + 1]
     return R_out, w_out, a_out

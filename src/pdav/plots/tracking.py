@@ -18,9 +18,7 @@ __all__ = ["fig2_panels"]
 
 def _sphere(ax) -> None:
     u, v = np.mgrid[0 : 2 * np.pi : 40j, 0 : np.pi : 20j]
-    ax.plot_wireframe(
-        np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v), color="0.85", linewidth=0.4
-    )
+    ax.plot_wireframe(np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v), color="0.85", linewidth=0.4)
 
 
 def _pointing(res: SimulationResult, path: Path) -> None:
@@ -39,8 +37,9 @@ def _pointing(res: SimulationResult, path: Path) -> None:
         for i, c in enumerate(("tab:red", "tab:orange", "tab:purple")):
             ax.quiver(0, 0, 0, *r[:, i], color=c, lw=1.5 if name == "final" else 0.8,
                       arrow_length_ratio=0.1)  # fmt: skip
-    ax.set(xlim=(-1.2, 1.2), ylim=(-1.2, 1.2), zlim=(-1.2, 1.2), xlabel="E1", ylabel="E2",
-           zlabel="E3", title="Fig. 2a: pointing manoeuvre (body axes e1 red, e2 orange, e3 purple)")  # fmt: skip
+    title = "Fig. 2a: pointing manoeuvre (body axes e1 red, e2 orange, e3 purple)"
+    lim = (-1.2, 1.2)
+    ax.set(xlim=lim, ylim=lim, zlim=lim, xlabel="E1", ylabel="E2", zlabel="E3", title=title)
     ax.set_box_aspect((1, 1, 1))
     ax.legend(loc="upper left", fontsize=8)
     fig.savefig(path, dpi=120, bbox_inches="tight")
