@@ -9,6 +9,7 @@ import typer
 from ..errors import PdavError
 
 # command modules register themselves on import
+from . import reproduce as _reproduce  # noqa: F401
 from . import simulate as _simulate  # noqa: F401
 from ._app import app
 

@@ -1,0 +1,48 @@
+"""``pdav reproduce``: the whole paper in one command, as a report read in a browser."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from ._app import ScenarioOption, app, get_scenario
+
+__all__ = ["reproduce_command"]
+
+
+@app.command("reproduce")
+def reproduce_command(
+    scenario: Path | None = ScenarioOption,
+    out: Path = typer.Option(Path("pdav-report"), "--out", help="Report folder."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Recompute every study."),
+) -> None:
+    """Run every study of the paper and write OUT/report.html, summary.json, figures and data."""
+    from ..report import reproduce
+    from ..report.studies import STUDIES
+
+    sc = get_scenario(scenario)
+    console = Console(stderr=True)
+    progress = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} studies"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+    )
+    with progress:
+        task = progress.add_task("reproducing", total=len(STUDIES))
+
+        def start(name: str) -> None:
+            progress.update(task, description=f"{name}")
+
+        def done(name: str, cached: bool, seconds: float) -> None:
+            how = "reused from cache" if cached else f"computed in {seconds:.1f} s"
+            progress.console.print(f"{name}: {how}")
+            progress.advance(task)
+
+        res = reproduce(sc, out, on_start=start, on_done=done, use_cache=not no_cache)
+    console.print(f"wrote {res.out / 'report.html'} and {res.out / 'summary.json'}")

@@ -1,0 +1,119 @@
+"""``pdav reproduce``: run every study, cache what is safe to reuse, write the report.
+
+A study's result is cached under ``OUT/.pdav-cache/<key>/`` with ``key`` a hash of the
+resolved scenario, pdav's version and the study's name; a second run with the same inputs
+copies the cached files instead of recomputing them. Everything is first written into a
+staging folder and moved into ``OUT`` only when the whole report succeeded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..io import atomic_write_text, dumps_json, staged_output
+from ..params import Scenario
+from ..scenario import scenario_digest, scenario_to_dict
+from .html import render_report
+from .model import Section, section_from_dict
+
+__all__ = ["ReproduceResult", "reproduce", "study_key"]
+
+CACHE = ".pdav-cache"
+
+
+@dataclass(frozen=True)
+class ReproduceResult:
+    out: Path
+    sections: list[Section]
+    cached: dict[str, bool]  # study name -> reused from the cache
+    seconds: dict[str, float]
+
+
+def study_key(sc: Scenario, name: str) -> str:
+    from .. import __version__
+
+    blob = f"{scenario_digest(sc)}|{__version__}|{name}".encode()
+    return hashlib.sha256(blob).hexdigest()[:20]
+
+
+def _load_cached(cache_dir: Path, stage: Path) -> Section | None:
+    meta = cache_dir / "section.json"
+    if not meta.is_file():
+        return None
+    try:
+        sec = section_from_dict(json.loads(meta.read_text()))
+    except (ValueError, KeyError, TypeError):
+        return None
+    names = {f.path for f in sec.figures} | set(sec.files)
+    if not all((cache_dir / n).is_file() for n in names):
+        return None
+    for n in names:
+        shutil.copy2(cache_dir / n, stage / n)
+    return sec
+
+
+def _store_cache(cache_dir: Path, stage: Path, sec: Section) -> None:
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    for n in {f.path for f in sec.figures} | set(sec.files):
+        shutil.copy2(stage / n, cache_dir / n)
+    atomic_write_text(cache_dir / "section.json", dumps_json(sec.to_dict()))
+
+
+def reproduce(
+    sc: Scenario,
+    out: str | Path,
+    studies: dict[str, Callable[[Scenario, Path], Section]] | None = None,
+    *,
+    on_start: Callable[[str], None] | None = None,
+    on_done: Callable[[str, bool, float], None] | None = None,
+    use_cache: bool = True,
+) -> ReproduceResult:
+    """Run ``studies`` (default: all of :data:`pdav.report.studies.STUDIES`) into ``out``."""
+    from .. import __version__
+    from .studies import STUDIES
+
+    studies = STUDIES if studies is None else studies
+    out = Path(out)
+    sections: list[Section] = []
+    cached: dict[str, bool] = {}
+    seconds: dict[str, float] = {}
+    with staged_output(out) as stage:
+        for name, study in studies.items():
+            if on_start:
+                on_start(name)
+            tic = time.perf_counter()
+            key = study_key(sc, name)
+            sec = _load_cached(out / CACHE / key, stage) if use_cache else None
+            cached[name] = sec is not None
+            if sec is None:
+                sec = study(sc, stage)
+                _store_cache(stage / CACHE / key, stage, sec)
+            else:  # keep the cache entry with the report
+                shutil.copytree(out / CACHE / key, stage / CACHE / key, dirs_exist_ok=True)
+            seconds[name] = time.perf_counter() - tic
+            sections.append(sec)
+            if on_done:
+                on_done(name, cached[name], seconds[name])
+        summary = {s.key: s.summary for s in sections}
+        summary["pdav_version"] = __version__
+        summary["scenario"] = scenario_to_dict(sc)
+        summary["cached"] = cached
+        atomic_write_text(stage / "summary.json", dumps_json(summary) + "\n")
+        meta = {
+            "title": "pdav reproduction of Ramp & Papadopoulos, Global analysis of a geometric PDAV controller",
+            "subtitle": "Every figure of the paper beside pdav's, every printed number in a "
+            "'paper | pdav | difference' table, and a plain statement wherever pdav finds otherwise.",
+            "facts": {
+                "pdav version": __version__,
+                "scenario digest": scenario_digest(sc)[:16],
+                "studies reused from cache": ", ".join(k for k, v in cached.items() if v) or "none",
+            },
+        }
+        atomic_write_text(stage / "report.html", render_report(stage, sections, meta))
+    return ReproduceResult(out=out, sections=sections, cached=cached, seconds=seconds)
