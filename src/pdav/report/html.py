@@ -87,7 +87,8 @@ def render_report(out: Path, sections: list[Section], meta: dict) -> str:
         for f in s.findings:
             parts.append(
                 f"<div class='finding'><b>pdav finds:</b> {_esc(f.statement)}<br>"
-                f"<b>Evidence:</b> {_esc(f.evidence)}<br><b>Shown by:</b> <code>{_esc(f.command)}</code></div>"
+                f"<b>Evidence:</b> {_esc(f.evidence)}<br>"
+                f"<b>Shown by:</b> <code>{_esc(f.command)}</code></div>"
             )
         for fig in s.figures:
             n += 1

@@ -106,7 +106,8 @@ def reproduce(
         summary["cached"] = cached
         atomic_write_text(stage / "summary.json", dumps_json(summary) + "\n")
         meta = {
-            "title": "pdav reproduction of Ramp & Papadopoulos, Global analysis of a geometric PDAV controller",
+            "title": "pdav reproduction of Ramp & Papadopoulos, "
+            "Global analysis of a geometric PDAV controller",
             "subtitle": "Every figure of the paper beside pdav's, every printed number in a "
             "'paper | pdav | difference' table, and a plain statement wherever pdav finds otherwise.",
             "facts": {
