@@ -9,7 +9,8 @@ from scipy.spatial.transform import Rotation
 
 from pdav import so3
 
-vec = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
+# XLA on the CPU flushes subnormal numbers to zero, so they are outside the domain here
+vec = st.lists(st.floats(-3.0, 3.0, allow_subnormal=False), min_size=3, max_size=3).map(np.array)
 
 
 @given(vec, vec)

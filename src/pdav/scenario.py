@@ -10,6 +10,9 @@ Sections and keys (any left out take the paper's values)::
                         segments = [{axis = [1, 0, 0], angle_deg = 90, duration = 2.0}, ...]
     [integrator]        method = "rkmk4" | "adaptive", step (s), sample_rate (Hz), rtol, atol
     [initial]           rotation_vector (rad), omega (rad/s; default spin e3)
+    [mismatch]          inertia_error, asymmetry_error, arm_offset (m): builds
+                        [controller_model] from [plant] (pdav.mismatch.Mismatch); not
+                        together with [controller_model]
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ _SECTIONS: dict[str, type] = {
     "reference": Reference,
     "integrator": Integrator,
     "initial": Initial,
+    "mismatch": dict,  # pdav.mismatch.Mismatch, imported where used
 }
 _SEGMENT_KEYS = {f.name for f in dataclasses.fields(Segment)}
 _STRING_KEYS = {("reference", "kind"), ("integrator", "method")}
@@ -111,6 +115,15 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
     if "controller_model" in data:
         base = {f.name: getattr(plant, f.name) for f in dataclasses.fields(Plant)}
         model = _build("controller_model", Plant, data["controller_model"], base)
+    if "mismatch" in data:
+        from .mismatch import Mismatch, model_plant
+
+        if model is not None:
+            raise ScenarioError("[mismatch] and [controller_model] cannot both be given; use one")
+        try:
+            model = model_plant(plant, _build("mismatch", Mismatch, data["mismatch"]))
+        except ParameterError as e:
+            raise ScenarioError(f"[mismatch] {e}") from None
     return Scenario(
         plant=plant,
         controller_model=model,

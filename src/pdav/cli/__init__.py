@@ -9,8 +9,13 @@ import typer
 from ..errors import PdavError
 
 # command modules register themselves on import
+from . import basin as _basin  # noqa: F401
+from . import frequency as _frequency  # noqa: F401
+from . import linearize as _linearize  # noqa: F401
+from . import manifold as _manifold  # noqa: F401
 from . import reproduce as _reproduce  # noqa: F401
 from . import simulate as _simulate  # noqa: F401
+from . import sweep as _sweep  # noqa: F401
 from ._app import app
 
 __all__ = ["app", "main"]

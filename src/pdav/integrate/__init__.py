@@ -2,6 +2,10 @@
 
 from .adaptive import adaptive_flow
 from .fixed import STEPPERS, sample_flow
+from .lgvi import closed_loop_torque, lgvi_flow, lgvi_step, lgvi_step_torque
 from .lie_rk import rkmk4_step
 
-__all__ = ["adaptive_flow", "sample_flow", "rkmk4_step", "STEPPERS"]
+__all__ = [
+    "adaptive_flow", "sample_flow", "rkmk4_step", "STEPPERS",
+    "lgvi_step", "lgvi_step_torque", "lgvi_flow", "closed_loop_torque",
+]

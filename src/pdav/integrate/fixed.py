@@ -15,11 +15,13 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from .lgvi import lgvi_step
 from .lie_rk import rkmk4_step
 
 __all__ = ["sample_flow", "STEPPERS"]
 
-STEPPERS: dict[str, Callable] = {"rkmk4": rkmk4_step}
+STEPPERS: dict[str, Callable] = {"rkmk4": rkmk4_step, "lgvi": lgvi_step}
+
 
 @partial(jax.jit, static_argnames=("field", "n_samples", "steps_per_sample", "method", "unroll"))
 def sample_flow(

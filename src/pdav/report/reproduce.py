@@ -42,15 +42,20 @@ def study_key(sc: Scenario, name: str) -> str:
     return hashlib.sha256(blob).hexdigest()[:20]
 
 
+def _files(folder: Path) -> set[str]:
+    return {p.name for p in folder.iterdir() if p.is_file()}
+
+
 def _load_cached(cache_dir: Path, stage: Path) -> Section | None:
     meta = cache_dir / "section.json"
     if not meta.is_file():
         return None
     try:
-        sec = section_from_dict(json.loads(meta.read_text()))
+        entry = json.loads(meta.read_text())
+        sec = section_from_dict(entry["section"])
+        names = list(entry["written"])
     except (ValueError, KeyError, TypeError):
         return None
-    names = {f.path for f in sec.figures} | set(sec.files)
     if not all((cache_dir / n).is_file() for n in names):
         return None
     for n in names:
@@ -58,11 +63,13 @@ def _load_cached(cache_dir: Path, stage: Path) -> Section | None:
     return sec
 
 
-def _store_cache(cache_dir: Path, stage: Path, sec: Section) -> None:
+def _store_cache(cache_dir: Path, stage: Path, sec: Section, written: set[str]) -> None:
+    """Keep every file the study wrote (``written``) and the section beside them."""
     cache_dir.mkdir(parents=True, exist_ok=True)
-    for n in {f.path for f in sec.figures} | set(sec.files):
+    for n in written:
         shutil.copy2(stage / n, cache_dir / n)
-    atomic_write_text(cache_dir / "section.json", dumps_json(sec.to_dict()))
+    entry = {"section": sec.to_dict(), "written": sorted(written)}
+    atomic_write_text(cache_dir / "section.json", dumps_json(entry))
 
 
 def reproduce(
@@ -92,8 +99,9 @@ def reproduce(
             sec = _load_cached(out / CACHE / key, stage) if use_cache else None
             cached[name] = sec is not None
             if sec is None:
+                before = _files(stage)
                 sec = study(sc, stage)
-                _store_cache(stage / CACHE / key, stage, sec)
+                _store_cache(stage / CACHE / key, stage, sec, _files(stage) - before)
             else:  # keep the cache entry with the report
                 shutil.copytree(out / CACHE / key, stage / CACHE / key, dirs_exist_ok=True)
             seconds[name] = time.perf_counter() - tic

@@ -1,0 +1,308 @@
+"""Throughput of the batched flow engine (pdav.batch) against the single-trajectory paths.
+
+Run from the repository root::
+
+    /work/venv/bin/python benchmarks/bench_batch.py [--steps 1000] [--json bench_batch.json]
+
+Everything is measured in this one process, on the same machine, one after the other:
+
+1. a loop of ``scipy.integrate.solve_ivp`` calls (DOP853, rtol 1e-9, atol 1e-12, 2 x 0.01 s) on the same
+   closed loop (pdav's jitted right-hand side, R flattened into the state), reported as
+   equivalent fixed steps per second: simulated time / h / wall time;
+2. pdav's single-trajectory paths: ``pdav.integrate.sample_flow`` (JAX, one state) and the
+   Numba kernel ``pdav.integrate.compiled.run_chunk`` that ``pdav simulate`` uses;
+3. the batched engine at several chunk sizes on one thread, then on one thread per core,
+   and its scaling with the batch size;
+4. memory per trajectory (XLA's memory analysis of one compiled chunk);
+5. floating-point work per RKMK4 step, counted from the jaxpr and from XLA's cost
+   analysis, and the fraction of the machine's double-precision peak that is reached.
+
+"Steps" are RKMK4 steps of single trajectories (one step of a batch of B is B steps).
+The reference is held at R_d = I (the convergence-map setting), h = 5e-6 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import time
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import pdav
+from pdav import batch
+from pdav.closed_loop import closed_loop_rhs
+from pdav.integrate import rkmk4_step, sample_flow
+from pdav.params import Reference
+
+H = 5e-6
+SPIN = 1000.0
+
+
+def states(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    q = pdav.fibonacci_sphere(n)
+    R0 = batch.rotation_from_e3(q)
+    w0 = np.zeros((n, 3))
+    w0[:, 2] = SPIN
+    w0[:, :2] = np.random.default_rng(seed).normal(scale=5.0, size=(n, 2))
+    return R0, w0
+
+
+def best_of(fn, repeat: int = 3) -> float:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def bench_scipy(sc, n_traj: int, horizon: float) -> dict:
+    from scipy.integrate import solve_ivp
+
+    la = pdav.loop_arrays(sc)
+    rhs = jax.jit(partial(closed_loop_rhs, la))
+
+    def f(t, y):
+        R = y[:9].reshape(3, 3)
+        w = y[9:]
+        wd = np.asarray(rhs(jnp.asarray(t), jnp.asarray(R), jnp.asarray(w)))
+        S = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+        return np.concatenate([(R @ S).ravel(), wd])
+
+    R0, w0 = states(n_traj, seed=1)
+    f(np.float64(0.0), np.concatenate([R0[0].ravel(), w0[0]]))  # compile (t as solve_ivp passes it)
+    f(0.0, np.concatenate([R0[0].ravel(), w0[0]]))
+    t = time.perf_counter()
+    nfev = 0
+    for k in range(n_traj):
+        sol = solve_ivp(f, (0.0, horizon), np.concatenate([R0[k].ravel(), w0[k]]),
+                        method="DOP853", rtol=1e-9, atol=1e-12)  # fmt: skip
+        nfev += sol.nfev
+    wall = time.perf_counter() - t
+    return {
+        "trajectories": n_traj,
+        "horizon_s": horizon,
+        "wall_s": wall,
+        "rhs_calls": nfev,
+        "us_per_rhs_call": 1e6 * wall / nfev,
+        "equivalent_steps_per_second": n_traj * horizon / H / wall,
+    }
+
+
+def bench_jax_single(sc, n_steps: int) -> dict:
+    la = pdav.loop_arrays(sc)
+    R0, w0 = states(1)
+
+    def run():
+        out = sample_flow(batch.flow_field, la, jnp.asarray(0.0), jnp.asarray(R0[0]),
+                          jnp.asarray(w0[0]), jnp.asarray(H), 1, n_steps)  # fmt: skip
+        jax.block_until_ready(out)
+
+    run()
+    wall = best_of(run)
+    return {"steps": n_steps, "wall_s": wall, "steps_per_second": n_steps / wall}
+
+
+def bench_numba_single(sc, n_steps: int) -> dict | None:
+    try:
+        from pdav.integrate import compiled
+    except ImportError:
+        return None
+    packed = compiled.pack(pdav.loop_arrays(sc))
+    R0, w0 = states(1)
+
+    def run(n):
+        return compiled.run_chunk(0.0, 0, R0[0].ravel().copy(), w0[0].copy(), H, 1, n, *packed)
+
+    run(10)
+    wall = best_of(lambda: run(n_steps))
+    return {"steps": n_steps, "wall_s": wall, "steps_per_second": n_steps / wall}
+
+
+def bench_batched(sc, chunk: int, n: int, n_steps: int, threads: int, unroll: int = 1) -> dict:
+    R0, w0 = states(n)
+    s = batch.FlowSettings(horizon=n_steps * H, step=H, chunk_size=chunk, unroll=unroll)
+    batch.batch_flow(sc, R0[:chunk], w0[:chunk], s, threads=1)  # compile
+    wall = best_of(lambda: batch.batch_flow(sc, R0, w0, s, threads=threads))
+    return {
+        "chunk": chunk,
+        "trajectories": n,
+        "threads": threads,
+        "unroll": unroll,
+        "steps": n * n_steps,
+        "wall_s": wall,
+        "steps_per_second": n * n_steps / wall,
+    }
+
+
+_FLOP_PRIMS = {
+    "add", "sub", "mul", "div", "neg", "max", "min", "abs", "sqrt", "rsqrt", "sin", "cos",
+    "atan2", "exp", "log", "pow", "integer_pow", "square", "tan",
+}  # fmt: skip
+_TRANSCENDENTAL = {"sqrt", "rsqrt", "sin", "cos", "atan2", "exp", "log", "pow", "tan", "div"}
+_OTHER = {"select_n", "lt", "gt", "le", "ge", "eq", "ne", "sign", "clamp"}
+
+
+def count_jaxpr(jaxpr) -> tuple[int, int, int]:
+    """Element-ops of a jaxpr: float arithmetic, of which divides/transcendentals, and
+    compares/selects (not flops, but instructions all the same)."""
+    flops = trans = other = 0
+    for eqn in jaxpr.eqns:
+        sub = eqn.params.get("jaxpr")
+        if sub is not None:
+            f, t, o = count_jaxpr(sub.jaxpr if hasattr(sub, "jaxpr") else sub)
+            flops, trans, other = flops + f, trans + t, other + o
+        name = eqn.primitive.name
+        shape = eqn.outvars[0].aval.shape if eqn.outvars else ()
+        size = int(np.prod(shape)) if shape else 1
+        if name in _FLOP_PRIMS:
+            flops += size
+            trans += size if name in _TRANSCENDENTAL else 0
+        elif name in _OTHER:
+            other += size
+    return flops, trans, other
+
+
+def flops_per_step(sc, chunk: int) -> dict:
+    la = pdav.loop_arrays(sc)
+    f = partial(batch.flow_field, la)
+    R0, w0 = states(chunk)
+
+    def one(t, R, w):
+        return rkmk4_step(f, t, R, w, jnp.asarray(H))
+
+    jaxpr = jax.make_jaxpr(one)(jnp.asarray(0.0), jnp.asarray(R0[0]), jnp.asarray(w0[0]))
+    fl, tr, other = count_jaxpr(jaxpr.jaxpr)
+    # the reference state alone (shared by a whole chunk in the batched engine)
+    ref_fl, _, _ = count_jaxpr(jax.make_jaxpr(partial(pdav.reference_state, la.ref))(jnp.asarray(0.0)).jaxpr)
+    step_all = jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))
+    cost = step_all.lower(jnp.asarray(0.0), jnp.asarray(R0), jnp.asarray(w0)).compile().cost_analysis()
+    if isinstance(cost, list):
+        cost = cost[0]
+    return {
+        "jaxpr_flops_single": fl,
+        "jaxpr_div_and_transcendentals_single": tr,
+        "jaxpr_compares_selects_single": other,
+        "jaxpr_flops_reference_per_stage": ref_fl,
+        # each of the 4 stages evaluates the reference twice in the jaxpr (closed_loop_rhs
+        # and flow_field's eq:dmet aux; XLA merges them); in a batch it is shared by the
+        # chunk, so all 8 are subtracted. The dead aux of stages 2-4 (~100 flops) remains.
+        "flops_per_batched_trajectory_step": fl - 8 * ref_fl,
+        "xla_flops_per_trajectory_step": float(cost.get("flops", np.nan)) / chunk,
+        "xla_transcendentals_per_trajectory_step": float(cost.get("transcendentals", np.nan)) / chunk,
+        "xla_bytes_per_trajectory_step": float(cost.get("bytes accessed", np.nan)) / chunk,
+        "note": "jaxpr count is one unbatched step incl. the reference evaluations; in a batch "
+        "the reference is shared by the chunk, so it is subtracted; XLA's count also counts "
+        "compares, selects and broadcasts",
+    }
+
+
+def cpu_peak() -> dict:
+    ghz = np.nan
+    try:
+        with open("/proc/cpuinfo") as fh:
+            mhz = [float(line.split(":")[1]) for line in fh if line.startswith("cpu MHz")]
+        ghz = max(mhz) / 1000.0
+    except (OSError, ValueError):
+        pass
+    try:
+        with open("/proc/cpuinfo") as fh:
+            flags = next(line for line in fh if line.startswith("flags"))
+    except (OSError, StopIteration):
+        flags = ""
+    width = 8 if "avx512f" in flags else (4 if "avx2" in flags else 2)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    # 2 FMA pipes x `width` doubles x 2 flops (multiply + add) per cycle per core
+    per_core = 2 * width * 2 * ghz
+    return {"cores": cores, "ghz": ghz, "doubles_per_vector": width,
+            "peak_gflops": per_core * cores, "assumption": "2 FMA units per core"}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=1000, help="steps per trajectory (batched runs)")
+    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    args = ap.parse_args()
+    sc = dataclasses.replace(pdav.Scenario(), reference=Reference(segments=(), hold=1.0))
+    out: dict = {"machine": platform.processor() or platform.machine(), "jax": jax.__version__,
+                 "devices": [str(d) for d in jax.devices()], "h_s": H}  # fmt: skip
+    out["peak"] = cpu_peak()
+    print("peak", out["peak"], flush=True)
+    out["scipy_solve_ivp"] = bench_scipy(sc, n_traj=2, horizon=1e-2)
+    print("scipy", out["scipy_solve_ivp"], flush=True)
+    out["jax_single"] = bench_jax_single(sc, 2000)
+    print("jax single", out["jax_single"], flush=True)
+    out["numba_single"] = bench_numba_single(sc, 20000)
+    print("numba single", out["numba_single"], flush=True)
+    n = args.steps
+    rows = []
+    for chunk in (8, 64, 256, 512, 1024, 2048):
+        rows.append(bench_batched(sc, chunk, chunk, n, threads=1))
+        print("batched", rows[-1], flush=True)
+    out["chunk_scan_1thread"] = rows
+    best = max(rows, key=lambda r: r["steps_per_second"])["chunk"]
+    cores = out["peak"]["cores"] or 1
+    # threads x unroll at the best chunk, measured in interleaved rounds (best of 3) so
+    # that load from other processes hits every configuration alike
+    configs = [(t, u) for t in sorted({1, cores}) for u in (1, 2)]
+    n_traj = best * cores * 4
+    R0, w0 = states(n_traj)
+    walls: dict = {c: [] for c in configs}
+    for c in configs:  # compile each unroll once
+        s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=best, unroll=c[1])
+        batch.batch_flow(sc, R0[:best], w0[:best], s, threads=1)
+    for _ in range(3):
+        for t, u in configs:
+            s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=best, unroll=u)
+            t0 = time.perf_counter()
+            batch.batch_flow(sc, R0, w0, s, threads=t)
+            walls[(t, u)].append(time.perf_counter() - t0)
+    out["threads_unroll"] = [
+        {"chunk": best, "trajectories": n_traj, "threads": t, "unroll": u,
+         "wall_s": min(walls[(t, u)]), "steps_per_second": n_traj * n / min(walls[(t, u)])}
+        for t, u in configs
+    ]  # fmt: skip
+    for r in out["threads_unroll"]:
+        print("threads/unroll", r, flush=True)
+    t_best, u_best = max(configs, key=lambda c: -min(walls[c]))
+    rows = []
+    for mult in (1, 4, 16):
+        rows.append(bench_batched(sc, best, best * cores * mult, n, threads=t_best, unroll=u_best))
+        print("scaling", rows[-1], flush=True)
+    out["batch_scaling"] = rows
+    mem = []
+    for chunk in (64, best, 2048):
+        s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=chunk)
+        mem.append(batch.memory_per_trajectory(sc, s))
+    out["memory"] = mem
+    print("memory", mem, flush=True)
+    out["flops"] = flops_per_step(sc, best)
+    print("flops", out["flops"], flush=True)
+    top = max(r["steps_per_second"] for r in out["batch_scaling"] + out["threads_unroll"])
+    gflops = top * out["flops"]["flops_per_batched_trajectory_step"] / 1e9
+    out["summary"] = {
+        "best_steps_per_second": top,
+        "goal_steps_per_second": 1e7,
+        "fraction_of_goal": top / 1e7,
+        "achieved_gflops": gflops,
+        "fraction_of_peak": gflops / out["peak"]["peak_gflops"],
+        "speedup_vs_scipy": top / out["scipy_solve_ivp"]["equivalent_steps_per_second"],
+        "speedup_vs_jax_single": top / out["jax_single"]["steps_per_second"],
+        "speedup_vs_numba_single": (top / out["numba_single"]["steps_per_second"])
+        if out["numba_single"] else None,
+    }
+    print(json.dumps(out["summary"], indent=2))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2, default=float)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,131 @@
+"""Benchmark: 1,000 backward flows of 0.05 s near the saddle, vmapped, against baselines.
+
+The points are eq:elocs' with epsilon = varsigma = 1e-9 (not the paper's 1e-6): from 1e-6
+the backward flows leave the saddle at ~13 ms and then escape (|omega| ~ 3e4 rad/s at
+0.045 s, ~4e5 rad/s at 0.05 s, beyond any fixed step of 5e-6 s; pdav refuses such a flow).
+From 1e-9 they leave ~14 ms later and stay resolved over the whole 0.05 s.
+
+pdav integrates all points together (``pdav.manifold.flow``: one ``lax.scan`` over the
+steps, the points vmapped inside each step, eq:dmet reduced on the fly) with the LGVI and
+with RKMK4 at the scenario step h = 5e-6 s (10,000 steps per flow). Baselines measured in
+this same process on a few of the same points and scaled to 1,000:
+
+- scipy ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12) with a plain NumPy right-hand side
+  of eq:eom + eq:u written here independently of pdav (state: the 9 entries of R, omega);
+- pdav's own LGVI one trajectory at a time (the same kernel with N = 1).
+
+    python benchmarks/bench_manifold.py                 # 1000 points, 0.05 s
+    python benchmarks/bench_manifold.py --points 200 --scipy 2
+
+Prints one JSON object; the machine's load (``os.getloadavg``) is reported beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import pdav  # noqa: F401  (float64)
+from pdav import manifold as mf
+from pdav.params import Scenario
+
+
+def numpy_rhs_factory(sc: Scenario):
+    """eq:eom + eq:u for R_d = I, omega_d = spin e3 (constant), in plain NumPy."""
+    J = np.asarray(sc.plant.inertia)
+    Jinv = np.linalg.inv(J)
+    m, d, g = sc.plant.mass, sc.plant.arm, sc.plant.gravity
+    Mp = np.asarray(sc.plant.propeller_torque)
+    lam, eta, gam = sc.gains.Lambda, sc.gains.eta, sc.gains.gamma
+    spin = sc.reference.spin
+    e3 = np.array([0.0, 0.0, 1.0])
+
+    def ext(R):  # noqa: N803
+        return Mp - np.cross(d * e3, m * g * R[2, :])
+
+    def rhs(t, y):
+        R = y[:9].reshape(3, 3)  # noqa: N806
+        w = y[9:]
+        q = R[:, 2]
+        psi = 1.0 - q @ e3
+        e_q = R.T @ np.cross(e3, q)
+        wd_b = R.T @ (spin * e3)
+        e_w = w - wd_b
+        q_dot = R @ np.cross(w, e3)
+        e_q_dot = R.T @ np.cross(e3, q_dot) - np.cross(w, e_q)
+        psi_dot = e_q @ e_w
+        alpha = np.cross(w, wd_b)
+        s = (lam + psi) * e_q + eta * e_w
+        cld = (-(lam + psi) * e_q_dot - psi_dot * e_q - gam * s) / eta - alpha
+        f = ext(R) - np.cross(w, J @ w)
+        u = J @ cld - f
+        w_dot = Jinv @ (u + f)
+        S = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])  # noqa: N806
+        return np.concatenate([(R @ S).ravel(), w_dot])
+
+    return rhs
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=1000)
+    ap.add_argument("--duration", type=float, default=0.05)
+    ap.add_argument("--epsilon", type=float, default=1e-9)
+    ap.add_argument("--scipy", type=int, default=3, help="trajectories for the scipy baseline")
+    args = ap.parse_args()
+
+    sc = Scenario()
+    pts = mf.saddle_points(sc, n=args.points, epsilon=args.epsilon, varsigma=args.epsilon)
+    out: dict = {"points": args.points, "duration": args.duration, "epsilon": args.epsilon,
+                 "step": sc.integrator.step,
+                 "steps": round(args.duration / sc.integrator.step), "cores": os.cpu_count()}
+    flows = {}
+    for integ in ("lgvi", "rk4"):
+        t0 = time.perf_counter()
+        mf.flow(sc, pts.R, pts.w, -args.duration, integrator=integ, max_samples=50)
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fl = mf.flow(sc, pts.R, pts.w, -args.duration, integrator=integ, max_samples=50)
+        wall = time.perf_counter() - t0
+        flows[integ] = fl
+        out[integ] = {
+            "wall_s": wall, "compile_and_first_run_s": first,
+            "steps_per_s": args.points * out["steps"] / wall,
+            "max_newton_residual": fl.newton_residual, "max_orthogonality": fl.orthogonality,
+            "max_angle_per_step": fl.max_angle_per_step,
+        }
+    # the same kernel one point at a time (N = 1), a few points, scaled to all
+    k1 = min(5, args.points)
+    mf.flow(sc, pts.R[:1], pts.w[:1], -args.duration, integrator="lgvi", max_samples=50)
+    t0 = time.perf_counter()
+    for k in range(k1):
+        mf.flow(sc, pts.R[k : k + 1], pts.w[k : k + 1], -args.duration, integrator="lgvi", max_samples=50)
+    single = (time.perf_counter() - t0) / k1 * args.points
+    out["lgvi_one_at_a_time_s"] = single
+    # scipy DOP853 baseline (independent NumPy right-hand side)
+    rhs = numpy_rhs_factory(mf.manifold_scenario(sc))
+    ks = max(1, min(args.scipy, args.points))
+    t0 = time.perf_counter()
+    diffs = []
+    for k in range(ks):
+        y0 = np.concatenate([pts.R[k].ravel(), pts.w[k]])
+        sol = solve_ivp(rhs, (0.0, -args.duration), y0, method="DOP853", rtol=1e-9, atol=1e-12)
+        diffs.append(float(np.max(np.abs(sol.y[9:, -1] - flows["rk4"].w[k, -1]))))
+    scipy_total = (time.perf_counter() - t0) / ks * args.points
+    out["scipy_dop853_s"] = scipy_total
+    out["scipy_vs_rk4_max_abs_omega_diff"] = max(diffs)
+    dw = flows["lgvi"].w[:, -1] - flows["rk4"].w[:, -1]
+    out["lgvi_vs_rk4_max_abs_omega_diff"] = float(np.max(np.abs(dw)))
+    out["speedup_lgvi_vs_scipy"] = scipy_total / out["lgvi"]["wall_s"]
+    out["speedup_lgvi_vs_one_at_a_time"] = single / out["lgvi"]["wall_s"]
+    out["loadavg"] = os.getloadavg()
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

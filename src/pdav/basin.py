@@ -1,0 +1,287 @@
+"""Convergence maps over the sphere of pointing directions, and statistics against Psi(0).
+
+The paper integrates ten trajectories near each equilibrium and concludes that the
+controller "is better suited for high precision trajectory tracking, i.e. Psi(0) << 1"
+(Sec. on the flow, after eq:deslocs). A map makes that quantitative: initial pointing
+directions ``q(0)`` cover ``S^2`` evenly (a Fibonacci lattice), each starts at
+``R(0)`` = the shortest-arc rotation taking ``e3`` to ``q(0)`` with ``omega(0) = spin e3``
+for each spin of a set, and the reference is held at ``R_d = I``, ``omega_d = spin_d e3``
+(eq:des, eq:anti: the setting of the paper's eigen-analysis) unless asked otherwise. For
+every trajectory the batched engine (:mod:`pdav.batch`) reports the eq:dmet settling
+time, the closest approach to the antipodal saddle and the largest pointing error on the
+way; :func:`psi0_statistics` bins them by the initial error ``Psi(0) = 1 - q(0) . q_d``
+(eq:psi).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .batch import FlowSettings, batch_flow, rotation_from_e3
+from .errors import ParameterError
+from .params import Reference, Scenario
+
+__all__ = [
+    "fibonacci_sphere",
+    "basin_scenario",
+    "basin_states",
+    "convergence_map",
+    "psi0_statistics",
+    "PSI0_EDGES",
+    "plot_map_png",
+    "plot_map_html",
+]
+
+#: Bin edges of Psi(0) for :func:`psi0_statistics`; Psi(0) = 1 is a 90 degree error.
+PSI0_EDGES: tuple[float, ...] = (0.0, 0.01, 0.1, 0.5, 1.0, 1.5, 1.9, 2.0)
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """``n`` unit vectors (n, 3) spread evenly over ``S^2`` (the Fibonacci lattice).
+
+    ``z_i = 1 - (2 i + 1) / n`` (equal-area bands) and azimuth ``i`` times the golden
+    angle; each point stands for an area ``4 pi / n`` of the sphere.
+    """
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise ParameterError("points", n, "must be a positive integer")
+    i = np.arange(n, dtype=float)
+    z = 1.0 - (2.0 * i + 1.0) / n
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))  # golden angle
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def basin_scenario(sc: Scenario, horizon: float, keep_reference: bool = False) -> Scenario:
+    """The scenario with its reference held at ``R_d = I`` for ``horizon`` seconds.
+
+    Keeps the plant, controller model, gains, reference kind and spin ``spin_d``; drops
+    the pointing segments (``keep_reference=True`` keeps the scenario's own reference).
+    """
+    if keep_reference:
+        return sc
+    ref = Reference(kind=sc.reference.kind, spin=sc.reference.spin, hold=horizon, segments=())
+    return dataclasses.replace(sc, reference=ref)
+
+
+def basin_states(points: np.ndarray, spins: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Initial states for every (point, spin) pair, point-major: ``R0`` (P*S, 3, 3), ``w0``.
+
+    ``R0`` takes ``e3`` to the point by the shortest arc, ``w0 = spin e3`` (body, rad/s).
+    """
+    spins = np.asarray(spins, dtype=float).reshape(-1)
+    if spins.size == 0 or not np.all(np.isfinite(spins)):
+        raise ParameterError("spins", spins.tolist(), "must be one or more finite numbers (rad/s)")
+    R = rotation_from_e3(points)
+    R0 = np.repeat(R, spins.size, axis=0)
+    w0 = np.zeros((R0.shape[0], 3))
+    w0[:, 2] = np.tile(spins, len(points))
+    return R0, w0
+
+
+def convergence_map(
+    sc: Scenario,
+    n_points: int,
+    spins: Sequence[float] | None = None,
+    settings: FlowSettings = FlowSettings(),
+    *,
+    keep_reference: bool = False,
+    client: object | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> xr.Dataset:
+    """Integrate the closed loop from a Fibonacci lattice of ``n_points`` directions x spins.
+
+    Returns an :class:`xarray.Dataset` with dimensions ``point`` and ``spin``: the lattice
+    coordinates ``x, y, z``, ``psi0`` (eq:psi at t = 0) and every reduction of
+    :class:`pdav.batch.BatchResult`; attributes hold the settings and ``steps`` (all
+    integration steps). ``spins`` default to ``[spin_d]`` (rad/s).
+    """
+    spins = [sc.reference.spin] if spins is None else list(spins)
+    points = fibonacci_sphere(n_points)
+    bsc = basin_scenario(sc, settings.t0 + settings.horizon, keep_reference)
+    R0, w0 = basin_states(points, spins)
+    res = batch_flow(bsc, R0, w0, settings, client=client, progress=progress)
+    from .reference import reference_arrays, reference_state
+
+    q_d0 = np.asarray(reference_state(reference_arrays(bsc.reference), settings.t0).q_d)
+    shape = (n_points, len(spins))
+    dims = ("point", "spin")
+    ds = xr.Dataset(
+        {
+            "psi0": (("point",), 1.0 - points @ q_d0),  # eq:psi
+            "t_reach": (dims, res.t_reach.reshape(shape), {"units": "s"}),
+            "t_settle": (dims, res.t_settle.reshape(shape), {"units": "s"}),
+            "converged": (dims, res.converged.reshape(shape)),
+            "d_final": (dims, res.d_final.reshape(shape)),
+            "d_saddle_min": (dims, res.d_saddle_min.reshape(shape)),
+            "t_saddle_min": (dims, res.t_saddle_min.reshape(shape), {"units": "s"}),
+            "near_saddle": (dims, res.near_saddle.reshape(shape)),
+            "psi_max": (dims, res.psi_max.reshape(shape)),
+            "orthogonality": (dims, res.orthogonality.reshape(shape)),
+        },
+        coords={
+            "point": np.arange(n_points),
+            "spin": ("spin", np.asarray(spins, dtype=float), {"units": "rad/s"}),
+            "x": ("point", points[:, 0]),
+            "y": ("point", points[:, 1]),
+            "z": ("point", points[:, 2]),
+        },
+        attrs={
+            "horizon_s": settings.n_steps * settings.step,
+            "step_s": settings.step,
+            "tol": settings.tol,
+            "saddle_radius": settings.saddle_radius,
+            "method": settings.method,
+            "spin_d": sc.reference.spin,
+            "steps": res.steps,
+            "reference": "scenario" if keep_reference else "held at R_d = I",
+        },
+    )
+    return ds
+
+
+def psi0_statistics(ds: xr.Dataset, edges: Sequence[float] = PSI0_EDGES) -> list[dict]:
+    """Per bin of ``Psi(0)``: count, fractions converged / near the saddle, settling times.
+
+    Each row: ``psi0_lo``, ``psi0_hi``, ``trajectories``, ``fraction_converged``,
+    ``fraction_near_saddle``, ``fraction_overshoot`` (``psi_max`` exceeded ``Psi(0)`` by
+    more than 1e-9: the pointing error first grew), ``t_settle_median``, ``t_settle_p90``
+    (s, over converged trajectories), ``d_saddle_min_median``, ``psi_max_median``.
+    """
+    psi0 = np.broadcast_to(ds["psi0"].values[:, None], ds["t_settle"].shape).ravel()
+    conv = ds["converged"].values.ravel()
+    near = ds["near_saddle"].values.ravel()
+    ts = ds["t_settle"].values.ravel()
+    dsad = ds["d_saddle_min"].values.ravel()
+    pmax = ds["psi_max"].values.ravel()
+    rows = []
+    e = np.asarray(edges, dtype=float)
+    for k in range(len(e) - 1):
+        last = k == len(e) - 2
+        sel = (psi0 >= e[k]) & ((psi0 <= e[k + 1]) if last else (psi0 < e[k + 1]))
+        n = int(sel.sum())
+        tsc = ts[sel & conv]
+        rows.append(
+            {
+                "psi0_lo": float(e[k]),
+                "psi0_hi": float(e[k + 1]),
+                "trajectories": n,
+                "fraction_converged": float(conv[sel].mean()) if n else math.nan,
+                "fraction_near_saddle": float(near[sel].mean()) if n else math.nan,
+                "fraction_overshoot": float((pmax[sel] > psi0[sel] + 1e-9).mean()) if n else math.nan,
+                "t_settle_median": float(np.median(tsc)) if tsc.size else math.nan,
+                "t_settle_p90": float(np.quantile(tsc, 0.9)) if tsc.size else math.nan,
+                "d_saddle_min_median": float(np.median(dsad[sel])) if n else math.nan,
+                "psi_max_median": float(np.median(pmax[sel])) if n else math.nan,
+            }
+        )
+    return rows
+
+
+def _lonlat(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
+    lon = np.degrees(np.arctan2(ds["y"].values, ds["x"].values))
+    lat = np.degrees(np.arcsin(np.clip(ds["z"].values, -1.0, 1.0)))
+    return lon, lat
+
+
+def plot_map_png(ds: xr.Dataset, path: str | Path, stats: list[dict] | None = None) -> None:
+    """Maps on the sphere (one row per spin: settling time, closest saddle approach,
+    largest pointing error, on longitude/latitude of ``q(0)``) and the Psi(0) statistics."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lon, lat = _lonlat(ds)
+    spins = ds["spin"].values
+    rows = len(spins) + 1
+    fig, axes = plt.subplots(rows, 3, figsize=(14, 3.4 * rows), squeeze=False)
+    fields = [
+        ("t_settle", "eq:dmet settling time (s)", "viridis", False),
+        ("d_saddle_min", "closest eq:dmet approach to saddle", "magma", True),
+        ("psi_max", "max Psi along the way", "cividis", False),
+    ]
+    size = max(1.0, 6000.0 / max(len(lon), 1))
+    for r, spin in enumerate(spins):
+        for c, (name, label, cmap, logc) in enumerate(fields):
+            ax = axes[r, c]
+            v = ds[name].values[:, r]
+            if logc:
+                v = np.log10(np.maximum(v, 1e-300))
+                label = "log10 " + label
+            sc = ax.scatter(lon, lat, c=v, s=size, cmap=cmap, linewidths=0)
+            fig.colorbar(sc, ax=ax, label=label)
+            ax.set_title(f"omega(0) = {spin:g} e3 rad/s")
+            ax.set_xlabel("longitude of q(0) (deg)")
+            ax.set_ylabel("latitude of q(0) (deg)")
+            ax.set_xlim(-180, 180)
+            ax.set_ylim(-90, 90)
+    stats = psi0_statistics(ds) if stats is None else stats
+    mid = [0.5 * (s["psi0_lo"] + s["psi0_hi"]) for s in stats]
+    ax = axes[-1, 0]
+    ax.plot(mid, [s["fraction_converged"] for s in stats], "o-", label="converged")
+    ax.plot(mid, [s["fraction_near_saddle"] for s in stats], "s-", label="near saddle")
+    ax.plot(mid, [s["fraction_overshoot"] for s in stats], "^-", label="Psi grew first")
+    ax.set_xlabel("Psi(0)")
+    ax.set_ylabel("fraction")
+    ax.legend()
+    ax = axes[-1, 1]
+    ax.plot(mid, [s["t_settle_median"] for s in stats], "o-", label="median")
+    ax.plot(mid, [s["t_settle_p90"] for s in stats], "s-", label="90th percentile")
+    ax.set_xlabel("Psi(0)")
+    ax.set_ylabel("settling time (s)")
+    ax.legend()
+    ax = axes[-1, 2]
+    psi0 = np.broadcast_to(ds["psi0"].values[:, None], ds["t_settle"].shape)
+    ax.scatter(psi0.ravel(), ds["psi_max"].values.ravel(), s=2, linewidths=0)
+    ax.plot([0, 2], [0, 2], "k--", lw=0.8)
+    ax.set_xlabel("Psi(0)")
+    ax.set_ylabel("max Psi along the way")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_map_html(ds: xr.Dataset, path: str | Path) -> None:
+    """An interactive 3-D sphere (plotly, self-contained HTML): one trace per spin,
+    coloured by the eq:dmet settling time; hover shows Psi(0) and the saddle approach."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    for r, spin in enumerate(ds["spin"].values):
+        ts = ds["t_settle"].values[:, r]
+        text = [
+            f"Psi(0)={p:.3g}<br>t_settle={t:.4g} s<br>d_saddle_min={d:.3g}<br>psi_max={m:.3g}"
+            for p, t, d, m in zip(
+                ds["psi0"].values, ts, ds["d_saddle_min"].values[:, r], ds["psi_max"].values[:, r],
+                strict=True,
+            )
+        ]
+        fig.add_trace(
+            go.Scatter3d(
+                x=ds["x"].values,
+                y=ds["y"].values,
+                z=ds["z"].values,
+                mode="markers",
+                name=f"omega(0) = {spin:g} e3",
+                visible=True if r == 0 else "legendonly",
+                marker={
+                    "size": 3,
+                    "color": ts,
+                    "colorscale": "Viridis",
+                    "colorbar": {"title": "t_settle (s)"},
+                },
+                text=text,
+                hoverinfo="text",
+            )
+        )
+    fig.update_layout(
+        title="PDAV convergence map: initial pointing direction q(0) on S^2",
+        scene={"aspectmode": "data"},
+    )
+    fig.write_html(str(path), include_plotlyjs=True, full_html=True)

@@ -1,0 +1,393 @@
+"""Batched closed-loop flows: many initial states integrated together, reduced on the fly.
+
+Thousands to millions of initial states ``(R0, omega0)`` are advanced with the same
+fixed-step Lie-group integrator as the single-trajectory path (``STEPPERS[method]``, by
+default :func:`pdav.integrate.rkmk4_step`), vmapped over a *chunk* of states inside one
+``lax.scan`` over the steps. Nothing is stored per step: each trajectory carries its state
+and a handful of running reductions of the distance metric eq:dmet
+
+    d((q1, w1), (q2, w2)) = Psi(q1, q2) + |w1 - w2|,  Psi(q1, q2) = 1 - q1 . q2 (eq:psi)
+
+to the desired state ``(q_d(t), omega_d(t))`` and to the antipodal saddle
+``(-q_d(t), -omega_d(t))`` (eq:anti): the first time the desired distance drops below a
+tolerance, the time after which it stays below it, the closest approach to the saddle and
+when it happened. Memory is therefore bounded by the chunk size, not by the batch or the
+horizon (:func:`memory_per_trajectory` reports what XLA allocates for one chunk).
+
+Why the layout is what it is (measured by ``benchmarks/bench_batch.py``): a single
+trajectory through XLA-CPU costs ~8 us per RKMK4 step, almost all of it the launch
+overhead of a few hundred small kernels; vmapping a chunk of states turns every kernel into
+a loop over the chunk, so the overhead is paid once per chunk and step. The time and
+hence the reference state are shared by the whole chunk (the reference is evaluated once
+per stage, not once per trajectory).
+
+The same code runs on a GPU when JAX sees one (arrays go to the default device); all
+arithmetic is float64 on every backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Callable
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from . import so3
+from .closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
+from .errors import ParameterError
+from .integrate import STEPPERS
+from .params import Scenario
+from .reference import reference_state
+
+__all__ = [
+    "FlowSettings",
+    "BatchResult",
+    "dmet",
+    "flow_field",
+    "batch_flow",
+    "batch_flow_chunk",
+    "chunk_tasks",
+    "finish",
+    "memory_per_trajectory",
+    "rotation_from_e3",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class FlowSettings:
+    """How a batch is integrated and reduced.
+
+    Attributes:
+        horizon: integration time (s); rounded to a whole number of steps.
+        step: fixed step ``h`` (s).
+        tol: tolerance on the eq:dmet distance to the desired state that counts as
+            "converged" (eq:dmet mixes the dimensionless Psi with rad/s; the paper does so).
+        saddle_radius: eq:dmet distance to the antipodal saddle that counts as "passed
+            near the saddle".
+        chunk_size: trajectories integrated together; bounds the memory.
+        method: stepper name in :data:`pdav.integrate.STEPPERS`.
+        unroll: ``lax.scan`` unroll factor of the step loop.
+        t0: start time (s).
+    """
+
+    horizon: float = 0.1
+    step: float = 5e-6
+    tol: float = 1e-3
+    saddle_radius: float = 1e-2
+    chunk_size: int = 512
+    method: str = "rkmk4"
+    unroll: int = 1
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "step", "tol", "saddle_radius"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(name, v, "must be a positive finite number")
+        if not math.isfinite(self.t0):
+            raise ParameterError("t0", self.t0, "must be finite")
+        for name in ("chunk_size", "unroll"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ParameterError(name, v, "must be a positive integer")
+        if self.method not in STEPPERS:
+            raise ParameterError(
+                "method", self.method, f"must be one of {sorted(STEPPERS)} (pdav.integrate.STEPPERS)"
+            )
+        if self.n_steps < 1:
+            raise ParameterError("horizon", self.horizon, f"must be at least one step ({self.step} s)")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of fixed steps: ``round(horizon / step)``."""
+        return int(round(self.horizon / self.step))
+
+
+class BatchResult(NamedTuple):
+    """Per-trajectory reductions of a batched flow (NumPy arrays, leading axis = batch).
+
+    ``t_reach``: first time (s) the eq:dmet distance to the desired state is below ``tol``
+    (NaN if never). ``t_settle``: time (s) after which it stays below ``tol`` up to the
+    horizon (NaN if not converged at the end). ``converged``: below ``tol`` at the horizon.
+    ``d_final``: distance to the desired state at the horizon. ``d_saddle_min`` and
+    ``t_saddle_min``: closest eq:dmet approach to the antipodal saddle and its time (s).
+    ``near_saddle``: ``d_saddle_min < saddle_radius``. ``psi_max``: the largest pointing
+    error eq:psi along the way (2 = pointing exactly away from ``q_d``; above ``Psi(0)``
+    the trajectory first moved away from the target). ``R``, ``omega``: final state.
+    ``orthogonality``: ``|R^T R - I|_F`` at the horizon (SO(3) drift).
+    ``steps``: integration steps of all trajectories (for steps/s figures).
+    """
+
+    t_reach: np.ndarray
+    t_settle: np.ndarray
+    converged: np.ndarray
+    d_final: np.ndarray
+    d_saddle_min: np.ndarray
+    t_saddle_min: np.ndarray
+    near_saddle: np.ndarray
+    psi_max: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    orthogonality: np.ndarray
+    steps: int
+
+
+def dmet(q1: Array, w1: Array, q2: Array, w2: Array) -> Array:
+    """The paper's distance on ``S^2 x R^3``: ``Psi(q1, q2) + |w1 - w2|`` (eq:dmet).
+
+    ``q`` unit vectors, ``w`` body rates (rad/s); the sum mixes units as the paper does.
+    """
+    dw = w1 - w2
+    return (1.0 - so3.dot(q1, q2)) + jnp.sqrt(so3.dot(dw, dw))  # eq:dmet with eq:psi
+
+
+def flow_field(la: LoopArrays, t: Array, R: Array, omega: Array) -> tuple[Array, Array]:
+    """Closed-loop ``omega_dot`` and ``aux = [d_desired, d_saddle, Psi]`` at one state.
+
+    ``d_desired``, ``d_saddle``: eq:dmet distances to ``(q_d, omega_d)`` and to the
+    antipodal saddle ``(-q_d, -omega_d)``; ``Psi``: the pointing error eq:psi.
+
+    The signature is the one :func:`pdav.integrate.sample_flow` takes, so the batched
+    engine and the single-trajectory path integrate exactly the same vector field.
+    """
+    w_dot = closed_loop_rhs(la, t, R, omega)
+    ref = reference_state(la.ref, t)
+    q = R[:, 2]
+    d_des = dmet(q, omega, ref.q_d, ref.omega_d)
+    d_anti = dmet(q, omega, -ref.q_d, -ref.omega_d)  # eq:anti: (-q_d, -omega_d)
+    psi = 1.0 - so3.dot(q, ref.q_d)  # eq:psi
+    return w_dot, jnp.stack([d_des, d_anti, psi])
+
+
+def rotation_from_e3(q: np.ndarray) -> np.ndarray:
+    """Rotations ``R`` (N, 3, 3) taking ``e3`` to unit vectors ``q`` (N, 3) by the shortest arc.
+
+    ``R = exp(S(theta k))`` with ``k = e3 x q / |e3 x q|``, ``cos theta = q3``; at
+    ``q = -e3`` the arc is the half turn about ``E1``.
+    """
+    q = np.asarray(q, dtype=float).reshape(-1, 3)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    axis = np.stack([-q[:, 1], q[:, 0], np.zeros(len(q))], axis=1)  # e3 x q
+    s = np.linalg.norm(axis, axis=1)
+    theta = np.arctan2(s, q[:, 2])
+    k = np.where(s[:, None] > 1e-300, axis / np.where(s > 1e-300, s, 1.0)[:, None], [1.0, 0.0, 0.0])
+    return np.asarray(so3.expm_so3(jnp.asarray(k * theta[:, None])))
+
+
+def _reduce(carry, i, aux, tol):
+    first, last_out, dmin, imin, psi_max = carry
+    d_des, d_anti, psi = aux[..., 0], aux[..., 1], aux[..., 2]
+    inside = d_des < tol
+    first = jnp.where((first < 0) & inside, i, first)
+    last_out = jnp.where(inside, last_out, i)
+    closer = d_anti < dmin
+    return (
+        first,
+        last_out,
+        jnp.where(closer, d_anti, dmin),
+        jnp.where(closer, i, imin),
+        jnp.maximum(psi_max, psi),
+    )
+
+
+@partial(jax.jit, static_argnames=("n_steps", "method", "unroll"))
+def batch_flow_chunk(
+    la: LoopArrays,
+    R0: Array,
+    w0: Array,
+    t0: Array,
+    h: Array,
+    tol: Array,
+    n_steps: int,
+    method: str = "rkmk4",
+    unroll: int = 1,
+):
+    """Integrate one chunk ``R0`` (B, 3, 3), ``w0`` (B, 3) for ``n_steps`` steps of ``h``.
+
+    Returns the raw reductions ``(R, w, first, last_out, d_min, i_min, psi_max, d_final)`` with
+    step indices as integers (``-1`` for "never"); :func:`batch_flow` turns them into
+    times. One compilation serves every chunk of the same shape.
+    """
+    stepper = STEPPERS[method]
+    f = partial(flow_field, la)
+
+    def one(t, R, w):
+        return stepper(f, t, R, w, h)
+
+    step_all = jax.vmap(one, in_axes=(None, 0, 0))
+    b = R0.shape[0]
+    neg = jnp.full((b,), -1, dtype=jnp.int64)
+    red0 = (neg, neg, jnp.full((b,), jnp.inf), neg, jnp.full((b,), -jnp.inf))
+
+    def body(carry, _):
+        i, R, w, red = carry
+        t = t0 + i * h  # integer step counter: no rounding accumulates in t
+        R1, w1, aux = step_all(t, R, w)  # aux at the step's start state
+        return (i + 1, R1, w1, _reduce(red, i, aux, tol)), None
+
+    init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, red0)
+    (i, R, w, red), _ = jax.lax.scan(body, init, None, length=n_steps, unroll=unroll)
+    _, aux = jax.vmap(f, in_axes=(None, 0, 0))(t0 + i * h, R, w)
+    first, last_out, dmin, imin, psi_max = _reduce(red, i, aux, tol)
+    return R, w, first, last_out, dmin, imin, psi_max, aux[:, 0]
+
+
+def _as_loop(model: Scenario | LoopArrays) -> LoopArrays:
+    return loop_arrays(model) if isinstance(model, Scenario) else model
+
+
+def _check_states(R0: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    R0 = np.asarray(R0, dtype=np.float64)
+    w0 = np.asarray(w0, dtype=np.float64)
+    if R0.ndim != 3 or R0.shape[1:] != (3, 3):
+        raise ParameterError("R0", R0.shape, "must have shape (N, 3, 3)")
+    if w0.shape != (R0.shape[0], 3):
+        raise ParameterError("omega0", w0.shape, f"must have shape ({R0.shape[0]}, 3)")
+    if R0.shape[0] == 0:
+        raise ParameterError("R0", R0.shape, "must hold at least one initial state")
+    if not (np.all(np.isfinite(R0)) and np.all(np.isfinite(w0))):
+        raise ParameterError("initial states", "non-finite", "every entry must be finite")
+    ortho = np.abs(np.einsum("nji,njk->nik", R0, R0) - np.eye(3)).max()
+    if ortho > 1e-9:
+        raise ParameterError("R0", f"max |R^T R - I| = {ortho:.3g}", "must be rotations")
+    return R0, w0
+
+
+def _chunk_task(model, R0: np.ndarray, w0: np.ndarray, settings: FlowSettings) -> list[np.ndarray]:
+    """One chunk, as a picklable task (runs here or on a Dask worker)."""
+    la = _as_loop(model)
+    out = batch_flow_chunk(
+        la,
+        jnp.asarray(R0),
+        jnp.asarray(w0),
+        jnp.asarray(settings.t0),
+        jnp.asarray(settings.step),
+        jnp.asarray(settings.tol),
+        n_steps=settings.n_steps,
+        method=settings.method,
+        unroll=settings.unroll,
+    )
+    return [np.asarray(x) for x in out]
+
+
+def chunk_tasks(
+    model: Scenario | LoopArrays, R0: np.ndarray, omega0: np.ndarray, settings: FlowSettings
+) -> list[tuple[int, int, Callable[[], list[np.ndarray]]]]:
+    """Split a batch into ``(start, stop, task)`` of ``settings.chunk_size`` states each.
+
+    The last chunk is padded by repeating its last state, so every chunk has the same
+    shape (one compilation) and each trajectory's numbers do not depend on its chunk.
+    """
+    R0, omega0 = _check_states(R0, omega0)
+    if isinstance(model, LoopArrays):  # plain NumPy travels to workers without a device
+        model = jax.tree_util.tree_map(np.asarray, model)
+    n, b = R0.shape[0], settings.chunk_size
+    out = []
+    for start in range(0, n, b):
+        stop = min(start + b, n)
+        idx = np.minimum(np.arange(start, start + b), stop - 1)
+        out.append((start, stop, partial(_chunk_task, model, R0[idx], omega0[idx], settings)))
+    return out
+
+
+def batch_flow(
+    model: Scenario | LoopArrays,
+    R0: np.ndarray,
+    omega0: np.ndarray,
+    settings: FlowSettings = FlowSettings(),
+    *,
+    client: object | None = None,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> BatchResult:
+    """Integrate ``N`` initial states of the closed loop and reduce each on the fly.
+
+    Args:
+        model: a :class:`~pdav.params.Scenario` (its plant, controller model, gains and
+            reference are used; its integrator and initial state are not) or ready
+            :class:`~pdav.closed_loop.LoopArrays`.
+        R0: initial attitudes (N, 3, 3), body to inertial. omega0: body rates (N, 3), rad/s.
+        settings: horizon, step, tolerances, chunk size, stepper.
+        client: a ``distributed.Client`` to spread the chunks over (see
+            :mod:`pdav.cluster`); ``None`` runs them here. Same numbers either way.
+        threads: chunks run at once in this process when ``client`` is ``None``
+            (default: one per CPU core).
+        progress: called as ``progress(done, total)`` after each chunk.
+    """
+    from .cluster import run_tasks
+
+    chunks = chunk_tasks(model, R0, omega0, settings)
+    n = chunks[-1][1]
+    parts: list[list[np.ndarray] | None] = [None] * len(chunks)
+    done = 0
+    if threads is None:
+        threads = os.cpu_count() or 1
+    for k, raw in run_tasks(client, [task for _, _, task in chunks], threads=threads):
+        start, stop, _ = chunks[k]
+        parts[k] = [x[: stop - start] for x in raw]
+        done += stop - start
+        if progress is not None:
+            progress(done, n)
+    return finish(*(np.concatenate(p) for p in zip(*parts, strict=True)), settings=settings)
+
+
+def finish(R, w, first, last_out, dmin, imin, psi_max, d_final, *, settings: FlowSettings) -> BatchResult:
+    """Turn raw step-index reductions of :func:`batch_flow_chunk` into a :class:`BatchResult`."""
+    h, t0, n_steps = settings.step, settings.t0, settings.n_steps
+    converged = np.asarray(d_final) < settings.tol
+    t_reach = np.where(first >= 0, t0 + first * h, np.nan)
+    t_settle = np.where(converged, t0 + (last_out + 1) * h, np.nan)
+    g = np.einsum("nji,njk->nik", R, R) - np.eye(3)
+    return BatchResult(
+        t_reach=t_reach,
+        t_settle=t_settle,
+        converged=converged,
+        d_final=np.asarray(d_final),
+        d_saddle_min=np.asarray(dmin),
+        t_saddle_min=t0 + np.asarray(imin) * h,
+        near_saddle=np.asarray(dmin) < settings.saddle_radius,
+        psi_max=np.asarray(psi_max),
+        R=np.asarray(R),
+        omega=np.asarray(w),
+        orthogonality=np.sqrt(np.sum(g * g, axis=(1, 2))),
+        steps=int(len(converged)) * n_steps,
+    )
+
+
+def memory_per_trajectory(
+    model: Scenario | LoopArrays, settings: FlowSettings = FlowSettings()
+) -> dict[str, float]:
+    """Bytes XLA allocates per trajectory for one chunk (arguments, outputs, temporaries).
+
+    From the compiled chunk's ``memory_analysis()``; independent of the batch size and of
+    the horizon, since nothing is stored per step. Returns ``{"bytes_per_trajectory",
+    "chunk_bytes", "chunk_size"}``.
+    """
+    la = _as_loop(model)
+    b = settings.chunk_size
+    R0 = jnp.broadcast_to(jnp.eye(3), (b, 3, 3))
+    w0 = jnp.zeros((b, 3))
+    compiled = batch_flow_chunk.lower(
+        la,
+        R0,
+        w0,
+        jnp.asarray(settings.t0),
+        jnp.asarray(settings.step),
+        jnp.asarray(settings.tol),
+        n_steps=settings.n_steps,
+        method=settings.method,
+        unroll=settings.unroll,
+    ).compile()
+    m = compiled.memory_analysis()
+    total = float(
+        m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+        - m.alias_size_in_bytes
+    )
+    return {"bytes_per_trajectory": total / b, "chunk_bytes": total, "chunk_size": b}

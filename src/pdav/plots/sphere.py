@@ -1,0 +1,233 @@
+"""Trajectories of the pointing axis on S^2, coloured by the spin (the paper's Figs. 3-5).
+
+PNG (matplotlib): each panel is an orthographic view of the unit sphere drawn in 2-D, so
+occlusion is exact rather than left to mplot3d's painter's algorithm (which draws lines
+behind the sphere on top of it). For a view direction ``v`` (from the centre towards the
+viewer) a point ``p`` of the sphere faces the viewer when ``p . v >= 0``; path segments
+and grid lines on the far side are drawn faded and dashed, the near side solid. The colour
+is ``omega . e3`` (rad/s) on a diverging scale centred at 0, so a change of sign of the
+spin is a change of hue.
+
+HTML (plotly): the sphere is an opaque surface, so the browser's depth buffer hides what
+is behind it while the reader rotates the view; the plotly library is embedded in the
+file (it works offline).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
+
+__all__ = ["view_basis", "project", "sphere_png", "sphere_html", "distance_png", "spin_norm"]
+
+#: (elevation, azimuth) in degrees of the two sides the paper shows.
+FRONT = (25.0, -60.0)
+BACK = (-25.0, 120.0)
+CMAP = "coolwarm"
+
+
+def view_basis(elev: float, azim: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(right, up, v)``: screen axes and the unit view direction for angles in degrees."""
+    el, az = np.deg2rad(elev), np.deg2rad(azim)
+    v = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    z = np.array([0.0, 0.0, 1.0])
+    right = np.cross(z, v)
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    return right, np.cross(v, right), v
+
+
+def project(p: np.ndarray, elev: float, azim: float) -> tuple[np.ndarray, np.ndarray]:
+    """Screen coordinates (..., 2) and depth (...) of points ``p`` (..., 3)."""
+    right, up, v = view_basis(elev, azim)
+    return np.stack([p @ right, p @ up], axis=-1), p @ v
+
+
+def spin_norm(spin: np.ndarray) -> Normalize:
+    """Colour scale for ``omega . e3``: centred at 0 when the values change sign."""
+    lo, hi = float(np.nanmin(spin)), float(np.nanmax(spin))
+    if lo < 0.0 < hi:
+        return TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
+    if lo == hi:
+        lo, hi = lo - 1.0, hi + 1.0
+    return Normalize(lo, hi)
+
+
+def _segments(xy: np.ndarray) -> np.ndarray:
+    return np.stack([xy[:-1], xy[1:]], axis=1)
+
+
+def _draw_sphere(ax, elev: float, azim: float) -> None:
+    """Disk, outline and a 30-degree graticule; the hidden half of the graticule omitted."""
+    a = np.linspace(0.0, 2.0 * np.pi, 361)
+    ax.fill(np.cos(a), np.sin(a), color="0.96", zorder=0)
+    ax.plot(np.cos(a), np.sin(a), color="0.35", lw=0.8, zorder=1)
+    lines = []
+    for lat in np.deg2rad([-60, -30, 0, 30, 60]):
+        c = np.cos(lat)
+        lines.append(np.stack([c * np.cos(a), c * np.sin(a), np.full_like(a, np.sin(lat))], -1))
+    b = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    for lon in np.deg2rad(np.arange(0, 180, 30)):
+        for s in (1.0, -1.0):
+            lines.append(np.stack([s * np.cos(b) * np.cos(lon), s * np.cos(b) * np.sin(lon), np.sin(b)], -1))
+    for pts in lines:
+        xy, depth = project(pts, elev, azim)
+        seg = _segments(xy)[(depth[:-1] >= 0.0) & (depth[1:] >= 0.0)]
+        ax.add_collection(LineCollection(seg, colors="0.8", linewidths=0.4, zorder=1))
+
+
+def _draw_paths(ax, q: np.ndarray, spin: np.ndarray, elev: float, azim: float, norm, cmap) -> None:
+    """Paths ``q`` (N, n, 3) coloured by ``spin`` (N, n); far-side parts faded and dashed."""
+    cm = plt.get_cmap(cmap)
+    for k in range(q.shape[0]):
+        xy, depth = project(q[k], elev, azim)
+        seg = _segments(xy)
+        colour = cm(norm(0.5 * (spin[k, :-1] + spin[k, 1:])))
+        front = (depth[:-1] >= 0.0) & (depth[1:] >= 0.0)
+        ax.add_collection(
+            LineCollection(seg[~front], colors=colour[~front], linewidths=0.8, alpha=0.3,
+                           linestyles=(0, (2, 2)), zorder=2)
+        )
+        ax.add_collection(LineCollection(seg[front], colors=colour[front], linewidths=1.4, zorder=3))
+        xy0, d0 = project(q[k, 0], elev, azim)
+        ax.plot(*xy0, "o", ms=3, color="k", alpha=1.0 if d0 >= 0 else 0.3, zorder=4)
+
+
+def _marks(ax, elev: float, azim: float) -> None:
+    for p, m, lab in ((np.array([0, 0, 1.0]), "*", "q_d"), (np.array([0, 0, -1.0]), "X", "-q_d")):
+        xy, d = project(p, elev, azim)
+        ax.plot(*xy, m, ms=8, color="k", alpha=1.0 if d >= 0 else 0.3, zorder=5)
+        ax.annotate(lab, xy, xytext=(4, 4), textcoords="offset points", fontsize=7,
+                    alpha=1.0 if d >= 0 else 0.4)
+
+
+def sphere_png(
+    path: str | Path,
+    t: np.ndarray,
+    q: np.ndarray,
+    spin: np.ndarray,
+    snapshots: Sequence[float] = (),
+    *,
+    views: Sequence[tuple[float, float]] = (FRONT, BACK),
+    title: str = "",
+) -> Path:
+    """Write a PNG: one panel per snapshot time (first of ``views``, the paths up to
+    ``|t| <=`` that time), then the whole horizon from each of ``views`` ((elevation,
+    azimuth) in degrees; the defaults are two opposite sides).
+
+    ``t`` (n,) s (sign ignored: backward flows have negative times), ``q`` (N, n, 3) unit
+    pointing axes, ``spin`` (N, n) ``omega . e3`` in rad/s.
+    """
+    t = np.abs(np.asarray(t, dtype=float))
+    q = np.asarray(q, dtype=float)
+    spin = np.asarray(spin, dtype=float)
+    views = [tuple(v) for v in views]
+    panels = [(float(s), views[0]) for s in snapshots] + [(float(t[-1]), v) for v in views]
+    ncol = 2
+    nrow = int(np.ceil(len(panels) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol + 1.0, 4.2 * nrow), squeeze=False)
+    norm = spin_norm(spin)
+    for ax, (ts, (el, az)) in zip(axes.flat, panels, strict=False):
+        n = max(2, int(np.searchsorted(t, ts + 1e-12, side="right")))
+        _draw_sphere(ax, el, az)
+        _draw_paths(ax, q[:, :n], spin[:, :n], el, az, norm, CMAP)
+        _marks(ax, el, az)
+        ax.set_title(f"t = {t[n - 1]:.4f} s (elev {el:g}, azim {az:g} deg)", fontsize=9)
+        ax.set_xlim(-1.08, 1.08)
+        ax.set_ylim(-1.08, 1.08)
+        ax.set_aspect("equal")
+        ax.axis("off")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=CMAP)
+    fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label=r"$\omega \cdot e_3$ (rad/s)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    path = Path(path)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def sphere_figure(q: np.ndarray, spin: np.ndarray, *, title: str = ""):
+    """An interactive plotly 3-D figure of the paths on an opaque sphere, coloured by spin."""
+    import plotly.graph_objects as go
+
+    q = np.asarray(q, dtype=float)
+    spin = np.asarray(spin, dtype=float)
+    lo, hi = float(np.nanmin(spin)), float(np.nanmax(spin))
+    u, v = np.mgrid[0 : 2 * np.pi : 73j, 0 : np.pi : 37j]
+    r = 0.985  # just inside the paths, which lie on the unit sphere
+    data = [
+        go.Surface(
+            x=r * np.cos(u) * np.sin(v), y=r * np.sin(u) * np.sin(v), z=r * np.cos(v),
+            colorscale=[[0, "rgb(235,235,235)"], [1, "rgb(235,235,235)"]], showscale=False,
+            opacity=1.0, hoverinfo="skip", name="S^2",
+        )
+    ]
+    cmid = 0.0 if lo < 0.0 < hi else None
+    for k in range(q.shape[0]):
+        data.append(
+            go.Scatter3d(
+                x=q[k, :, 0], y=q[k, :, 1], z=q[k, :, 2], mode="lines", name=f"point {k}",
+                line=dict(color=spin[k], colorscale="RdBu_r", cmin=lo, cmax=hi, cmid=cmid, width=4,
+                          showscale=k == 0, colorbar=dict(title="ω·e3 (rad/s)")),
+                hovertemplate="spin %{line.color:.1f} rad/s<extra>point " + str(k) + "</extra>",
+            )
+        )
+    for p, name in (((0, 0, 1), "q_d"), ((0, 0, -1), "-q_d")):
+        data.append(go.Scatter3d(x=[p[0]], y=[p[1]], z=[p[2]], mode="markers+text", text=[name],
+                                 marker=dict(size=4, color="black"), name=name))
+    fig = go.Figure(data=data)
+    fig.update_layout(
+        title=title,
+        scene=dict(aspectmode="cube", xaxis_title="E1", yaxis_title="E2", zaxis_title="E3"),
+        showlegend=False,
+    )
+    return fig
+
+
+def sphere_html(path: str | Path, q: np.ndarray, spin: np.ndarray, *, title: str = "") -> Path:
+    """Write a self-contained interactive 3-D HTML of the paths (plotly, library embedded)."""
+    path = Path(path)
+    sphere_figure(q, spin, title=title).write_html(path, include_plotlyjs=True, full_html=True)
+    return path
+
+
+def distance_png(
+    path: str | Path,
+    t: np.ndarray,
+    d: np.ndarray,
+    *,
+    label: str,
+    threshold: float | None = None,
+    title: str = "",
+) -> Path:
+    """Write a PNG of the distance metric eq:dmet ``d`` (N, n) against ``t`` (n,) s, log scale."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    t = np.asarray(t, dtype=float)
+    d = np.asarray(d, dtype=float)
+    for k in range(d.shape[0]):
+        ax.semilogy(t, np.maximum(d[k], 1e-300), lw=1.0)
+    if threshold is not None:
+        ax.axhline(threshold, color="k", ls="--", lw=0.8, label=f"d = {threshold:g}")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(label)
+    ax.grid(True, which="both", alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

@@ -1,0 +1,436 @@
+"""Parameter sweeps: a grid over gains, spin, segment duration and model mismatch.
+
+A sweep is described by a SPEC.toml::
+
+    scenario = "paper.toml"      # optional; relative to the spec file; default: the paper's
+    analysis = "convergence"     # a name in ANALYSES: "convergence", "tracking", "exponents"
+    chunk_points = 4             # grid points per stored chunk (the unit of resumption)
+
+    [parameters]                 # the grid is the product of these lists
+    "gains.Lambda" = [1e6, 25e6]
+    "gains.gamma" = [250.0, 500.0]
+    "reference.spin" = [500.0, 1000.0]
+    "reference.segment_duration" = [1.0, 2.0]   # s, every segment
+    "model.inertia_scale" = [0.9, 1.0, 1.1]     # controller's J = scale * true J
+
+    [flow]                       # pdav.batch.FlowSettings: horizon, step, tol, ...
+    horizon = 0.05
+
+    [convergence]                # options of the analysis
+    points = 64
+    spins = [1000.0]
+    keep_reference = false       # true: the scenario's segments instead of R_d = I held
+
+The convergence analysis holds the reference at ``R_d = I`` (:func:`pdav.basin.basin_scenario`)
+unless ``keep_reference = true``, so ``reference.segment_duration`` only matters with that
+option or with ``analysis = "tracking"`` (the scenario's manoeuvre from its initial state).
+
+Results: an :class:`xarray.Dataset` with one dimension per swept parameter (dots become
+underscores: ``gains_Lambda``), saved as ``sweep.nc`` (NetCDF, h5netcdf) or ``sweep.zarr``.
+Resumable: each finished chunk is written at once to ``OUT/chunks/chunk_NNNNN.nc``
+(atomically) with the digest of the resolved spec; a rerun with the same spec and output
+folder loads those chunks instead of recomputing them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+import tomllib
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import xarray as xr
+
+from .basin import convergence_map, psi0_statistics
+from .batch import FlowSettings, batch_flow
+from .errors import ParameterError, PdavError, ScenarioError
+from .io import staged_output, write_netcdf
+from .params import Gains, Plant, Scenario
+from .scenario import load_scenario, scenario_digest
+
+__all__ = [
+    "SweepSpec",
+    "SweepRun",
+    "PARAMETERS",
+    "ANALYSES",
+    "load_sweep_spec",
+    "parse_sweep_spec",
+    "apply_parameters",
+    "run_sweep",
+]
+
+
+def _set_gain(name: str, sc: Scenario, v: float) -> Scenario:
+    return dataclasses.replace(sc, gains=dataclasses.replace(sc.gains, **{name: v}))
+
+
+def _set_ref(name: str, sc: Scenario, v: float) -> Scenario:
+    return dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, **{name: v}))
+
+
+def _segment_duration(sc: Scenario, v: float) -> Scenario:
+    return dataclasses.replace(sc, reference=sc.reference.with_segment_duration(v))
+
+
+def _model(sc: Scenario, **kw: Any) -> Plant:
+    return dataclasses.replace(sc.controller_plant, **kw)
+
+
+def _inertia_scale(sc: Scenario, v: float) -> Scenario:
+    if not v > 0:
+        raise ParameterError("model.inertia_scale", v, "must be positive")
+    j = np.asarray(sc.plant.inertia) * v
+    return dataclasses.replace(sc, controller_model=_model(sc, inertia=tuple(map(tuple, j))))
+
+
+def _mass_scale(sc: Scenario, v: float) -> Scenario:
+    return dataclasses.replace(sc, controller_model=_model(sc, mass=sc.plant.mass * v))
+
+
+#: Sweepable parameters: name -> ``f(scenario, value) -> scenario``.
+PARAMETERS: dict[str, Callable[[Scenario, float], Scenario]] = {
+    **{f"gains.{g.name}": partial(_set_gain, g.name) for g in dataclasses.fields(Gains)},
+    "reference.spin": partial(_set_ref, "spin"),
+    "reference.hold": partial(_set_ref, "hold"),
+    "reference.segment_duration": _segment_duration,
+    "model.inertia_scale": _inertia_scale,
+    "model.mass_scale": _mass_scale,
+}
+
+
+def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
+    """A small convergence map per grid point, summarised (see :mod:`pdav.basin`)."""
+    keep = bool(opts.get("keep_reference", False))
+    ds = convergence_map(sc, int(opts.get("points", 64)), opts.get("spins"), settings, keep_reference=keep)
+    conv = ds["converged"].values
+    ts = ds["t_settle"].values[conv]
+    rows = psi0_statistics(ds, (0.0, 1.0, 2.0))
+    out = {
+        "fraction_converged": float(conv.mean()),
+        "fraction_near_saddle": float(ds["near_saddle"].values.mean()),
+        "t_settle_median": float(np.median(ts)) if ts.size else math.nan,
+        "t_settle_max": float(ts.max()) if ts.size else math.nan,
+        "d_saddle_min": float(ds["d_saddle_min"].values.min()),
+        "psi_max": float(ds["psi_max"].values.max()),
+        "fraction_converged_psi0_below_1": rows[0]["fraction_converged"],
+        "fraction_converged_psi0_above_1": rows[1]["fraction_converged"],
+        "t_settle_median_psi0_below_1": rows[0]["t_settle_median"],
+        "t_settle_median_psi0_above_1": rows[1]["t_settle_median"],
+    }
+    return out, int(ds.attrs["steps"])
+
+
+def _tracking(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
+    """The scenario's own manoeuvre from its initial state: largest pointing error, end error."""
+    from . import so3
+
+    horizon = float(opts.get("horizon", sc.reference.duration))
+    s = dataclasses.replace(settings, horizon=horizon, chunk_size=1)
+    R0 = np.asarray(so3.expm_so3(np.asarray(sc.initial.rotation_vector)))[None]
+    w = sc.initial.omega if sc.initial.omega is not None else (0.0, 0.0, sc.reference.spin)
+    r = batch_flow(sc, R0, np.asarray(w, dtype=float)[None], s)
+    return (
+        {
+            "psi_max": float(r.psi_max[0]),  # eq:psi; Psi_% = 50 Psi
+            "d_final": float(r.d_final[0]),
+            "converged": float(r.converged[0]),
+            "orthogonality": float(r.orthogonality[0]),
+        },
+        r.steps,
+    )
+
+
+def _exponents(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
+    """Frozen (the paper's eq:mat) and true (time-invariant body-frame) exponents at both
+    equilibria (eq:des, eq:anti), from :mod:`pdav.linearize` and :mod:`pdav.floquet`.
+
+    These linearize eq:cld, which depends on the gains and the spin only: the model
+    mismatch parameters do not enter (use the convergence analysis for those).
+    """
+    from .equilibria import equilibrium
+    from .floquet import true_linearization
+    from .linearize import frozen_eigen
+
+    out: dict[str, float] = {}
+    for which in ("desired", "antipodal"):
+        eq = equilibrium(sc, which)
+        fe = frozen_eigen(eq)
+        tl = true_linearization(eq)
+        out[f"{which}_frozen_max_re"] = float(np.max(np.real(fe.eigenvalues[fe.admissible])))
+        out[f"{which}_true_max_re"] = float(np.max(np.real(tl.eigenvalues[tl.admissible])))
+        out[f"{which}_true_n_unstable"] = float(tl.n_unstable)
+    return out, 0
+
+
+#: Analyses per grid point: name -> ``f(scenario, options, flow settings) -> (scalars, steps)``.
+ANALYSES: dict[str, Callable[[Scenario, dict, FlowSettings], tuple[dict, int]]] = {
+    "convergence": _convergence,
+    "tracking": _tracking,
+    "exponents": _exponents,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """A resolved sweep: base scenario, grid, analysis, flow settings, chunking."""
+
+    base: Scenario
+    parameters: tuple[tuple[str, tuple[float, ...]], ...]
+    analysis: str = "convergence"
+    options: tuple[tuple[str, Any], ...] = ()
+    flow: FlowSettings = FlowSettings()
+    chunk_points: int = 1
+    format: str = "netcdf"
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for _, v in self.parameters)
+
+    @property
+    def n_points(self) -> int:
+        return int(np.prod(self.shape)) if self.parameters else 1
+
+    def digest(self) -> str:
+        """SHA-256 of everything that changes the numbers (chunks carry it)."""
+        blob = json.dumps(
+            {
+                "base": scenario_digest(self.base),
+                "parameters": self.parameters,
+                "analysis": self.analysis,
+                "options": self.options,
+                "flow": dataclasses.asdict(self.flow),
+                "chunk_points": self.chunk_points,
+            },
+            sort_keys=True,
+            default=str,
+        ).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+
+def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> SweepSpec:
+    """Build a :class:`SweepSpec` from a parsed SPEC.toml."""
+    known = {"scenario", "analysis", "chunk_points", "format", "parameters", "flow", *ANALYSES}
+    for key in data:
+        if key not in known:
+            raise ScenarioError(f"sweep spec: unknown key {key!r}; known: {', '.join(sorted(known))}")
+    path = data.get("scenario")
+    if path is not None:
+        p = Path(path)
+        base = load_scenario(p if p.is_absolute() or base_dir is None else base_dir / p)
+    else:
+        base = load_scenario(None)
+    analysis = data.get("analysis", "convergence")
+    if analysis not in ANALYSES:
+        raise ScenarioError(f"sweep spec: analysis = {analysis!r}; known: {', '.join(ANALYSES)}")
+    params = data.get("parameters", {})
+    if not isinstance(params, dict):
+        raise ScenarioError("sweep spec: [parameters] must be a table of name = [values]")
+    grid = []
+    for name, values in params.items():
+        if name not in PARAMETERS:
+            raise ScenarioError(
+                f"sweep spec: unknown parameter {name!r}; sweepable: {', '.join(PARAMETERS)}"
+            )
+        if not (
+            isinstance(values, list)
+            and values
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+        ):
+            raise ScenarioError(f"sweep spec: {name} = {values!r} must be a non-empty list of numbers")
+        grid.append((name, tuple(float(v) for v in values)))
+    flow_tab = data.get("flow", {})
+    try:
+        flow = FlowSettings(**flow_tab)
+    except TypeError as e:
+        fields = ", ".join(f.name for f in dataclasses.fields(FlowSettings))
+        raise ScenarioError(f"sweep spec: [flow] {e}; known keys: {fields}") from None
+    except ParameterError as e:
+        raise ScenarioError(f"sweep spec: [flow] {e}") from None
+    cp = data.get("chunk_points", 1)
+    if not (isinstance(cp, int) and not isinstance(cp, bool) and cp >= 1):
+        raise ScenarioError(f"sweep spec: chunk_points = {cp!r} must be a positive integer")
+    fmt = data.get("format", "netcdf")
+    if fmt not in ("netcdf", "zarr"):
+        raise ScenarioError(f"sweep spec: format = {fmt!r} must be 'netcdf' or 'zarr'")
+    opts = data.get(analysis, {})
+    spec = SweepSpec(
+        base=base,
+        parameters=tuple(grid),
+        analysis=analysis,
+        options=tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in opts.items())),
+        flow=flow,
+        chunk_points=cp,
+        format=fmt,
+    )
+    for i in range(spec.n_points):  # fail early on a bad value, not in the middle of a run
+        apply_parameters(spec, i)
+    return spec
+
+
+def load_sweep_spec(path: str | Path) -> SweepSpec:
+    """Read a SPEC.toml (see the module docstring)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"sweep spec {p} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{p}: TOML syntax error: {e}") from None
+    return parse_sweep_spec(data, p.parent)
+
+
+def _grid_values(spec: SweepSpec, index: int) -> tuple[float, ...]:
+    if not spec.parameters:
+        return ()
+    idx = np.unravel_index(index, spec.shape)
+    return tuple(v[i] for (_, v), i in zip(spec.parameters, idx, strict=True))
+
+
+def apply_parameters(spec: SweepSpec, index: int) -> Scenario:
+    """The scenario at flat grid ``index`` (C order over ``spec.parameters``)."""
+    sc = spec.base
+    for (name, _), v in zip(spec.parameters, _grid_values(spec, index), strict=True):
+        try:
+            sc = PARAMETERS[name](sc, v)
+        except PdavError as e:
+            raise ScenarioError(f"sweep spec: {name} = {v}: {e}") from None
+    return sc
+
+
+def _sweep_chunk(spec: SweepSpec, indices: tuple[int, ...]) -> tuple[dict[str, list[float]], int]:
+    """Run the analysis at the grid points ``indices`` (a picklable task)."""
+    fn = ANALYSES[spec.analysis]
+    opts = dict(spec.options)
+    rows: dict[str, list[float]] = {}
+    steps = 0
+    for i in indices:
+        out, n = fn(apply_parameters(spec, i), opts, spec.flow)
+        steps += n
+        for k, v in out.items():
+            rows.setdefault(k, []).append(float(v))
+    return rows, steps
+
+
+class SweepRun(NamedTuple):
+    """What :func:`run_sweep` did: the dataset, where it went, and what it cost."""
+
+    dataset: xr.Dataset
+    path: Path
+    chunks: int
+    computed_chunks: int
+    reused_chunks: int
+    steps: int
+    wall_time: float
+
+
+def _chunk_path(out: Path, k: int) -> Path:
+    return out / "chunks" / f"chunk_{k:05d}.nc"
+
+
+def _load_chunk(path: Path, digest: str) -> xr.Dataset | None:
+    if not path.exists():
+        return None
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        ds = ds.load()
+    if ds.attrs.get("digest") != digest:
+        raise ScenarioError(
+            f"{path} belongs to a different sweep (spec digest differs); "
+            "use another --out folder or delete its chunks/"
+        )
+    return ds
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    *,
+    client: object | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SweepRun:
+    """Run (or resume) a sweep into ``out``; return the assembled dataset and counters.
+
+    Every chunk of ``spec.chunk_points`` grid points is one task (in this process or on
+    the Dask ``client``); it is written to ``out/chunks`` as soon as it finishes, so an
+    interrupted run loses at most the chunks in flight. ``progress(done, total)`` counts
+    chunks (loaded ones included).
+    """
+    out = Path(out)
+    t_start = time.perf_counter()
+    digest = spec.digest()
+    groups = [
+        tuple(range(s, min(s + spec.chunk_points, spec.n_points)))
+        for s in range(0, spec.n_points, spec.chunk_points)
+    ]
+    results: dict[int, xr.Dataset] = {}
+    for k in range(len(groups)):
+        ds = _load_chunk(_chunk_path(out, k), digest)
+        if ds is not None:
+            results[k] = ds
+    reused = len(results)
+    pending = [k for k in range(len(groups)) if k not in results]
+    if progress is not None:
+        progress(reused, len(groups))
+    from .cluster import run_tasks
+
+    computed_steps = 0
+    tasks = [partial(_sweep_chunk, spec, groups[k]) for k in pending]
+    for j, (rows, steps) in run_tasks(client, tasks):
+        k = pending[j]
+        ds = xr.Dataset(
+            {name: (("index",), np.asarray(v)) for name, v in rows.items()},
+            coords={"index": np.asarray(groups[k])},
+            attrs={"digest": digest, "steps": steps},
+        )
+        write_netcdf(ds, _chunk_path(out, k))
+        results[k] = ds
+        computed_steps += steps
+        if progress is not None:
+            progress(len(results), len(groups))
+    flat = xr.concat([results[k] for k in range(len(groups))], dim="index")
+    total_steps = int(sum(int(results[k].attrs["steps"]) for k in results))
+    ds = _assemble(spec, flat)
+    ds.attrs.update(
+        digest=digest,
+        analysis=spec.analysis,
+        steps=total_steps,
+        base_scenario_digest=scenario_digest(spec.base),
+    )
+    name = "sweep.zarr" if spec.format == "zarr" else "sweep.nc"
+    with staged_output(out) as stage:
+        if spec.format == "zarr":
+            try:
+                ds.to_zarr(stage / name, mode="w")
+            except ImportError as e:
+                raise ScenarioError(f"format = 'zarr' needs the zarr package ({e}); use 'netcdf'") from None
+        else:
+            write_netcdf(ds, stage / name)
+    return SweepRun(
+        dataset=ds,
+        path=out / name,
+        chunks=len(groups),
+        computed_chunks=len(pending),
+        reused_chunks=reused,
+        steps=computed_steps,
+        wall_time=time.perf_counter() - t_start,
+    )
+
+
+def _assemble(spec: SweepSpec, flat: xr.Dataset) -> xr.Dataset:
+    names = [n.replace(".", "_") for n, _ in spec.parameters]
+    shape = spec.shape
+    data = {}
+    for var in flat.data_vars:
+        v = flat[var].values[np.argsort(flat["index"].values)]
+        data[var] = (tuple(names), v.reshape(shape)) if names else ((), v[0])
+    coords = {n: (n, np.asarray(vals)) for n, (_, vals) in zip(names, spec.parameters, strict=True)}
+    ds = xr.Dataset(data, coords=coords)
+    for n, (orig, _) in zip(names, spec.parameters, strict=True):
+        ds[n].attrs["parameter"] = orig
+    return ds

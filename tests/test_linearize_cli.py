@@ -1,0 +1,93 @@
+"""``pdav linearize`` and ``pdav stability-sweep`` from the command line."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from pdav.cli import main
+
+
+def _run(capsys, argv):
+    main(argv)
+    return capsys.readouterr()
+
+
+@pytest.fixture(scope="module")
+def linearize_json():
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        main(["linearize", "--equilibrium", "antipodal", "--json"])
+    return json.loads(buf.getvalue())
+
+
+def test_linearize_json_keys_and_values(linearize_json):
+    rep = linearize_json
+    for key in ("equilibrium", "frozen", "floquet", "body", "jacobian_check", "classification"):
+        assert key in rep
+    fr = rep["frozen"]
+    assert len(fr["eigenvalues"]) == 6 and all(len(p) == 2 for p in fr["eigenvalues"])
+    assert len(fr["eigenvectors"]) == 6
+    assert all(len(v) == 6 and all(len(p) == 2 for p in v) for v in fr["eigenvectors"])
+    assert fr["classification"] == "saddle"
+    # the paper's lambda_2 of Sec. anti, to its printed digits
+    assert round(fr["eigenvalues"][1][0] / 1e3, 4) == 2.3670
+    assert round(fr["eigenvalues"][1][1] / 1e3, 4) == 0.2487
+    fl = rep["floquet"]
+    assert len(fl["multipliers"]) == 6 and len(fl["exponents"]) == 6
+    body = np.array([complex(*p) for p in rep["body"]["eigenvalues"]])
+    expo = np.array([complex(*p) for p in fl["exponents"]])
+    assert np.max(np.abs(expo - body)) < 1e-6 * np.max(np.abs(body))
+    assert rep["jacobian_check"]["max_rel_error"] < 1e-14
+    assert set(rep["jacobian_check"]) == {"max_abs_error", "max_rel_error"}
+    assert rep["classification"] == rep["body"]["classification"] == "saddle"
+
+
+def test_linearize_table(capsys):
+    out = _run(capsys, ["linearize", "--omega-d", "1000"]).out
+    assert "frozen classification (paper)" in out and "true classification" in out
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["linearize", "--equilibrium", "sideways"], "equilibrium"),
+        (["linearize", "--omega-d", "0"], "--omega-d"),
+        (["stability-sweep", "--omega-d", "100:oops:3"], "START:STOP:N"),
+        (["stability-sweep", "--omega-d", "-100:100:3"], "omega_d = 0"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys, argv, needle):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err
+
+
+def test_stability_sweep_writes_table_netcdf_plot(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    res = _run(capsys, ["stability-sweep", "--omega-d", "900:1500:3", "--out", str(out), "--json"])
+    summary = json.loads(res.out)
+    for name in ("stability_sweep.csv", "stability_sweep.nc", "stability_sweep.png"):
+        assert (out / name).stat().st_size > 0
+    rows = list(csv.DictReader(open(out / "stability_sweep.csv")))
+    assert len(rows) == 6
+    ds = xr.open_dataset(out / "stability_sweep.nc", engine="h5netcdf")
+    assert ds["frozen_re"].shape == (3, 2, 6)
+    # the frozen analysis turns the desired equilibrium unstable between 900 and 1200 rad/s
+    # while the measured nonlinear rate stays negative
+    (crit,) = summary["frozen_critical_spins"]
+    assert 1000.0 < crit < 1200.0
+    assert summary["frozen_false_instability_spins"] == [1200.0, 1500.0]
+    des = ds.sel(equilibrium="desired")
+    assert np.all(des["nonlinear_rate"].values < 0.0)
+    np.testing.assert_allclose(des["nonlinear_rate"], des["true_max_re"], rtol=0.01)
+    ds.close()
