@@ -26,6 +26,7 @@ __all__ = [
     "matmul",
     "expm_so3",
     "expm_minus_eye",
+    "rodrigues_coefficients",
     "times_expm",
     "logm_so3",
     "rot_x",
@@ -93,23 +94,27 @@ def matmul(a: Array, b: Array) -> Array:
     )
 
 
-def expm_minus_eye(u: Array) -> Array:
-    """``exp(S(u)) - I`` by Rodrigues (eq:expm), without forming the identity.
+def rodrigues_coefficients(u: Array) -> tuple[Array, Array]:
+    """``a = sin(t)/t`` and ``b = (1 - cos t)/t^2`` for ``t = |u|`` (eq:expm).
 
-    The coefficients
-    ``sin(t)/t`` and ``(1 - cos t)/t^2`` switch to their Taylor series below ``t = 1e-4``
-    (error below 1e-17) so the map and its derivatives stay finite at ``u = 0``.
+    Below ``t = 1e-4`` both switch to their Taylor series (error below 1e-17) so the map
+    and its derivatives stay finite at ``u = 0``.
     """
-    u = jnp.asarray(u)
     t2 = dot(u, u)
     small = t2 < 1e-8
-    t2s = jnp.where(small, 1.0, t2)
-    t = jnp.sqrt(t2s)
+    t = jnp.sqrt(jnp.where(small, 1.0, t2))
     a = jnp.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, jnp.sin(t) / t)
     # 1 - cos t = 2 sin^2(t/2): the direct difference loses digits for the small angles of
     # one integration step, and that error has one sign, so it would accumulate in R.
     sh = jnp.sin(0.5 * t) / t
     b = jnp.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * sh * sh)
+    return a, b
+
+
+def expm_minus_eye(u: Array) -> Array:
+    """``exp(S(u)) - I`` by Rodrigues (eq:expm), without forming the identity."""
+    u = jnp.asarray(u)
+    a, b = rodrigues_coefficients(u)
     k = hat(u)
     return a[..., None, None] * k + b[..., None, None] * matmul(k, k)
 

@@ -10,6 +10,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from ..params import Scenario
 from ..scenario import load_scenario
@@ -36,6 +45,25 @@ JsonOption = typer.Option(False, "--json", help="Print one JSON object on stdout
 
 def get_scenario(path: Path | None) -> Scenario:
     return load_scenario(path)
+
+
+def progress_bar(console: Console, unit: str | None = None, *, transient: bool = True) -> Progress:
+    """A rich progress bar with elapsed time and ETA; ``unit`` labels float progress
+    (``"s"`` for simulated seconds), ``None`` counts items as ``done/total``."""
+    counter = (
+        MofNCompleteColumn()
+        if unit is None
+        else TextColumn(f"{{task.completed:.2f}}/{{task.total:.2f}} {unit}")
+    )
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        counter,
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=transient,
+    )
 
 
 def emit(text: str) -> None:

@@ -7,20 +7,12 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
 from ..errors import ParameterError
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario
+from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
 
-__all__ = ["basin_command", "parse_spins", "SchedulerOption", "progress_bar"]
+__all__ = ["basin_command", "parse_spins", "SchedulerOption"]
 
 SchedulerOption = typer.Option(
     "local",
@@ -41,18 +33,6 @@ def parse_spins(text: str | None) -> list[float] | None:
     if not spins:
         raise ParameterError("--spins", text, "must list at least one spin (rad/s)")
     return spins
-
-
-def progress_bar(console: Console) -> Progress:
-    return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-    )
 
 
 @app.command("basin")

@@ -12,7 +12,7 @@ from rich.table import Table
 from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
 from ..params import Scenario
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario
+from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
 
 __all__ = ["frequency_command", "actuator_chart_command", "frequency_report"]
 
@@ -97,11 +97,10 @@ def frequency_command(
 ) -> None:
     """Nutation/precession estimate (eq:freqest) against the measured spectral lines."""
     from ..actuator import with_spin_and_duration
-    from .simulate import progress_bar
 
     sc = with_spin_and_duration(get_scenario(scenario), spin=_positive("--omega-d", omega_d))
     console = Console(stderr=True)
-    with progress_bar(console) as bar:
+    with progress_bar(console, "s") as bar:
         task = bar.add_task("integrating", total=sc.reference.duration)
         rep = frequency_report(sc, progress=lambda done, total: bar.update(task, completed=done))
     if json_:
@@ -156,7 +155,6 @@ def actuator_chart_command(
     json_: bool = JsonOption,
 ) -> None:
     """Peak torque per axis and its frequency content over segment durations and spins."""
-    from rich.progress import Progress
 
     from ..actuator import DEFAULT_DURATIONS, DEFAULT_SPINS, actuator_demand, demand_chart, demand_table
 
@@ -164,7 +162,7 @@ def actuator_chart_command(
     w = _floats("--spins", spins, DEFAULT_SPINS)
     sc = get_scenario(scenario)
     console = Console(stderr=True)
-    with Progress(console=console, transient=True) as bar:
+    with progress_bar(console) as bar:
         task = bar.add_task("simulating grid", total=len(d) * len(w))
         ds = actuator_demand(sc, d, w, progress=lambda done, total: bar.update(task, completed=done))
     with staged_output(out) as stage:

@@ -10,12 +10,11 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario
+from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
 
 __all__ = ["linearize_command", "stability_sweep_command", "parse_range", "linearize_report"]
 
@@ -186,15 +185,7 @@ def stability_sweep_command(
     spins = parse_range(omega_d)
     sc = get_scenario(scenario)
     console = Console(stderr=True)
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-    ) as bar:
+    with progress_bar(console) as bar:
         task = bar.add_task("spins", total=spins.size)
         ds = stability_sweep(
             sc, spins, with_floquet=with_floquet, progress=lambda k, n: bar.update(task, completed=k)

@@ -6,9 +6,8 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from ._app import ScenarioOption, app, get_scenario
+from ._app import ScenarioOption, app, get_scenario, progress_bar
 
 __all__ = ["reproduce_command"]
 
@@ -25,14 +24,7 @@ def reproduce_command(
 
     sc = get_scenario(scenario)
     console = Console(stderr=True)
-    progress = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} studies"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-    )
+    progress = progress_bar(console, transient=False)
     with progress:
         task = progress.add_task("reproducing", total=len(STUDIES))
 

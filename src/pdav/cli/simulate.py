@@ -8,13 +8,12 @@ from typing import Literal
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
 from ..params import Integrator, Scenario
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario
+from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
 
 __all__ = ["simulate_command", "apply_overrides"]
 
@@ -45,18 +44,6 @@ def apply_overrides(
     return dataclasses.replace(sc, reference=ref, integrator=integ)
 
 
-def progress_bar(console: Console) -> Progress:
-    return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.2f}/{task.total:.2f} s"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-    )
-
-
 @app.command("simulate")
 def simulate_command(
     scenario: Path | None = ScenarioOption,
@@ -77,7 +64,7 @@ def simulate_command(
 
     sc = apply_overrides(get_scenario(scenario), reference, segment_duration, step)
     console = Console(stderr=True)
-    with progress_bar(console) as bar:
+    with progress_bar(console, "s") as bar:
         task = bar.add_task("integrating", total=sc.reference.duration)
         res = simulate(sc, progress=lambda done, total: bar.update(task, completed=done))
     spec = spectra(res)

@@ -10,8 +10,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ._app import JsonOption, app, emit
-from .basin import SchedulerOption, progress_bar
+from ._app import JsonOption, app, emit, progress_bar
+from .basin import SchedulerOption
 
 __all__ = ["sweep_command"]
 

@@ -119,13 +119,7 @@ def _rotation_map(J: Array, f: Array) -> Array:
     ``a = sin|f|/|f|``, ``b = (1 - cos|f|)/|f|^2 = 2 sin^2(|f|/2)/|f|^2``, with Taylor
     series below ``|f| = 1e-4`` so the map and its Jacobian stay finite at ``f = 0``.
     """
-    t2 = so3.dot(f, f)
-    small = t2 < 1e-8
-    t2s = jnp.where(small, 1.0, t2)
-    t = jnp.sqrt(t2s)
-    a = jnp.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, jnp.sin(t) / t)
-    sh = jnp.sin(0.5 * t) / t
-    b = jnp.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * sh * sh)
+    a, b = so3.rodrigues_coefficients(f)
     jf = so3.matvec(J, f)
     return a * jf + b * so3.cross(f, jf)
 
