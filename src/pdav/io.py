@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["staged_output", "atomic_write_text", "to_jsonable", "dumps_json", "write_netcdf"]
+__all__ = [
+    "staged_output",
+    "check_output_folder",
+    "atomic_write_text",
+    "to_jsonable",
+    "dumps_json",
+    "write_netcdf",
+]
 
 
 def _umask_mode() -> int:
@@ -24,25 +31,52 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+def check_output_folder(out: str | Path) -> Path:
+    """Raise :class:`PdavError` unless ``out`` is a folder or can be created as one."""
+    from .errors import PdavError
+
+    out = Path(out)
+    for p in (out, *out.parents):
+        if p.exists():
+            if not p.is_dir():
+                what = "--out" if p == out else f"--out's parent {p}"
+                raise PdavError(
+                    f"{what} {out} is not a folder: give a folder path (it is created if missing)"
+                )
+            if not os.access(p, os.W_OK):
+                raise PdavError(f"--out {out}: {p} is not writable")
+            break
+    return out
+
+
 @contextlib.contextmanager
 def staged_output(out: str | Path) -> Iterator[Path]:
     """Yield a private staging folder; on success move its files into ``out``.
 
-    Each file lands by ``os.replace`` (atomic on one file system), and only after the
-    whole block has succeeded: an error or an interrupt leaves ``out`` as it was.
+    Nothing reaches ``out`` until the whole block has succeeded; an error or an interrupt
+    (SIGINT, or SIGTERM, which the command line turns into an exit) leaves ``out`` as it
+    was. Before moving, every destination is checked (no folder in the way of a file), so
+    the moves cannot fail half-way for that reason; each file then lands by ``os.replace``,
+    atomic on one file system.
     """
-    out = Path(out)
+    out = check_output_folder(out)
     parent = out.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
     try:
         yield stage
+        files = [p for p in sorted(stage.rglob("*")) if p.is_file()]
+        from .errors import PdavError
+
+        for src in files:
+            dst = out / src.relative_to(stage)
+            if dst.is_dir():
+                raise PdavError(f"cannot write {dst}: a folder of that name is in the way")
         out.mkdir(parents=True, exist_ok=True)
-        for src in sorted(stage.rglob("*")):
-            if src.is_file():
-                dst = out / src.relative_to(stage)
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(src, dst)
+        for src in files:
+            dst = out / src.relative_to(stage)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dst)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 

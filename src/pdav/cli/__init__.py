@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import typer
@@ -23,8 +24,20 @@ __all__ = ["app", "main"]
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app; report user errors in one line with exit code 2."""
+
+    def terminate(signum, frame):  # SIGTERM unwinds like Ctrl-C, so staging folders are removed
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    if argv is None and len(sys.argv) == 1:  # bare `pdav`: the help, not an error
+        argv = ["--help"]
     try:
-        app(args=argv, standalone_mode=False, prog_name="pdav")
+        rv = app(args=argv, standalone_mode=False, prog_name="pdav")
+        # typer hands back its Exit code (130 for Ctrl-C) as the return value here
+        if isinstance(rv, int) and rv != 0:
+            if rv == 130:
+                print("pdav: interrupted", file=sys.stderr)
+            sys.exit(rv)
     except typer.Exit as e:
         sys.exit(e.exit_code)
     except (typer.Abort, KeyboardInterrupt):

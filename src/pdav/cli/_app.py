@@ -66,5 +66,14 @@ def progress_bar(console: Console, unit: str | None = None, *, transient: bool =
     )
 
 
+def check_out(out: Path | None) -> Path | None:
+    """Refuse an ``--out`` that cannot become a folder, before any work is done."""
+    from ..io import check_output_folder
+
+    if out is not None:
+        check_output_folder(out)
+    return out
+
+
 def emit(text: str) -> None:
     typer.echo(text)

@@ -1,7 +1,8 @@
 """``pdav reproduce``: run every study, cache what is safe to reuse, write the report.
 
 A study's result is cached under ``OUT/.pdav-cache/<key>/`` with ``key`` a hash of the
-resolved scenario, pdav's version and the study's name; a second run with the same inputs
+resolved scenario, pdav's version, a hash of its source code and of the versions of the
+numerical libraries, and the study's name; a second run with the same inputs
 copies the cached files instead of recomputing them. Everything is first written into a
 staging folder and moved into ``OUT`` only when the whole report succeeded.
 """
@@ -35,10 +36,34 @@ class ReproduceResult:
     seconds: dict[str, float]
 
 
-def study_key(sc: Scenario, name: str) -> str:
+def code_digest() -> str:
+    """A hash of pdav's own source and the versions of the libraries that compute results.
+
+    The version number alone would let an edited (for example editable-installed) pdav
+    serve results its current code would not produce.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parents[1]
+    for p in sorted(root.rglob("*")):
+        if p.suffix in (".py", ".toml") and "__pycache__" not in p.parts:
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+    for lib in ("numpy", "scipy", "jax", "jaxlib", "diffrax", "numba", "matplotlib", "plotly"):
+        try:
+            h.update(f"{lib}={version(lib)}".encode())
+        except PackageNotFoundError:
+            h.update(f"{lib}=missing".encode())
+    return h.hexdigest()
+
+
+def study_key(sc: Scenario, name: str, code: str | None = None) -> str:
+    """Cache key of one study: the resolved scenario, pdav's version and code, the study."""
     from .. import __version__
 
-    blob = f"{scenario_digest(sc)}|{__version__}|{name}".encode()
+    code = code_digest() if code is None else code
+    blob = f"{scenario_digest(sc)}|{__version__}|{code}|{name}".encode()
     return hashlib.sha256(blob).hexdigest()[:20]
 
 
@@ -90,12 +115,14 @@ def reproduce(
     sections: list[Section] = []
     cached: dict[str, bool] = {}
     seconds: dict[str, float] = {}
+    code = code_digest()
+    keys = {study_key(sc, name, code) for name in studies}
     with staged_output(out) as stage:
         for name, study in studies.items():
             if on_start:
                 on_start(name)
             tic = time.perf_counter()
-            key = study_key(sc, name)
+            key = study_key(sc, name, code)
             sec = _load_cached(out / CACHE / key, stage) if use_cache else None
             cached[name] = sec is not None
             if sec is None:
@@ -125,4 +152,7 @@ def reproduce(
             },
         }
         atomic_write_text(stage / "report.html", render_report(stage, sections, meta))
+    for entry in (out / CACHE).iterdir():  # entries of other inputs or code are stale
+        if entry.name not in keys:
+            shutil.rmtree(entry, ignore_errors=True)
     return ReproduceResult(out=out, sections=sections, cached=cached, seconds=seconds)

@@ -351,8 +351,9 @@ def linearize_study(sc: Scenario, out: Path) -> Section:
         ),
         Finding(
             f"The frozen analysis calls the desired equilibrium unstable for |omega_d| > sqrt(gamma Lambda/eta)"
-            f" = {threshold:.4f} rad/s (2 % above the paper's spin, hence its slow Re lambda_1 = -14); the "
-            "nonlinear flow decays at -gamma at every spin.",
+            f" = {threshold:.4f} rad/s ({100 * (threshold / abs(sc.reference.spin) - 1):+.1f} % from this "
+            "scenario's spin: near that threshold the frozen Re lambda_1 is small); the nonlinear flow decays "
+            "at -gamma at every spin.",
             f"frozen critical spin {', '.join(f'{c:.4f}' for c in crit)} rad/s; frozen-unstable but "
             f"nonlinearly stable at omega_d = {false_spins}",
             "pdav stability-sweep --omega-d 200:2000:10 --json",
