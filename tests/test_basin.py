@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -121,3 +124,61 @@ def test_figures(cmap, tmp_path):
     assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     html = (tmp_path / "m.html").read_text()
     assert "plotly" in html and "Psi(0)=" in html
+
+
+# ---------------------------------------------------------------------------------------
+# the command line: bad input is one line on stderr, exit 2, before any progress bar
+# ---------------------------------------------------------------------------------------
+
+PDAV = [sys.executable, "-c", "from pdav.cli import main; main()"]
+
+
+def _run(*args, cwd=None):
+    return subprocess.run([*PDAV, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--spins", "nan"], "--spins"),
+        (["--spins", "inf"], "--spins"),
+        (["--spins", "1000,-inf"], "--spins"),
+        (["--workers", "0"], "--workers"),
+        (["--workers", "-2"], "--workers"),
+    ],
+)
+def test_cli_bad_input_is_one_line_before_the_bar(tmp_path, args, needle):
+    out = tmp_path / "out"
+    p = _run("basin", "--points", "4", "--scheduler", "none", *args, "--out", str(out))
+    assert p.returncode == 2, p.stderr
+    assert p.stderr == p.stderr.lstrip()  # no blank line from a progress bar before the error
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert lines[0].startswith("pdav: error:") and needle in lines[0]
+    assert not out.exists()
+
+
+def test_parse_spins_refuses_non_finite():
+    from pdav.cli.basin import parse_spins
+
+    assert parse_spins("1000,-1000") == [1000.0, -1000.0]
+    for text in ("nan", "inf", "1000,-inf"):
+        with pytest.raises(ParameterError, match="finite"):
+            parse_spins(text)
+
+
+@pytest.mark.parametrize("n", [0, -2, True, 1.5])
+def test_open_client_refuses_bad_worker_counts(n):
+    for scheduler in ("none", "local"):
+        with pytest.raises(ParameterError, match="n_workers"), open_client(scheduler, n_workers=n):
+            pass
+
+
+def test_cli_success_leaves_stderr_empty(capsys):
+    """A finished (transient) progress bar leaves nothing behind, not even an empty line."""
+    from pdav.cli import main
+
+    main(["basin", "--points", "4", "--spins", "1000,-1000", "--horizon", "0.04", "--step", "1e-4",
+          "--saddle-radius", "0.05", "--chunk", "8", "--scheduler", "none", "--json"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert captured.out.startswith("{") and captured.err == ""

@@ -70,3 +70,34 @@ def test_bad_scenario_file(tmp_path):
     bad.write_text("[gains]\nLambda = -5\n")
     p = run("simulate", "--scenario", str(bad))
     assert p.returncode == 2 and "[gains] Lambda = -5" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+SPEC_TOML = '[flow]\nhorizon = 0.002\n[convergence]\npoints = 4\n'
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["simulate"],
+        ["stability-sweep", "--omega-d", "100:200:2"],
+        ["actuator-chart"],
+        ["manifold", "--points", "1"],
+        ["basin", "--points", "4", "--scheduler", "none"],
+        ["sweep", "{spec}", "--scheduler", "none"],
+        ["reproduce"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_out_that_is_a_file_is_refused_at_once(tmp_path, args):
+    """Every command with --out refuses a regular file there before it computes anything."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC_TOML)
+    regfile = tmp_path / "regfile"
+    regfile.write_text("hi\n")
+    p = run(*[a.format(spec=spec) for a in args], "--out", str(regfile), cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "is not a folder" in lines[0] and p.stdout == ""
+    assert regfile.read_text() == "hi\n"  # nothing written to --out
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["regfile", "spec.toml"]

@@ -91,3 +91,34 @@ def test_stability_sweep_writes_table_netcdf_plot(tmp_path, capsys):
     assert np.all(des["nonlinear_rate"].values < 0.0)
     np.testing.assert_allclose(des["nonlinear_rate"], des["true_max_re"], rtol=0.01)
     ds.close()
+
+
+def test_multiplier_error_survives_under_and_overflow():
+    """At low spins exp(lambda T) underflows (omega_d = 5: lambda T = -2618) or overflows:
+    the comparison stays finite and warns of nothing (the reviewer saw inf and a warning)."""
+    import warnings
+
+    from pdav.cli.linearize import MULTIPLIER_GUARD, multiplier_error
+
+    lam = np.array([0.0, -500.0, -500.0, -500.0, -2083.3, -2083.3], dtype=complex)
+    period = 2 * np.pi / 5.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any RuntimeWarning fails the test
+        exact = np.exp(lam * period)  # 1 and five exact zeros (underflow)
+        mu = exact + np.array([1e-15, 1e-16, -2e-16, 3e-36, 5e-16, -5e-16])  # rounding of M
+        err = multiplier_error(mu, lam * period)
+        assert np.isfinite(err) and err < 1e-6
+        assert err == pytest.approx(5e-16 / MULTIPLIER_GUARD)
+        # exp(lambda T) of an unstable mode overflows (and a monodromy cannot hold it): in logs
+        # the comparison stays finite and says the multipliers are 100 % off
+        lam_u = np.array([2083.3, -500.0, 0.0], dtype=complex)
+        mu_u = np.array([1e300, 0.0, 1.0])
+        assert multiplier_error(mu_u, lam_u * period) == 1.0
+    # resolvable multipliers keep their own relative error (the guard does not enter)
+    lt = np.array([0.0, -1.0, -13.0])
+    assert multiplier_error(np.exp(lt) * (1 + 1e-9), lt) == pytest.approx(1e-9, rel=1e-6)
+
+
+def test_multiplier_check_is_reported_finite(linearize_json):
+    err = linearize_json["floquet"]["multiplier_vs_body_rel_error"]
+    assert err is not None and 0.0 <= err < 1e-6

@@ -259,3 +259,42 @@ def test_sphere_view_occlusion():
     # the point facing the viewer projects to the centre in front; its antipode is hidden
     xy, depth = project(np.stack([v, -v]), -35.0, -60.0)
     assert np.allclose(xy, 0.0, atol=1e-15) and depth[0] == pytest.approx(1.0) and depth[1] < 0
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--step", "-1e-6"], "--step"),
+        (["--step", "0"], "--step"),
+        (["--step", "nan"], "--step"),
+        (["--step", "inf"], "--step"),
+        (["--shoot", "-1"], "--shoot"),
+        (["--shoot", "nan"], "--shoot"),
+        (["--shoot", "inf"], "--shoot"),
+    ],
+)
+def test_cli_bad_step_or_shoot_is_one_line_exit_2(tmp_path, args, needle):
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    pdav = [sys.executable, "-c", "from pdav.cli import main; main()"]
+    p = subprocess.run([*pdav, "manifold", "--points", "1", *args, "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert lines[0].startswith("pdav: error:") and needle in lines[0]
+    assert not out.exists()
+
+
+def test_negative_step_and_bad_shooting_horizon_are_refused(sc):
+    for h in (-1e-6, 0.0, float("nan")):
+        with pytest.raises(ParameterError, match=r"^h = "):
+            mf.study(sc, "antipodal", "true", 1, h=h)
+    pts = mf.saddle_points(sc, 1, method="true")
+    for horizon in (-1.0, 0.0, float("nan"), float("inf")):
+        with pytest.raises(ParameterError, match="horizon"):
+            mf.refine_points(sc, pts, horizon)
+    with pytest.raises(ParameterError, match=r"^h = "):
+        mf.refine_points(sc, pts, 0.005, h=-1e-6)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -185,3 +187,96 @@ def test_tracking_analysis_follows_the_scenario_reference():
     slow = dataclasses.replace(sc, gains=Gains(Lambda=sc.gains.Lambda, eta=sc.gains.eta, gamma=50.0))
     out2, _ = sweep.ANALYSES["tracking"](slow, {"horizon": 2e-3}, FlowSettings(step=5e-6))
     assert out2["psi_max"] < 1e-15
+
+
+# ---------------------------------------------------------------------------------------
+# bad specs and options at the command line: one line, exit 2, before the progress bar
+# ---------------------------------------------------------------------------------------
+
+PDAV = [sys.executable, "-c", "from pdav.cli import main; main()"]
+FLOW = "[flow]\nhorizon = 0.002\n"
+
+
+def _run(*args, cwd=None):
+    return subprocess.run([*PDAV, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def _assert_one_line_error(p, needle):
+    assert p.returncode == 2, p.stderr
+    assert p.stderr == p.stderr.lstrip()  # no blank line left by a progress bar
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert lines[0].startswith("pdav: error:") and needle in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("convergence = 5\n" + FLOW, "must be a table"),
+        ("flow = 3\n", "must be a table"),
+        (FLOW + '[convergence]\npoints = "abc"\n', "points"),
+        (FLOW + "[convergence]\npoints = 0\n", "positive integer"),
+        (FLOW + "[convergence]\npoints = -4\n", "positive integer"),
+        (FLOW + "[convergence]\npoints = 2.5\n", "positive integer"),
+        (FLOW + "[convergence]\nspins = [nan]\n", "finite"),
+        (FLOW + "[convergence]\nspins = []\n", "non-empty"),
+        (FLOW + "[convergence]\nkeep_reference = 1\n", "true or false"),
+        (FLOW + "[convergence]\nbogus = 1\n", "unknown option 'bogus'"),
+        ('analysis = "tracking"\n' + FLOW + "[tracking]\nhorizon = -1.0\n", "horizon"),
+        ('analysis = "exponents"\n' + FLOW + "[exponents]\npoints = 4\n", "unknown option"),
+        ("analysis = [1]\n", "analysis"),
+        ("scenario = 5\n", "scenario"),
+    ],
+)
+def test_cli_bad_spec_content(tmp_path, text, needle):
+    spec_file = tmp_path / "spec.toml"
+    spec_file.write_text(text)
+    out = tmp_path / "out"
+    _assert_one_line_error(_run("sweep", str(spec_file), "--scheduler", "none", "--out", str(out)), needle)
+    assert not out.exists()
+
+
+def test_cli_spec_that_is_a_folder(tmp_path):
+    out = tmp_path / "out"
+    _assert_one_line_error(_run("sweep", str(tmp_path), "--scheduler", "none", "--out", str(out)), "folder")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("workers", ["0", "-2"])
+def test_cli_bad_workers(tmp_path, workers):
+    spec_file = tmp_path / "spec.toml"
+    spec_file.write_text(FLOW)
+    out = tmp_path / "out"
+    p = _run("sweep", str(spec_file), "--workers", workers, "--out", str(out))
+    _assert_one_line_error(p, "--workers")
+    assert not out.exists()
+
+
+def test_cli_chunks_that_is_a_file(tmp_path):
+    spec_file = tmp_path / "spec.toml"
+    spec_file.write_text(FLOW)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "chunks").write_text("x\n")
+    _assert_one_line_error(_run("sweep", str(spec_file), "--scheduler", "none", "--out", str(out)), "chunks")
+    assert sorted(p.name for p in out.iterdir()) == ["chunks"]
+
+
+def test_analysis_options_are_checked_at_parse_time():
+    opts = {"points": 4, "spins": [1000, -1000.0], "keep_reference": True}
+    ok = sweep.parse_sweep_spec({"convergence": opts})
+    assert dict(ok.options) == {"points": 4, "spins": (1000, -1000.0), "keep_reference": True}
+    bad = [
+        {"convergence": 5},
+        {"convergence": {"points": "abc"}},
+        {"convergence": {"points": True}},
+        {"convergence": {"spins": [float("nan")]}},
+        {"convergence": {"spins": [float("inf")]}},
+        {"convergence": {"bogus": 1}},
+        {"analysis": "tracking", "tracking": {"horizon": float("nan")}},
+        {"analysis": "tracking", "tracking": {"horizon": 1e-9}},  # shorter than one step
+        {"flow": [1]},
+    ]
+    for data in bad:
+        with pytest.raises(ScenarioError, match="sweep spec"):
+            sweep.parse_sweep_spec(data)

@@ -20,7 +20,7 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from .errors import PdavError
+from .errors import ParameterError, PdavError
 
 __all__ = ["ClusterError", "open_client", "run_tasks"]
 
@@ -39,8 +39,13 @@ def open_client(
     """Yield a ``distributed.Client`` for ``scheduler`` (or ``None`` for ``"none"``).
 
     ``n_workers`` defaults to the number of CPU cores; each worker gets one thread, since
-    one XLA computation already keeps a core busy.
+    one XLA computation already keeps a core busy; a given ``n_workers`` must be >= 1
+    (checked first, whatever the scheduler).
     """
+    if n_workers is not None and not (
+        isinstance(n_workers, int) and not isinstance(n_workers, bool) and n_workers >= 1
+    ):
+        raise ParameterError("n_workers", n_workers, "must be a positive number of worker processes")
     if scheduler is None or scheduler == "none":
         yield None
         return
@@ -51,7 +56,7 @@ def open_client(
             f"dask.distributed is not installed ({e}); pip install 'dask[distributed]'"
         ) from None
     if scheduler == "local":
-        workers = n_workers or max(1, os.cpu_count() or 1)
+        workers = max(1, os.cpu_count() or 1) if n_workers is None else n_workers
         try:
             cluster = LocalCluster(
                 n_workers=workers,

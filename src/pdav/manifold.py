@@ -519,8 +519,11 @@ def study(
     the last snapshot of Fig. 3 (0.045 s) or Fig. 5 (0.025 s); ``t_forward = t_max +
     0.05 s`` (long enough to settle at the desired equilibrium, whose slowest true exponent
     is ``-gamma``). ``h`` defaults to the scenario step for RKMK4 and a quarter of it for
-    the LGVI (:data:`LGVI_STEP_DIVISOR`).
+    the LGVI (:data:`LGVI_STEP_DIVISOR`); a given ``h`` must be a positive step (s): the
+    direction of each flow comes from its horizon, never from the sign of the step.
     """
+    if h is not None and not (math.isfinite(h) and h > 0.0):
+        raise ParameterError("h", h, "must be a positive, finite step in s")
     if which == "antipodal":
         pts = saddle_points(
             sc, n_points, epsilon,
@@ -806,6 +809,12 @@ def refine_points(
 
     if pts.equilibrium != "antipodal":
         raise ParameterError("points", pts.equilibrium, "shooting applies to the antipodal saddle only")
+    if not (math.isfinite(horizon) and horizon > 0.0):
+        raise ParameterError("horizon", horizon, "must be a positive, finite shooting horizon in s")
+    if not (isinstance(iterations, int) and not isinstance(iterations, bool) and iterations >= 0):
+        raise ParameterError("iterations", iterations, "must be an integer >= 0")
+    if h is not None and not (math.isfinite(h) and h > 0.0):
+        raise ParameterError("h", h, "must be a positive, finite step in s")
     sc = manifold_scenario(sc)
     eq = equilibrium(sc, "antipodal")
     qu, qsc, _ = unstable_split(eq)

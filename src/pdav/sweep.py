@@ -21,6 +21,13 @@ A sweep is described by a SPEC.toml::
     spins = [1000.0]
     keep_reference = false       # true: the scenario's segments instead of R_d = I held
 
+    [tracking]                   # the tracking analysis takes one option
+    horizon = 0.9                # s; default: the scenario's duration
+
+Every table is checked when the spec is read (:data:`ANALYSIS_OPTIONS`): an unknown key or
+option, or a value of the wrong type or range, is a :class:`pdav.ScenarioError` before any
+grid point runs.
+
 The convergence analysis holds the reference at ``R_d = I`` (:func:`pdav.basin.basin_scenario`)
 unless ``keep_reference = true``, so ``reference.segment_duration`` only matters with that
 option or with ``analysis = "tracking"`` (the scenario's manoeuvre from its initial state).
@@ -60,6 +67,7 @@ __all__ = [
     "SweepRun",
     "PARAMETERS",
     "ANALYSES",
+    "ANALYSIS_OPTIONS",
     "load_sweep_spec",
     "parse_sweep_spec",
     "apply_parameters",
@@ -177,6 +185,57 @@ ANALYSES: dict[str, Callable[[Scenario, dict, FlowSettings], tuple[dict, int]]] 
 }
 
 
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _positive_int(v: object) -> str | None:
+    ok = isinstance(v, int) and not isinstance(v, bool) and v >= 1
+    return None if ok else "must be a positive integer"
+
+
+def _finite_list(v: object) -> str | None:
+    ok = isinstance(v, list) and v and all(_is_number(x) and math.isfinite(x) for x in v)
+    return None if ok else "must be a non-empty list of finite numbers (rad/s)"
+
+
+def _boolean(v: object) -> str | None:
+    return None if isinstance(v, bool) else "must be true or false"
+
+
+def _positive_time(v: object) -> str | None:
+    ok = _is_number(v) and math.isfinite(v) and v > 0
+    return None if ok else "must be a positive, finite time in s"
+
+
+#: The options each analysis takes in its [table]: name -> check (an error text or ``None``).
+ANALYSIS_OPTIONS: dict[str, dict[str, Callable[[object], str | None]]] = {
+    "convergence": {"points": _positive_int, "spins": _finite_list, "keep_reference": _boolean},
+    "tracking": {"horizon": _positive_time},
+    "exponents": {},
+}
+
+
+def _check_options(name: str, opts: object, flow: FlowSettings) -> dict[str, Any]:
+    """The [name] table of a spec, checked key by key (types, ranges, unknown keys)."""
+    if not isinstance(opts, dict):
+        raise ScenarioError(f"sweep spec: {name} = {opts!r} must be a table [{name}] of options")
+    checks = ANALYSIS_OPTIONS[name]
+    for key, value in opts.items():
+        if key not in checks:
+            known = ", ".join(checks) or "none"
+            raise ScenarioError(f"sweep spec: [{name}] unknown option {key!r}; known options: {known}")
+        rule = checks[key](value)
+        if rule is not None:
+            raise ScenarioError(f"sweep spec: [{name}] {key} = {value!r} {rule}")
+    if name == "tracking" and "horizon" in opts:  # the run replaces the flow's horizon by it
+        try:
+            dataclasses.replace(flow, horizon=float(opts["horizon"]), chunk_size=1)
+        except ParameterError as e:
+            raise ScenarioError(f"sweep spec: [tracking] horizon: {e}") from None
+    return opts
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepSpec:
     """A resolved sweep: base scenario, grid, analysis, flow settings, chunking."""
@@ -221,13 +280,15 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
         if key not in known:
             raise ScenarioError(f"sweep spec: unknown key {key!r}; known: {', '.join(sorted(known))}")
     path = data.get("scenario")
+    if path is not None and not isinstance(path, str):
+        raise ScenarioError(f"sweep spec: scenario = {path!r} must be a path (a string)")
     if path is not None:
         p = Path(path)
         base = load_scenario(p if p.is_absolute() or base_dir is None else base_dir / p)
     else:
         base = load_scenario(None)
     analysis = data.get("analysis", "convergence")
-    if analysis not in ANALYSES:
+    if not isinstance(analysis, str) or analysis not in ANALYSES:
         raise ScenarioError(f"sweep spec: analysis = {analysis!r}; known: {', '.join(ANALYSES)}")
     params = data.get("parameters", {})
     if not isinstance(params, dict):
@@ -246,6 +307,8 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
             raise ScenarioError(f"sweep spec: {name} = {values!r} must be a non-empty list of numbers")
         grid.append((name, tuple(float(v) for v in values)))
     flow_tab = data.get("flow", {})
+    if not isinstance(flow_tab, dict):
+        raise ScenarioError(f"sweep spec: flow = {flow_tab!r} must be a table [flow] of FlowSettings keys")
     try:
         flow = FlowSettings(**flow_tab)
     except TypeError as e:
@@ -259,6 +322,9 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
     fmt = data.get("format", "netcdf")
     if fmt not in ("netcdf", "zarr"):
         raise ScenarioError(f"sweep spec: format = {fmt!r} must be 'netcdf' or 'zarr'")
+    for name in ANALYSES:  # every options table given, not only the one that runs
+        if name in data:
+            _check_options(name, data[name], flow)
     opts = data.get(analysis, {})
     spec = SweepSpec(
         base=base,
@@ -281,6 +347,12 @@ def load_sweep_spec(path: str | Path) -> SweepSpec:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError:
         raise ScenarioError(f"sweep spec {p} does not exist") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"sweep spec {p} is a folder; give the SPEC.toml file") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"sweep spec {p} is not a text (TOML) file") from None
+    except OSError as e:
+        raise ScenarioError(f"cannot read sweep spec {p}: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{p}: TOML syntax error: {e}") from None
     return parse_sweep_spec(data, p.parent)

@@ -49,7 +49,12 @@ def get_scenario(path: Path | None) -> Scenario:
 
 def progress_bar(console: Console, unit: str | None = None, *, transient: bool = True) -> Progress:
     """A rich progress bar with elapsed time and ETA; ``unit`` labels float progress
-    (``"s"`` for simulated seconds), ``None`` counts items as ``done/total``."""
+    (``"s"`` for simulated seconds), ``None`` counts items as ``done/total``.
+
+    A transient bar on a console that is not interactive (stderr redirected to a file or
+    a pipe) would show nothing, yet rich ends it with an empty line; it is disabled there,
+    so nothing at all is written.
+    """
     counter = (
         MofNCompleteColumn()
         if unit is None
@@ -63,6 +68,7 @@ def progress_bar(console: Console, unit: str | None = None, *, transient: bool =
         TimeRemainingColumn(),
         console=console,
         transient=transient,
+        disable=transient and not console.is_interactive,
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -10,9 +11,9 @@ from rich.console import Console
 from rich.table import Table
 
 from ..errors import ParameterError
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
+from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
 
-__all__ = ["basin_command", "parse_spins", "SchedulerOption"]
+__all__ = ["basin_command", "parse_spins", "SchedulerOption", "WorkersOption"]
 
 SchedulerOption = typer.Option(
     "local",
@@ -21,9 +22,15 @@ SchedulerOption = typer.Option(
     "or the address of a running Dask scheduler (tcp://host:8786).",
 )
 
+WorkersOption = typer.Option(
+    None, "--workers", min=1, help="Local cluster workers, at least 1 (default: cores)."
+)
+
 
 def parse_spins(text: str | None) -> list[float] | None:
-    """``"1000,-1000,0"`` -> ``[1000.0, -1000.0, 0.0]`` (rad/s); ``None`` stays ``None``."""
+    """``"1000,-1000,0"`` -> ``[1000.0, -1000.0, 0.0]`` (rad/s); ``None`` stays ``None``.
+
+    Every spin must be finite (``nan`` and ``inf`` parse as floats but are refused)."""
     if text is None:
         return None
     try:
@@ -32,6 +39,8 @@ def parse_spins(text: str | None) -> list[float] | None:
         raise ParameterError("--spins", text, "must be numbers separated by commas (rad/s)") from None
     if not spins:
         raise ParameterError("--spins", text, "must list at least one spin (rad/s)")
+    if not all(math.isfinite(s) for s in spins):
+        raise ParameterError("--spins", text, "every spin must be a finite number (rad/s)")
     return spins
 
 
@@ -53,11 +62,12 @@ def basin_command(
         False, "--keep-reference", help="Use the scenario's reference instead of holding R_d = I."
     ),
     scheduler: str = SchedulerOption,
-    workers: int | None = typer.Option(None, "--workers", help="Local cluster workers (default: cores)."),
+    workers: int | None = WorkersOption,
     out: Path | None = typer.Option(None, "--out", help="Write basin.nc, CSV, JSON, PNG, HTML here."),
     json_: bool = JsonOption,
 ) -> None:
     """Map convergence to the desired equilibrium over all initial pointing directions."""
+    check_out(out)
     from ..basin import convergence_map, plot_map_html, plot_map_png, psi0_statistics
     from ..batch import FlowSettings
     from ..cluster import open_client

@@ -12,7 +12,7 @@ from rich.table import Table
 from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
 from ..params import Scenario
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
+from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
 
 __all__ = ["frequency_command", "actuator_chart_command", "frequency_report"]
 
@@ -155,6 +155,7 @@ def actuator_chart_command(
     json_: bool = JsonOption,
 ) -> None:
     """Peak torque per axis and its frequency content over segment durations and spins."""
+    check_out(out)
 
     from ..actuator import DEFAULT_DURATIONS, DEFAULT_SPINS, actuator_demand, demand_chart, demand_table
 

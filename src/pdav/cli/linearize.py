@@ -14,13 +14,44 @@ from rich.table import Table
 
 from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
+from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
 
-__all__ = ["linearize_command", "stability_sweep_command", "parse_range", "linearize_report"]
+__all__ = [
+    "linearize_command",
+    "stability_sweep_command",
+    "parse_range",
+    "linearize_report",
+    "multiplier_error",
+    "MULTIPLIER_GUARD",
+]
 
 
 def _pairs(z) -> list[list[float]]:
     return [[float(np.real(v)), float(np.imag(v))] for v in np.ravel(z)]
+
+
+#: Multipliers below this fraction of the largest are compared on this scale, not their own.
+MULTIPLIER_GUARD = math.sqrt(np.finfo(float).eps)
+
+
+def multiplier_error(multipliers, exponents_t) -> float:
+    """``max_k |mu_k - exp(lambda_k T)| / max(|exp(lambda_k T)|, g)``, ``g`` the guard.
+
+    A relative error per mode, with the guard ``g = MULTIPLIER_GUARD * max_k |exp(lambda_k
+    T)|``: a multiplier far below the largest one (``exp(lambda T)`` underflows at low
+    spins, where ``T = 2 pi / omega_d`` is long, and the monodromy resolves it only to
+    rounding) is compared on that scale instead of being divided by its own (zero) size.
+    Computed in logarithms shifted by the largest ``Re(lambda T)``, so that neither side
+    underflows nor overflows: no RuntimeWarning and no ``inf``.
+    """
+    lam_t = np.asarray(exponents_t, dtype=complex)
+    mu = np.asarray(multipliers, dtype=complex)
+    shift = float(np.max(lam_t.real))
+    with np.errstate(all="ignore"):  # log(0) = -inf and exp(-inf) = 0 are intended here
+        ref = np.exp(lam_t - shift)  # the largest has modulus 1
+        got = np.exp(np.log(mu) - shift)
+        err = float(np.max(np.abs(got - ref) / np.maximum(np.abs(ref), MULTIPLIER_GUARD)))
+    return err if math.isfinite(err) else math.nan
 
 
 def linearize_report(scenario, which: str, spin: float | None) -> dict:
@@ -34,9 +65,9 @@ def linearize_report(scenario, which: str, spin: float | None) -> dict:
     body = true_linearization(eq, "body")
     inertial = true_linearization(eq, "inertial")
     jc = jacobian_check(eq.R, eq.omega, eq.ref_state, eq.gains)
-    fl = floquet(eq)
-    lam_t = body.eigenvalues * fl.period
-    mult_err = float(np.max(np.abs(fl.multipliers - np.exp(lam_t)) / np.abs(np.exp(lam_t))))
+    with np.errstate(all="ignore"):  # a long period over- or underflows exp(lambda T) inside
+        fl = floquet(eq)
+    mult_err = multiplier_error(fl.multipliers, body.eigenvalues * fl.period)
     return {
         "equilibrium": {
             "which": which,
@@ -180,6 +211,7 @@ def stability_sweep_command(
     json_: bool = JsonOption,
 ) -> None:
     """Frozen (paper) against true exponents over omega_d, checked by the nonlinear flow."""
+    check_out(out)
     from ..stability_sweep import critical_spins, refine_critical_spin, stability_sweep, sweep_table
 
     spins = parse_range(omega_d)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Literal
 
@@ -10,8 +11,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario
+from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario
 
 __all__ = ["manifold_command", "flows_dataset", "manifold_figures"]
 
@@ -97,6 +99,11 @@ def manifold_command(
     json_: bool = JsonOption,
 ) -> None:
     """Backward and forward flows near the PDAV equilibria, with eq:dmet statistics."""
+    check_out(out)
+    if step is not None and not (math.isfinite(step) and step > 0.0):
+        raise ParameterError("--step", step, "must be a positive, finite integration step in s")
+    if not (math.isfinite(shoot) and shoot >= 0.0):
+        raise ParameterError("--shoot", shoot, "must be a finite shooting horizon >= 0 s (0 = off)")
     from .. import manifold as mf
 
     sc = get_scenario(scenario)

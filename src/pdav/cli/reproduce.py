@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from ._app import ScenarioOption, app, get_scenario, progress_bar
+from ._app import ScenarioOption, app, check_out, get_scenario, progress_bar
 
 __all__ = ["reproduce_command"]
 
@@ -19,6 +19,7 @@ def reproduce_command(
     no_cache: bool = typer.Option(False, "--no-cache", help="Recompute every study."),
 ) -> None:
     """Run every study of the paper and write OUT/report.html, summary.json, figures and data."""
+    check_out(out)
     from ..report import reproduce
     from ..report.studies import STUDIES
 

@@ -13,7 +13,7 @@ from rich.table import Table
 from ..errors import ParameterError
 from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
 from ..params import Integrator, Scenario
-from ._app import JsonOption, ScenarioOption, app, emit, get_scenario, progress_bar
+from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
 
 __all__ = ["simulate_command", "apply_overrides"]
 
@@ -58,6 +58,7 @@ def simulate_command(
     json_: bool = JsonOption,
 ) -> None:
     """Simulate the closed-loop PDAV tracking manoeuvre and report the paper's metrics."""
+    check_out(out)
     from ..dataset import simulation_dataset
     from ..metrics import spectra, tracking_summary
     from ..simulate import simulate

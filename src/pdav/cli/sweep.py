@@ -10,8 +10,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ._app import JsonOption, app, emit, progress_bar
-from .basin import SchedulerOption
+from ..errors import PdavError
+from ._app import JsonOption, app, check_out, emit, progress_bar
+from .basin import SchedulerOption, WorkersOption
 
 __all__ = ["sweep_command"]
 
@@ -20,11 +21,15 @@ __all__ = ["sweep_command"]
 def sweep_command(
     spec_file: Path = typer.Argument(..., help="Sweep specification (TOML, see pdav.sweep)."),
     scheduler: str = SchedulerOption,
-    workers: int | None = typer.Option(None, "--workers", help="Local cluster workers (default: cores)."),
+    workers: int | None = WorkersOption,
     out: Path = typer.Option(Path("sweep-out"), "--out", help="Folder for chunks/ and sweep.nc (resumable)."),
     json_: bool = JsonOption,
 ) -> None:
     """Run the analysis of SPEC.toml at every grid point; rerun to resume an interrupted sweep."""
+    check_out(out)
+    chunks = Path(out) / "chunks"
+    if chunks.exists() and not chunks.is_dir():
+        raise PdavError(f"{chunks} is not a folder: the sweep keeps its chunks there; use another --out")
     from ..cluster import open_client
     from ..io import atomic_write_text, dumps_json
     from ..sweep import load_sweep_spec, run_sweep
