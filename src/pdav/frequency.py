@@ -42,7 +42,6 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
-from scipy import signal as sps
 
 from .equilibria import equilibrium
 from .errors import ParameterError
@@ -387,6 +386,8 @@ def measured_signals(res: SimulationResult, *, highpass_hz: float = 20.0) -> dic
     if sl.stop - sl.start >= 16:
         t = res.t[sl]
         psi = eul[sl, 2]
+        from scipy import signal as sps  # imported here: scipy.signal costs ~0.8 s at import
+
         b, a = sps.butter(4, highpass_hz, "highpass", fs=fs)
         thd, phd = rates[sl, 1], rates[sl, 0]
         out["theta_dot"] = (t, thd, "theta_dot by eq:omegaeuler as printed")

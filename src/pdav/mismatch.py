@@ -61,7 +61,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy import signal as sps
 
 from . import so3
 from .errors import ParameterError
@@ -234,6 +233,8 @@ def mismatch_response(sc: Scenario, t: np.ndarray, motion: IdealMotion | None = 
     if not np.any(d):
         z = np.zeros((n, 3))
         return MismatchResponse(z, z, d, np.linalg.eigvals(A))
+    from scipy import signal as sps  # imported here: scipy.signal costs ~0.8 s at import
+
     _, _, x = sps.lsim(sps.StateSpace(A, B, np.eye(6), np.zeros((6, 3))), d, m.t)
     x = x.reshape(n, 6)
     phi, phi_dot = x[:, :3], x[:, 3:]

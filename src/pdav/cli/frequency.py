@@ -26,8 +26,12 @@ def _positive(name: str, value: float | None) -> float | None:
     return value
 
 
-def frequency_report(sc: Scenario, progress=None) -> dict:
-    """Everything ``pdav frequency --json`` prints, for a resolved scenario."""
+def frequency_report(sc: Scenario, progress=None, res=None) -> dict:
+    """Everything ``pdav frequency --json`` prints, for a resolved scenario.
+
+    ``res``: the scenario's :class:`~pdav.simulate.SimulationResult` if the caller already
+    has it (the report does), so the manoeuvre is not integrated twice.
+    """
     from ..frequency import (
         EULER_CONVENTION,
         PAPER_ESTIMATE_HZ,
@@ -41,7 +45,8 @@ def frequency_report(sc: Scenario, progress=None) -> dict:
     from ..simulate import simulate
 
     est = nutation_estimate(sc)
-    res = simulate(sc, progress=progress)
+    if res is None:
+        res = simulate(sc, progress=progress)
     spec = measure(res)
     names = [n for n in MAIN_SIGNALS if n in spec] + [n for n in spec if n not in MAIN_SIGNALS]
     cmp = compare_with_simulation(res)

@@ -157,9 +157,10 @@ def frequency_study(sc: Scenario, out: Path) -> Section:
     from ..frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ, measure
     from ..simulate import simulate
 
-    rep = frequency_report(sc)
+    res = simulate(sc)
+    rep = frequency_report(sc, res=res)
     (out / "frequency.json").write_text(dumps_json(rep))
-    spec = measure(simulate(sc))
+    spec = measure(res)
     est = rep["estimate_hz"]["nutation"]
     figures = _spectrum_figures(spec, out, est, PAPER_FFT_HZ)
     line = rep["paper_fft_line"]["by_signal"]
