@@ -17,11 +17,24 @@ import numpy as np
 __all__ = [
     "staged_output",
     "check_output_folder",
+    "remove_staging_folders",
     "atomic_write_text",
     "to_jsonable",
     "dumps_json",
     "write_netcdf",
 ]
+
+
+#: staging folders of this process still open; the command line's signal handler removes
+#: them before it exits (a handler cannot raise into a running Numba or XLA kernel, so it
+#: cannot rely on ``finally`` blocks). Process state by nature, hence module level.
+_ACTIVE_STAGES: set[Path] = set()
+
+
+def remove_staging_folders() -> None:
+    """Delete every staging folder this process has open (for signal handlers)."""
+    for stage in list(_ACTIVE_STAGES):
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def _umask_mode() -> int:
@@ -63,6 +76,7 @@ def staged_output(out: str | Path) -> Iterator[Path]:
     parent = out.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+    _ACTIVE_STAGES.add(stage)
     try:
         yield stage
         files = [p for p in sorted(stage.rglob("*")) if p.is_file()]
@@ -78,6 +92,7 @@ def staged_output(out: str | Path) -> Iterator[Path]:
             dst.parent.mkdir(parents=True, exist_ok=True)
             os.replace(src, dst)
     finally:
+        _ACTIVE_STAGES.discard(stage)
         shutil.rmtree(stage, ignore_errors=True)
 
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
 import typer
 
 from ..errors import PdavError
+from ..io import remove_staging_folders
 
 # command modules register themselves on import
 from . import basin as _basin  # noqa: F401
@@ -25,15 +27,22 @@ __all__ = ["app", "main"]
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app; report user errors in one line with exit code 2."""
 
-    def terminate(signum, frame):  # SIGTERM unwinds like Ctrl-C, so staging folders are removed
-        raise KeyboardInterrupt
+    def terminate(signum, frame):
+        # An exception raised here would surface inside a running Numba kernel as a
+        # SystemError, so the handler cleans up and leaves at once instead.
+        remove_staging_folders()
+        print("pdav: interrupted", file=sys.stderr, flush=True)
+        os._exit(130)
 
     signal.signal(signal.SIGTERM, terminate)
+    signal.signal(signal.SIGINT, terminate)
     if argv is None and len(sys.argv) == 1:  # bare `pdav`: the help, not an error
         argv = ["--help"]
     try:
         rv = app(args=argv, standalone_mode=False, prog_name="pdav")
-        # typer hands back its Exit code (130 for Ctrl-C) as the return value here
+        # typer hands back its Exit (130 for Ctrl-C) as the return value here, as a code
+        # or as the exception object
+        rv = getattr(rv, "exit_code", rv)
         if isinstance(rv, int) and rv != 0:
             if rv == 130:
                 print("pdav: interrupted", file=sys.stderr)
