@@ -1,4 +1,4 @@
-"""Throughput of the batched flow engine (pdav.batch) against the single-trajectory paths.
+"""Throughput of the batched flow engine (pdav.integrate.batch) against the single-trajectory paths.
 
 Run from the repository root::
 
@@ -36,10 +36,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import pdav
-from pdav import batch
-from pdav.closed_loop import closed_loop_rhs
-from pdav.integrate import rkmk4_step, sample_flow
-from pdav.params import Reference
+from pdav.integrate import batch, rkmk4_step, sample_flow
+from pdav.model.closed_loop import closed_loop_rhs
+from pdav.model.params import Reference
 
 H = 5e-6
 SPIN = 1000.0
@@ -296,7 +295,8 @@ def main() -> None:
         "speedup_vs_scipy": top / out["scipy_solve_ivp"]["equivalent_steps_per_second"],
         "speedup_vs_jax_single": top / out["jax_single"]["steps_per_second"],
         "speedup_vs_numba_single": (top / out["numba_single"]["steps_per_second"])
-        if out["numba_single"] else None,
+        if out["numba_single"]
+        else None,
     }
     print(json.dumps(out["summary"], indent=2))
     if args.json:

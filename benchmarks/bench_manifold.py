@@ -5,7 +5,7 @@ the backward flows leave the saddle at ~13 ms and then escape (|omega| ~ 3e4 rad
 0.045 s, ~4e5 rad/s at 0.05 s, beyond any fixed step of 5e-6 s; pdav refuses such a flow).
 From 1e-9 they leave ~14 ms later and stay resolved over the whole 0.05 s.
 
-pdav integrates all points together (``pdav.manifold.flow``: one ``lax.scan`` over the
+pdav integrates all points together (``pdav.analysis.manifold.flow``: one ``lax.scan`` over the
 steps, the points vmapped inside each step, eq:dmet reduced on the fly) with the LGVI and
 with RKMK4 at the scenario step h = 5e-6 s (10,000 steps per flow). Baselines measured in
 this same process on a few of the same points and scaled to 1,000:
@@ -31,8 +31,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import pdav  # noqa: F401  (float64)
-from pdav import manifold as mf
-from pdav.params import Scenario
+from pdav.analysis import manifold as mf
+from pdav.model.params import Scenario
 
 
 def numpy_rhs_factory(sc: Scenario):
@@ -81,9 +81,14 @@ def main() -> None:
 
     sc = Scenario()
     pts = mf.saddle_points(sc, n=args.points, epsilon=args.epsilon, varsigma=args.epsilon)
-    out: dict = {"points": args.points, "duration": args.duration, "epsilon": args.epsilon,
-                 "step": sc.integrator.step,
-                 "steps": round(args.duration / sc.integrator.step), "cores": os.cpu_count()}
+    out: dict = {
+        "points": args.points,
+        "duration": args.duration,
+        "epsilon": args.epsilon,
+        "step": sc.integrator.step,
+        "steps": round(args.duration / sc.integrator.step),
+        "cores": os.cpu_count(),
+    }
     flows = {}
     for integ in ("lgvi", "rk4"):
         t0 = time.perf_counter()
@@ -94,9 +99,11 @@ def main() -> None:
         wall = time.perf_counter() - t0
         flows[integ] = fl
         out[integ] = {
-            "wall_s": wall, "compile_and_first_run_s": first,
+            "wall_s": wall,
+            "compile_and_first_run_s": first,
             "steps_per_s": args.points * out["steps"] / wall,
-            "max_newton_residual": fl.newton_residual, "max_orthogonality": fl.orthogonality,
+            "max_newton_residual": fl.newton_residual,
+            "max_orthogonality": fl.orthogonality,
             "max_angle_per_step": fl.max_angle_per_step,
         }
     # the same kernel one point at a time (N = 1), a few points, scaled to all

@@ -22,10 +22,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import pdav
-from pdav.closed_loop import closed_loop_rhs, loop_arrays
 from pdav.integrate import adaptive_flow
-from pdav.scenario import paper_scenario
-from pdav.simulate import initial_state, simulate
+from pdav.integrate.simulate import initial_state, simulate
+from pdav.io.scenario import paper_scenario
+from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
 
 
 def numpy_rhs_factory(sc: pdav.Scenario):

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import pdav
-from pdav import basin, batch
-from pdav.cluster import open_client
+from pdav.analysis import basin
 from pdav.errors import ParameterError
+from pdav.integrate import batch
+from pdav.integrate.cluster import open_client
 
 SPINS = (1000.0, -1000.0)
 # 400 steps of 1e-4 s cover the ~0.03 s the paper's gains need to settle from any Psi(0); the

@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 import pdav
-from pdav import batch
-from pdav.basin import fibonacci_sphere
+from pdav.analysis.basin import fibonacci_sphere
 from pdav.errors import ParameterError
-from pdav.integrate import sample_flow
-from pdav.params import Reference
+from pdav.integrate import batch, sample_flow
+from pdav.model.params import Reference
 
 H = 5e-6
 N_STEPS = 400

@@ -72,7 +72,7 @@ def test_bad_scenario_file(tmp_path):
     assert p.returncode == 2 and "[gains] Lambda = -5" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
-SPEC_TOML = '[flow]\nhorizon = 0.002\n[convergence]\npoints = 4\n'
+SPEC_TOML = "[flow]\nhorizon = 0.002\n[convergence]\npoints = 4\n"
 
 
 @pytest.mark.parametrize(

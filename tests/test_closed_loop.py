@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from pdav import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment, so3
-from pdav.closed_loop import cld_rhs, closed_loop_rhs, loop_arrays
-from pdav.control import errors
-from pdav.reference import reference_state
-from pdav.simulate import simulate
+from pdav.integrate.simulate import simulate
+from pdav.model.closed_loop import cld_rhs, closed_loop_rhs, loop_arrays
+from pdav.model.control import errors
+from pdav.model.reference import reference_state
 
 
 def random_plant(rng):

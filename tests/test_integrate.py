@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from pdav import Initial, IntegrationError, Integrator, Reference, Scenario, Segment, so3
-from pdav.closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
 from pdav.integrate import adaptive_flow, sample_flow
 from pdav.integrate.compiled import pack, run_chunk
-from pdav.plant import omega_dot
-from pdav.simulate import initial_state
+from pdav.integrate.simulate import initial_state
+from pdav.model.closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
+from pdav.model.plant import omega_dot
 
 # a short, demanding window: off the reference, moving reference, full spin
 SC = Scenario(
@@ -89,7 +89,7 @@ def test_attitude_stays_on_so3_without_projection():
 
 
 def test_non_finite_state_names_the_time():
-    from pdav.simulate import simulate
+    from pdav.integrate.simulate import simulate
 
     sc = Scenario(integrator=Integrator(step=2e-3, sample_rate=500.0),
                   initial=Initial(rotation_vector=(0.3, 0, 0)))  # fmt: skip

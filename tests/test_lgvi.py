@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from pdav import so3
-from pdav.closed_loop import closed_loop_rhs, loop_arrays
 from pdav.errors import ParameterError
 from pdav.integrate import STEPPERS, adaptive_flow, rkmk4_step, sample_flow
 from pdav.integrate.lgvi import (
@@ -25,7 +24,8 @@ from pdav.integrate.lgvi import (
     lgvi_step_torque,
     solve_discrete_rotation,
 )
-from pdav.params import Reference, Scenario
+from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
+from pdav.model.params import Reference, Scenario
 
 # an off-equilibrium start (0.37 rad from q_d, 100 rad/s spin error): the loop is
 # strongly nonlinear here, so the tests exercise every term of eq:u and eq:eom

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from pdav import so3
-from pdav.control import commanded_omega_dot, errors
-from pdav.equilibria import equilibrium
+from pdav.analysis.linearize import autodiff_A, clean, frozen_eigen, jacobian_check, paper_A
 from pdav.errors import ParameterError
-from pdav.linearize import autodiff_A, clean, frozen_eigen, jacobian_check, paper_A
-from pdav.model_arrays import GainArrays
-from pdav.reference import ReferenceState
-from pdav.scenario import paper_scenario
+from pdav.io.scenario import paper_scenario
+from pdav.model.arrays import GainArrays
+from pdav.model.control import commanded_omega_dot, errors
+from pdav.model.equilibria import equilibrium
+from pdav.model.reference import ReferenceState
 
 # Sec. des and Sec. anti, as printed: (value in units of 1e3 /s, decimals printed)
 PRINTED = {

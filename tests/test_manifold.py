@@ -12,13 +12,13 @@ import json
 import numpy as np
 import pytest
 
-from pdav import manifold as mf
 from pdav import so3
+from pdav.analysis import manifold as mf
+from pdav.analysis.floquet import true_linearization
 from pdav.cli import main
-from pdav.equilibria import equilibrium
 from pdav.errors import ParameterError
-from pdav.floquet import true_linearization
-from pdav.params import Scenario
+from pdav.model.equilibria import equilibrium
+from pdav.model.params import Scenario
 
 N, T_MAX, T_FWD, H = 4, 0.01, 0.03, 5e-6
 # the true unstable exponent at the saddle: (Lambda + Psi) / eta with Psi = 2 there (1/s)
@@ -113,7 +113,7 @@ def test_online_reductions_match_the_samples(saddle):
     assert np.allclose(b.approach.min_distance_to_saddle, b.d_saddle[np.arange(N), k])
     assert np.allclose(b.approach.time_of_min_distance, b.t[k])
     for i in range(N):
-        after = np.nonzero(b.d_saddle[i, k[i]:] > mf.LEAVE_DISTANCE)[0]
+        after = np.nonzero(b.d_saddle[i, k[i] :] > mf.LEAVE_DISTANCE)[0]
         t_exp = b.t[k[i] + after[0]] if after.size else np.nan
         assert np.isclose(b.approach.time_leaving_saddle[i], t_exp, equal_nan=True)
 
@@ -226,16 +226,32 @@ def test_bad_input_is_refused(sc):
 
 def test_cli_json_and_files(tmp_path, capsys):
     out = tmp_path / "m"
-    main(["manifold", "--points", str(N), "--t-max", str(T_MAX), "--t-forward", str(T_FWD),
-          "--json", "--out", str(out)])
+    main(
+        [
+            "manifold",
+            "--points",
+            str(N),
+            "--t-max",
+            str(T_MAX),
+            "--t-forward",
+            str(T_FWD),
+            "--json",
+            "--out",
+            str(out),
+        ]
+    )
     d = json.loads(capsys.readouterr().out)
     for key in ("equilibrium", "method", "points", "t_max", "trajectories", "comparison"):
         assert key in d
     assert d["points"] == N and len(d["trajectories"]) == N
     for tr in d["trajectories"]:
         for side in ("forward_from_sample", "forward_from_backward"):
-            assert set(tr[side]) >= {"min_distance_to_saddle", "time_of_min_distance",
-                                     "time_leaving_saddle", "final_distance_to_desired"}
+            assert set(tr[side]) >= {
+                "min_distance_to_saddle",
+                "time_of_min_distance",
+                "time_leaving_saddle",
+                "final_distance_to_desired",
+            }
     assert set(d["comparison"]) == {"paper", "true"}
     for name in d["files"]:
         assert (out / name).stat().st_size > 0

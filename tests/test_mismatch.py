@@ -1,4 +1,4 @@
-"""Model mismatch (pdav.mismatch): the [mismatch] scenario section, the exact harmonic split
+"""Model mismatch (pdav.model.mismatch): the [mismatch] scenario section, the exact harmonic split
 of the required torque, and the analytic torque lines against simulations at two spins."""
 
 import dataclasses
@@ -6,12 +6,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pdav import mismatch as mm
-from pdav.actuator import with_spin_and_duration
+from pdav.analysis import torque_lines as mm
+from pdav.analysis.actuator import with_spin_and_duration
 from pdav.errors import ParameterError, ScenarioError
-from pdav.params import Plant
-from pdav.scenario import load_scenario, paper_scenario
-from pdav.simulate import simulate
+from pdav.integrate.simulate import simulate
+from pdav.io.scenario import load_scenario, paper_scenario
+from pdav.model.params import Plant
 
 MISMATCH = mm.Mismatch(inertia_error=0.1, asymmetry_error=-1.0, arm_offset=0.01)
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pdav import Reference, Segment, so3
-from pdav.reference import min_snap, reference_arrays, reference_state
+from pdav.model.reference import min_snap, reference_arrays, reference_state
 
 REF = Reference(
     segments=(

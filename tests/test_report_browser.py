@@ -10,9 +10,9 @@ import shutil
 
 import pytest
 
-from pdav.params import Scenario
+from pdav.io.scenario import paper_scenario
+from pdav.model.params import Scenario
 from pdav.report import reproduce
-from pdav.scenario import paper_scenario
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARGS = [

@@ -6,8 +6,8 @@ import importlib
 import pytest
 
 from pdav import Gains, PdavError
+from pdav.io.scenario import paper_scenario
 from pdav.report import Figure, Row, Section, reproduce
-from pdav.scenario import paper_scenario
 
 # the module, not the function of the same name that pdav.report re-exports
 reproduce_mod = importlib.import_module("pdav.report.reproduce")

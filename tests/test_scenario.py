@@ -3,7 +3,7 @@
 import pytest
 
 from pdav import Gains, Plant, Scenario, ScenarioError
-from pdav.scenario import load_scenario, paper_scenario, parse_scenario, scenario_digest
+from pdav.io.scenario import load_scenario, paper_scenario, parse_scenario, scenario_digest
 
 
 def test_paper_file_equals_the_defaults():

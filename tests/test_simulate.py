@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from pdav import Integrator
-from pdav.metrics import amplitude_spectrum, find_peaks, spectra, tracking_summary
-from pdav.scenario import paper_scenario
-from pdav.simulate import simulate
+from pdav.analysis.metrics import amplitude_spectrum, find_peaks, spectra, tracking_summary
+from pdav.integrate.simulate import simulate
+from pdav.io.scenario import paper_scenario
 
 
 @pytest.fixture(scope="module")

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import pdav
-from pdav import sweep
-from pdav.basin import convergence_map
-from pdav.batch import FlowSettings
+from pdav.analysis import sweep
+from pdav.analysis.basin import convergence_map
 from pdav.cli import main
-from pdav.cluster import open_client
 from pdav.errors import ScenarioError
-from pdav.params import Gains, Plant
+from pdav.integrate.batch import FlowSettings
+from pdav.integrate.cluster import open_client
+from pdav.model.params import Gains, Plant
 
 # 8 states x 400 steps: the compiled shape test_batch and test_basin use too
 SPEC = {
@@ -157,9 +157,9 @@ def test_cli_bad_spins(capsys):
 
 
 def test_exponents_analysis_over_spin(tmp_path):
-    """Exponents per grid point equal those of pdav.floquet at that spin, in grid order."""
-    from pdav.equilibria import equilibrium
-    from pdav.floquet import true_linearization
+    """Exponents per grid point equal those of pdav.analysis.floquet at that spin, in grid order."""
+    from pdav.analysis.floquet import true_linearization
+    from pdav.model.equilibria import equilibrium
 
     spins = {"reference.spin": [500.0, 1000.0, 2000.0]}
     spec = sweep.parse_sweep_spec({"analysis": "exponents", "chunk_points": 2, "parameters": spins})

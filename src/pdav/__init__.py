@@ -1,89 +1,150 @@
 """pdav: simulate, linearize and analyse the geometric PDAV controller.
 
 PDAV points a fast-spinning rigid body along a desired Pointing Direction while holding a
-desired Angular Velocity about it (Ramp & Papadopoulos). Importing pdav enables JAX's
-float64 mode: every number in pdav is double precision.
+desired Angular Velocity about it (Ramp & Papadopoulos). Every number in pdav is double
+precision: the first pdav module that uses JAX turns on its float64 mode (:mod:`pdav._jax`).
+
+A first run::
+
+    import pdav
+
+    sc = pdav.paper_scenario()          # or pdav.load_scenario("my.toml")
+    res = pdav.simulate(sc)             # a pdav.SimulationResult
+
+The package front is lazy (PEP 562): ``import pdav`` loads no JAX, matplotlib, xarray or
+Dask; each name below is imported from its module the first time it is used. The names
+are those of :data:`__all__`; none of them hides a submodule (``pdav.errors`` is the module
+of exceptions; the tracking errors of eq:u are :func:`error_vectors`).
 """
 
-import jax
+from __future__ import annotations
 
-jax.config.update("jax_enable_x64", True)
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from . import so3  # noqa: E402
-from .actuator import actuator_demand  # noqa: E402
-from .basin import convergence_map, fibonacci_sphere, psi0_statistics  # noqa: E402
-from .batch import BatchResult, FlowSettings, batch_flow  # noqa: E402
-from .closed_loop import LoopArrays, cld_rhs, closed_loop_rhs, loop_arrays  # noqa: E402
-from .control import Errors, commanded_omega_dot, control_torque, errors  # noqa: E402
-from .equilibria import Equilibrium, equilibrium  # noqa: E402
-from .errors import IntegrationError, ParameterError, PdavError, ScenarioError  # noqa: E402
-from .floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization  # noqa: E402
-from .frequency import NutationEstimate, measure, nutation_estimate  # noqa: E402
-from .integrate.lgvi import lgvi_flow, lgvi_step  # noqa: E402
-from .linearize import EigenStructure, autodiff_A, frozen_eigen, paper_A  # noqa: E402
-from .manifold import focus_points, saddle_points  # noqa: E402
-from .manifold import study as manifold_study  # noqa: E402
-from .mismatch import Mismatch, apply_mismatch, predict_torque  # noqa: E402
-from .params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment  # noqa: E402
-from .reference import ReferenceState, reference_arrays, reference_state  # noqa: E402
-from .sweep import load_sweep_spec, run_sweep  # noqa: E402
+from pdav._version import __version__
 
-__version__ = "0.1.0"
+#: public name -> (module, attribute in that module)
+_EXPORTS: dict[str, tuple[str, str]] = {
+    # the first things a user needs
+    "simulate": ("pdav.integrate.simulate", "simulate"),
+    "SimulationResult": ("pdav.integrate.simulate", "SimulationResult"),
+    "load_scenario": ("pdav.io.scenario", "load_scenario"),
+    "paper_scenario": ("pdav.io.scenario", "paper_scenario"),
+    "scenario_to_dict": ("pdav.io.scenario", "scenario_to_dict"),
+    # parameters
+    "Plant": ("pdav.model.params", "Plant"),
+    "Gains": ("pdav.model.params", "Gains"),
+    "Segment": ("pdav.model.params", "Segment"),
+    "Reference": ("pdav.model.params", "Reference"),
+    "Integrator": ("pdav.model.params", "Integrator"),
+    "Initial": ("pdav.model.params", "Initial"),
+    "Scenario": ("pdav.model.params", "Scenario"),
+    # the model
+    "LoopArrays": ("pdav.model.closed_loop", "LoopArrays"),
+    "loop_arrays": ("pdav.model.closed_loop", "loop_arrays"),
+    "closed_loop_rhs": ("pdav.model.closed_loop", "closed_loop_rhs"),
+    "cld_rhs": ("pdav.model.closed_loop", "cld_rhs"),
+    "Errors": ("pdav.model.control", "Errors"),
+    "error_vectors": ("pdav.model.control", "errors"),
+    "commanded_omega_dot": ("pdav.model.control", "commanded_omega_dot"),
+    "control_torque": ("pdav.model.control", "control_torque"),
+    "ReferenceState": ("pdav.model.reference", "ReferenceState"),
+    "reference_arrays": ("pdav.model.reference", "reference_arrays"),
+    "reference_state": ("pdav.model.reference", "reference_state"),
+    "Equilibrium": ("pdav.model.equilibria", "Equilibrium"),
+    "equilibrium": ("pdav.model.equilibria", "equilibrium"),
+    "Mismatch": ("pdav.model.mismatch", "Mismatch"),
+    "apply_mismatch": ("pdav.model.mismatch", "apply_mismatch"),
+    # exceptions
+    "PdavError": ("pdav.errors", "PdavError"),
+    "ParameterError": ("pdav.errors", "ParameterError"),
+    "ScenarioError": ("pdav.errors", "ScenarioError"),
+    "IntegrationError": ("pdav.errors", "IntegrationError"),
+    # integrators
+    "BatchResult": ("pdav.integrate.batch", "BatchResult"),
+    "FlowSettings": ("pdav.integrate.batch", "FlowSettings"),
+    "batch_flow": ("pdav.integrate.batch", "batch_flow"),
+    "lgvi_step": ("pdav.integrate.lgvi", "lgvi_step"),
+    "lgvi_flow": ("pdav.integrate.lgvi", "lgvi_flow"),
+    # analyses
+    "convergence_map": ("pdav.analysis.basin", "convergence_map"),
+    "fibonacci_sphere": ("pdav.analysis.basin", "fibonacci_sphere"),
+    "psi0_statistics": ("pdav.analysis.basin", "psi0_statistics"),
+    "load_sweep_spec": ("pdav.analysis.sweep", "load_sweep_spec"),
+    "run_sweep": ("pdav.analysis.sweep", "run_sweep"),
+    "paper_A": ("pdav.analysis.linearize", "paper_A"),
+    "autodiff_A": ("pdav.analysis.linearize", "autodiff_A"),
+    "EigenStructure": ("pdav.analysis.linearize", "EigenStructure"),
+    "frozen_eigen": ("pdav.analysis.linearize", "frozen_eigen"),
+    "TrueLinearization": ("pdav.analysis.floquet", "TrueLinearization"),
+    "true_linearization": ("pdav.analysis.floquet", "true_linearization"),
+    "Floquet": ("pdav.analysis.floquet", "Floquet"),
+    "floquet": ("pdav.analysis.floquet", "floquet"),
+    "perturb": ("pdav.analysis.floquet", "perturb"),
+    "NutationEstimate": ("pdav.analysis.frequency", "NutationEstimate"),
+    "nutation_estimate": ("pdav.analysis.frequency", "nutation_estimate"),
+    "measure": ("pdav.analysis.frequency", "measure"),
+    "predict_torque": ("pdav.analysis.torque_lines", "predict_torque"),
+    "actuator_demand": ("pdav.analysis.actuator", "actuator_demand"),
+    "saddle_points": ("pdav.analysis.manifold", "saddle_points"),
+    "focus_points": ("pdav.analysis.manifold", "focus_points"),
+    "manifold_study": ("pdav.analysis.manifold", "study"),
+}
 
-__all__ = [
+#: Submodules and subpackages reachable as attributes (``pdav.so3``, ``pdav.errors``, ...).
+_SUBMODULES = (
     "so3",
-    "Plant",
-    "Gains",
-    "Segment",
-    "Reference",
-    "Integrator",
-    "Initial",
-    "Scenario",
-    "LoopArrays",
-    "loop_arrays",
-    "closed_loop_rhs",
-    "cld_rhs",
-    "Errors",
     "errors",
-    "commanded_omega_dot",
-    "control_torque",
-    "ReferenceState",
-    "reference_arrays",
-    "reference_state",
-    "PdavError",
-    "ParameterError",
-    "ScenarioError",
-    "IntegrationError",
-    "BatchResult",
-    "FlowSettings",
-    "batch_flow",
-    "convergence_map",
-    "fibonacci_sphere",
-    "psi0_statistics",
-    "load_sweep_spec",
-    "run_sweep",
-    "Equilibrium",
-    "equilibrium",
-    "paper_A",
-    "autodiff_A",
-    "EigenStructure",
-    "frozen_eigen",
-    "TrueLinearization",
-    "true_linearization",
-    "Floquet",
-    "floquet",
-    "perturb",
-    "NutationEstimate",
-    "nutation_estimate",
-    "measure",
-    "Mismatch",
-    "apply_mismatch",
-    "predict_torque",
-    "actuator_demand",
-    "saddle_points",
-    "focus_points",
-    "manifold_study",
-    "lgvi_step",
-    "lgvi_flow",
-    "__version__",
-]
+    "equations",
+    "model",
+    "integrate",
+    "io",
+    "analysis",
+    "plots",
+    "report",
+    "cli",
+)
+
+__all__ = ["__version__", "so3", *_EXPORTS]
+
+
+def __getattr__(name: str) -> Any:
+    """PEP 562: import a public name's module on first use, and cache the name here."""
+    if name in _EXPORTS:
+        module, attr = _EXPORTS[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value  # later lookups skip this function
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f"pdav.{name}")
+    raise AttributeError(f"module 'pdav' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
+
+
+if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides these
+    from pdav import so3
+    from pdav.analysis.actuator import actuator_demand
+    from pdav.analysis.basin import convergence_map, fibonacci_sphere, psi0_statistics
+    from pdav.analysis.floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization
+    from pdav.analysis.frequency import NutationEstimate, measure, nutation_estimate
+    from pdav.analysis.linearize import EigenStructure, autodiff_A, frozen_eigen, paper_A
+    from pdav.analysis.manifold import focus_points, saddle_points
+    from pdav.analysis.manifold import study as manifold_study
+    from pdav.analysis.sweep import load_sweep_spec, run_sweep
+    from pdav.analysis.torque_lines import predict_torque
+    from pdav.errors import IntegrationError, ParameterError, PdavError, ScenarioError
+    from pdav.integrate.batch import BatchResult, FlowSettings, batch_flow
+    from pdav.integrate.lgvi import lgvi_flow, lgvi_step
+    from pdav.integrate.simulate import SimulationResult, simulate
+    from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
+    from pdav.model.closed_loop import LoopArrays, cld_rhs, closed_loop_rhs, loop_arrays
+    from pdav.model.control import Errors, commanded_omega_dot, control_torque
+    from pdav.model.control import errors as error_vectors
+    from pdav.model.equilibria import Equilibrium, equilibrium
+    from pdav.model.mismatch import Mismatch, apply_mismatch
+    from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
+    from pdav.model.reference import ReferenceState, reference_arrays, reference_state

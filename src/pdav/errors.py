@@ -7,12 +7,19 @@ class PdavError(Exception):
     """Base class: every error pdav raises on purpose derives from it."""
 
 
+def short_repr(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters: a message echoes a value, never all of
+    a 100 MB one."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 15]}... ({len(text)} chars)"
+
+
 class ParameterError(PdavError, ValueError):
     """A parameter broke a rule; the message names the field, the value and the rule."""
 
     def __init__(self, field: str, value: object, rule: str) -> None:
         self.field, self.value, self.rule = field, value, rule
-        super().__init__(f"{field} = {value!r}: {rule}")
+        super().__init__(f"{field} = {short_repr(value)}: {rule}")
 
 
 class ScenarioError(PdavError, ValueError):
@@ -21,3 +28,7 @@ class ScenarioError(PdavError, ValueError):
 
 class IntegrationError(PdavError, RuntimeError):
     """The integrated state stopped being finite."""
+
+
+class OutputError(PdavError, OSError):
+    """Writing results failed (disk full, file too large, permission lost): exit code 1."""

@@ -13,6 +13,8 @@ the paper's ``S`` (appendix, eq. iso), Euler angles are 3-1-3 with
 
 from __future__ import annotations
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax.numpy as jnp
 from jax import Array
 

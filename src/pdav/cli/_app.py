@@ -7,6 +7,11 @@ reported by :func:`pdav.cli.main` as one line on stderr with exit code 2.
 
 from __future__ import annotations
 
+import functools
+import inspect
+import sys
+import typing
+from collections.abc import Callable
 from pathlib import Path
 
 import typer
@@ -20,10 +25,51 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from ..params import Scenario
-from ..scenario import load_scenario
+from pdav.io.scenario import load_scenario
+from pdav.model.params import Scenario
 
-app = typer.Typer(
+ForceOption = typer.Option(
+    False,
+    "--force",
+    help="Write into an existing non-empty --out folder that pdav did not create "
+    "(its other files are kept); a folder pdav wrote is replaced whole without it.",
+)
+
+
+def _with_force(fn: Callable[..., typing.Any]) -> Callable[..., typing.Any]:
+    """``fn`` with a ``--force`` option if it takes ``--out``: every command gets it from
+    here, through one helper, instead of each command declaring and forwarding it."""
+    sig = inspect.signature(fn, eval_str=True)
+    if "out" not in sig.parameters or "force" in sig.parameters:
+        return fn
+    from pdav.io.output import overwrite_allowed
+
+    @functools.wraps(fn)
+    def wrapper(*args: typing.Any, force: bool = False, **kwargs: typing.Any) -> typing.Any:
+        with overwrite_allowed(force):
+            return fn(*args, **kwargs)
+
+    force = inspect.Parameter("force", inspect.Parameter.KEYWORD_ONLY, default=ForceOption, annotation=bool)
+    params = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in sig.parameters.values()]
+    wrapper.__signature__ = sig.replace(parameters=[*params, force])  # type: ignore[attr-defined]
+    wrapper.__annotations__ = {**typing.get_type_hints(fn), "force": bool}
+    return wrapper
+
+
+class _App(typer.Typer):
+    """A Typer app whose commands taking ``--out`` also take ``--force``."""
+
+    def command(self, *args: typing.Any, **kwargs: typing.Any):  # type: ignore[override]
+        register = super().command(*args, **kwargs)
+
+        def decorator(fn: Callable[..., typing.Any]) -> Callable[..., typing.Any]:
+            register(_with_force(fn))
+            return fn
+
+        return decorator
+
+
+app = _App(
     name="pdav",
     help="Simulate, linearize and analyse the geometric PDAV controller.",
     no_args_is_help=True,
@@ -72,14 +118,23 @@ def progress_bar(console: Console, unit: str | None = None, *, transient: bool =
     )
 
 
-def check_out(out: Path | None) -> Path | None:
-    """Refuse an ``--out`` that cannot become a folder, before any work is done."""
-    from ..io import check_output_folder
+def check_out(out: Path | None, *, estimate_bytes: int = 0) -> Path | None:
+    """Claim ``--out`` before any work is done (:func:`pdav.io.output.claim_output`):
+    refuse one that cannot become pdav's folder, lock it against a second run."""
+    from pdav.io.output import claim_output
 
     if out is not None:
-        check_output_folder(out)
+        claim_output(out, estimate_bytes=estimate_bytes)
     return out
 
 
 def emit(text: str) -> None:
-    typer.echo(text)
+    """Print ``text`` on stdout; a failed write (``> /dev/full``, a closed pipe) becomes
+    :class:`pdav.errors.OutputError` (one line, exit code 1)."""
+    from pdav.errors import OutputError
+
+    try:
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+    except OSError as e:
+        raise OutputError(f"cannot write to standard output: {e.strerror or e}") from None

@@ -10,8 +10,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..errors import ParameterError
-from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.errors import ParameterError
 
 __all__ = ["basin_command", "parse_spins", "SchedulerOption", "WorkersOption"]
 
@@ -68,10 +68,10 @@ def basin_command(
 ) -> None:
     """Map convergence to the desired equilibrium over all initial pointing directions."""
     check_out(out)
-    from ..basin import convergence_map, plot_map_html, plot_map_png, psi0_statistics
-    from ..batch import FlowSettings
-    from ..cluster import open_client
-    from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
+    from pdav.analysis.basin import convergence_map, plot_map_html, plot_map_png, psi0_statistics
+    from pdav.integrate.batch import FlowSettings
+    from pdav.integrate.cluster import open_client
+    from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
 
     sc = get_scenario(scenario)
     if points < 1:

@@ -9,10 +9,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..errors import ParameterError
-from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ..params import Scenario
-from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.errors import ParameterError
+from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
+from pdav.model.params import Scenario
 
 __all__ = ["frequency_command", "actuator_chart_command", "frequency_report"]
 
@@ -29,10 +29,10 @@ def _positive(name: str, value: float | None) -> float | None:
 def frequency_report(sc: Scenario, progress=None, res=None) -> dict:
     """Everything ``pdav frequency --json`` prints, for a resolved scenario.
 
-    ``res``: the scenario's :class:`~pdav.simulate.SimulationResult` if the caller already
+    ``res``: the scenario's :class:`~pdav.integrate.simulate.SimulationResult` if the caller already
     has it (the report does), so the manoeuvre is not integrated twice.
     """
-    from ..frequency import (
+    from pdav.analysis.frequency import (
         EULER_CONVENTION,
         PAPER_ESTIMATE_HZ,
         PAPER_FFT_HZ,
@@ -41,8 +41,8 @@ def frequency_report(sc: Scenario, progress=None, res=None) -> dict:
         nutation_estimate,
         paper_line_report,
     )
-    from ..mismatch import compare_with_simulation
-    from ..simulate import simulate
+    from pdav.analysis.torque_lines import compare_with_simulation
+    from pdav.integrate.simulate import simulate
 
     est = nutation_estimate(sc)
     if res is None:
@@ -101,7 +101,7 @@ def frequency_command(
     json_: bool = JsonOption,
 ) -> None:
     """Nutation/precession estimate (eq:freqest) against the measured spectral lines."""
-    from ..actuator import with_spin_and_duration
+    from pdav.analysis.actuator import with_spin_and_duration
 
     sc = with_spin_and_duration(get_scenario(scenario), spin=_positive("--omega-d", omega_d))
     console = Console(stderr=True)
@@ -162,7 +162,13 @@ def actuator_chart_command(
     """Peak torque per axis and its frequency content over segment durations and spins."""
     check_out(out)
 
-    from ..actuator import DEFAULT_DURATIONS, DEFAULT_SPINS, actuator_demand, demand_chart, demand_table
+    from pdav.analysis.actuator import (
+        DEFAULT_DURATIONS,
+        DEFAULT_SPINS,
+        actuator_demand,
+        demand_chart,
+        demand_table,
+    )
 
     d = _floats("--durations", durations, DEFAULT_DURATIONS)
     w = _floats("--spins", spins, DEFAULT_SPINS)

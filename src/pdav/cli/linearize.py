@@ -12,9 +12,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..errors import ParameterError
-from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.errors import ParameterError
+from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
 
 __all__ = [
     "linearize_command",
@@ -56,9 +56,9 @@ def multiplier_error(multipliers, exponents_t) -> float:
 
 def linearize_report(scenario, which: str, spin: float | None) -> dict:
     """Everything ``pdav linearize --json`` prints, as a dict."""
-    from ..equilibria import equilibrium
-    from ..floquet import floquet, true_linearization
-    from ..linearize import frozen_eigen, jacobian_check
+    from pdav.analysis.floquet import floquet, true_linearization
+    from pdav.analysis.linearize import frozen_eigen, jacobian_check
+    from pdav.model.equilibria import equilibrium
 
     eq = equilibrium(scenario, which, spin=spin)
     fe = frozen_eigen(eq)
@@ -212,7 +212,7 @@ def stability_sweep_command(
 ) -> None:
     """Frozen (paper) against true exponents over omega_d, checked by the nonlinear flow."""
     check_out(out)
-    from ..stability_sweep import critical_spins, refine_critical_spin, stability_sweep, sweep_table
+    from pdav.analysis.stability import critical_spins, refine_critical_spin, stability_sweep, sweep_table
 
     spins = parse_range(omega_d)
     sc = get_scenario(scenario)
@@ -237,7 +237,7 @@ def stability_sweep_command(
         "rows": rows,
     }
     if out is not None:
-        from ..stability_sweep import sweep_figure
+        from pdav.analysis.stability import sweep_figure
 
         with staged_output(out) as stage:
             atomic_write_text(stage / "stability_sweep.csv", _csv(rows))

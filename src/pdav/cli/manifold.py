@@ -11,9 +11,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..errors import ParameterError
-from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario
+from pdav.errors import ParameterError
+from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
 
 __all__ = ["manifold_command", "flows_dataset", "manifold_figures"]
 
@@ -35,16 +35,22 @@ def flows_dataset(st):
     data["theta"] = (("point",), st.points.theta, {"units": "rad"})
     data["x"] = (("point", "coord"), st.points.x, {"long_name": "perturbation (xi [rad], dw [rad/s])"})
     return xr.Dataset(
-        data, coords=coords,
-        attrs={"equilibrium": st.points.equilibrium, "method": st.points.method,
-               "integrator": st.backward.integrator, "t_max": st.t_max, "t_forward": st.t_forward},
+        data,
+        coords=coords,
+        attrs={
+            "equilibrium": st.points.equilibrium,
+            "method": st.points.method,
+            "integrator": st.backward.integrator,
+            "t_max": st.t_max,
+            "t_forward": st.t_forward,
+        },
     )
 
 
 def manifold_figures(st, stage: Path) -> list[str]:
     """Write the study's PNG and HTML figures into ``stage``; returns the folder's file names."""
-    from ..manifold import FIG3_TIMES, FIG5_TIMES, LEAVE_DISTANCE
-    from ..plots import sphere
+    from pdav.analysis.manifold import FIG3_TIMES, FIG5_TIMES, LEAVE_DISTANCE
+    from pdav.plots import sphere
 
     anti = st.points.equilibrium == "antipodal"
     # look at the equilibrium the points start from, then from the opposite side
@@ -53,19 +59,55 @@ def manifold_figures(st, stage: Path) -> list[str]:
     b, fs, fb = st.backward, st.forward_from_sample, st.forward_from_backward
     tag = "saddle" if anti else "focus"
     name = f"{st.points.method}, {b.integrator}"
-    sphere.sphere_png(stage / f"{tag}_backward.png", b.t, b.q, b.spin, snaps, views=views,
-                      title=f"backward flow phi^-t from points near the {tag} ({name})")
-    sphere.sphere_png(stage / f"{tag}_forward_from_sample.png", fs.t, fs.q, fs.spin, (), views=views,
-                      title=f"forward flow phi^t from the sampled points ({name})")
-    sphere.sphere_png(stage / f"{tag}_forward_from_backward.png", fb.t, fb.q, fb.spin, (), views=views,
-                      title=f"forward check phi^t from phi^-t_max of the points ({name})")
-    sphere.distance_png(stage / f"{tag}_distance.png", fs.t, fs.d_saddle, threshold=LEAVE_DISTANCE,
-                        label="d to (-q_d, -omega_d)", title=f"eq:dmet, forward from the samples ({name})")
-    sphere.distance_png(stage / f"{tag}_distance_desired.png", fs.t, fs.d_desired,
-                        label="d to (q_d, omega_d)", title=f"eq:dmet, forward from the samples ({name})")
+    sphere.sphere_png(
+        stage / f"{tag}_backward.png",
+        b.t,
+        b.q,
+        b.spin,
+        snaps,
+        views=views,
+        title=f"backward flow phi^-t from points near the {tag} ({name})",
+    )
+    sphere.sphere_png(
+        stage / f"{tag}_forward_from_sample.png",
+        fs.t,
+        fs.q,
+        fs.spin,
+        (),
+        views=views,
+        title=f"forward flow phi^t from the sampled points ({name})",
+    )
+    sphere.sphere_png(
+        stage / f"{tag}_forward_from_backward.png",
+        fb.t,
+        fb.q,
+        fb.spin,
+        (),
+        views=views,
+        title=f"forward check phi^t from phi^-t_max of the points ({name})",
+    )
+    sphere.distance_png(
+        stage / f"{tag}_distance.png",
+        fs.t,
+        fs.d_saddle,
+        threshold=LEAVE_DISTANCE,
+        label="d to (-q_d, -omega_d)",
+        title=f"eq:dmet, forward from the samples ({name})",
+    )
+    sphere.distance_png(
+        stage / f"{tag}_distance_desired.png",
+        fs.t,
+        fs.d_desired,
+        label="d to (q_d, omega_d)",
+        title=f"eq:dmet, forward from the samples ({name})",
+    )
     sphere.sphere_html(stage / f"{tag}_backward.html", b.q, b.spin, title=f"backward flow ({name})")
-    sphere.sphere_html(stage / f"{tag}_forward_from_sample.html", fs.q, fs.spin,
-                       title=f"forward flow from the samples ({name})")
+    sphere.sphere_html(
+        stage / f"{tag}_forward_from_sample.html",
+        fs.q,
+        fs.spin,
+        title=f"forward flow from the samples ({name})",
+    )
     return sorted(p.name for p in stage.iterdir())
 
 
@@ -73,7 +115,8 @@ def manifold_figures(st, stage: Path) -> list[str]:
 def manifold_command(
     scenario: Path | None = ScenarioOption,
     equilibrium: Literal["antipodal", "desired"] = typer.Option(
-        "antipodal", "--equilibrium",
+        "antipodal",
+        "--equilibrium",
         help="Sample near the antipodal saddle (eq:elocs) or the desired focus (eq:deslocs).",
     ),
     method: Literal["paper", "true"] = typer.Option(
@@ -92,7 +135,9 @@ def manifold_command(
         "v4", "--spin-vector", help="eq:elocs' third vector: v4 (default) or the printed v3."
     ),
     shoot: float = typer.Option(
-        0.0, "--shoot", help="Saddle only: also refine the true points onto W^s by shooting over this "
+        0.0,
+        "--shoot",
+        help="Saddle only: also refine the true points onto W^s by shooting over this "
         "horizon (s; 0 = off) and report their forward flows under comparison.'true+shooting'.",
     ),
     out: Path | None = typer.Option(None, "--out", help="Write JSON, NetCDF, PNG and HTML here."),
@@ -104,7 +149,7 @@ def manifold_command(
         raise ParameterError("--step", step, "must be a positive, finite integration step in s")
     if not (math.isfinite(shoot) and shoot >= 0.0):
         raise ParameterError("--shoot", shoot, "must be a finite shooting horizon >= 0 s (0 = off)")
-    from .. import manifold as mf
+    from pdav.analysis import manifold as mf
 
     sc = get_scenario(scenario)
     console = Console(stderr=True)
@@ -119,8 +164,9 @@ def manifold_command(
         if equilibrium == "antipodal" and shoot > 0.0:
             true = st if method == "true" else other
             sh = mf.refine_points(sc, true.points, shoot, integrator=integrator, h=abs(true.backward.h))
-            fwd = mf.flow(sc, sh.points.R, sh.points.w, true.t_forward, h=abs(true.backward.h),
-                          integrator=integrator)
+            fwd = mf.flow(
+                sc, sh.points.R, sh.points.w, true.t_forward, h=abs(true.backward.h), integrator=integrator
+            )
             extra["true+shooting"] = (sh.points, fwd)
     summary = mf.summarize(st, other, obs, extra)
     if out is not None:
@@ -139,9 +185,13 @@ def manifold_command(
     for tr in summary["trajectories"]:
         fs, fb = tr["forward_from_sample"], tr["forward_from_backward"]
         table.add_row(
-            f"{tr['theta']:.3f}", f"{tr['unstable_component']:.3g}", f"{fs['min_distance_to_saddle']:.3g}",
-            f"{fs['time_of_min_distance']:.4f}", f"{fs['time_leaving_saddle']:.4f}",
-            f"{fs['final_distance_to_desired']:.3g}", f"{fb['min_distance_to_saddle']:.3g}",
+            f"{tr['theta']:.3f}",
+            f"{tr['unstable_component']:.3g}",
+            f"{fs['min_distance_to_saddle']:.3g}",
+            f"{fs['time_of_min_distance']:.4f}",
+            f"{fs['time_leaving_saddle']:.4f}",
+            f"{fs['final_distance_to_desired']:.3g}",
+            f"{fb['min_distance_to_saddle']:.3g}",
         )
     Console().print(table)
     if "comparison" in summary:

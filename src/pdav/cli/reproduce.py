@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from ._app import ScenarioOption, app, check_out, get_scenario, progress_bar
+from pdav.cli._app import ScenarioOption, app, check_out, get_scenario, progress_bar
 
 __all__ = ["reproduce_command"]
 
@@ -20,8 +20,8 @@ def reproduce_command(
 ) -> None:
     """Run every study of the paper and write OUT/report.html, summary.json, figures and data."""
     check_out(out)
-    from ..report import reproduce
-    from ..report.studies import STUDIES
+    from pdav.report import reproduce
+    from pdav.report.studies import STUDIES
 
     sc = get_scenario(scenario)
     console = Console(stderr=True)

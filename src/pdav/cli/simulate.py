@@ -10,10 +10,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..errors import ParameterError
-from ..io import atomic_write_text, dumps_json, staged_output, write_netcdf
-from ..params import Integrator, Scenario
-from ._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.errors import ParameterError
+from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
+from pdav.model.params import Integrator, Scenario
 
 __all__ = ["simulate_command", "apply_overrides"]
 
@@ -59,9 +59,9 @@ def simulate_command(
 ) -> None:
     """Simulate the closed-loop PDAV tracking manoeuvre and report the paper's metrics."""
     check_out(out)
-    from ..dataset import simulation_dataset
-    from ..metrics import spectra, tracking_summary
-    from ..simulate import simulate
+    from pdav.analysis.metrics import spectra, tracking_summary
+    from pdav.integrate.simulate import simulate
+    from pdav.io.dataset import simulation_dataset
 
     sc = apply_overrides(get_scenario(scenario), reference, segment_duration, step)
     console = Console(stderr=True)
@@ -71,7 +71,7 @@ def simulate_command(
     spec = spectra(res)
     summary = tracking_summary(res, spec)
     if out is not None:
-        from ..plots.tracking import fig2_panels
+        from pdav.plots.tracking import fig2_panels
 
         with staged_output(out) as stage:
             write_netcdf(simulation_dataset(res), stage / "simulation.nc")

@@ -1,4 +1,4 @@
-"""``pdav sweep SPEC.toml``: a resumable parameter sweep (see :mod:`pdav.sweep`)."""
+"""``pdav sweep SPEC.toml``: a resumable parameter sweep (see :mod:`pdav.analysis.sweep`)."""
 
 from __future__ import annotations
 
@@ -10,16 +10,16 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..errors import PdavError
-from ._app import JsonOption, app, check_out, emit, progress_bar
-from .basin import SchedulerOption, WorkersOption
+from pdav.cli._app import JsonOption, app, check_out, emit, progress_bar
+from pdav.cli.basin import SchedulerOption, WorkersOption
+from pdav.errors import PdavError
 
 __all__ = ["sweep_command"]
 
 
 @app.command("sweep")
 def sweep_command(
-    spec_file: Path = typer.Argument(..., help="Sweep specification (TOML, see pdav.sweep)."),
+    spec_file: Path = typer.Argument(..., help="Sweep specification (TOML, see pdav.analysis.sweep)."),
     scheduler: str = SchedulerOption,
     workers: int | None = WorkersOption,
     out: Path = typer.Option(Path("sweep-out"), "--out", help="Folder for chunks/ and sweep.nc (resumable)."),
@@ -30,9 +30,9 @@ def sweep_command(
     chunks = Path(out) / "chunks"
     if chunks.exists() and not chunks.is_dir():
         raise PdavError(f"{chunks} is not a folder: the sweep keeps its chunks there; use another --out")
-    from ..cluster import open_client
-    from ..io import atomic_write_text, dumps_json
-    from ..sweep import load_sweep_spec, run_sweep
+    from pdav.analysis.sweep import load_sweep_spec, run_sweep
+    from pdav.integrate.cluster import open_client
+    from pdav.io.output import atomic_write_text, dumps_json
 
     spec = load_sweep_spec(spec_file)
     console = Console(stderr=True)

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import diffrax
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .. import so3
+from pdav import so3
 
 __all__ = ["adaptive_flow"]
 

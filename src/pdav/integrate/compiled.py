@@ -10,7 +10,7 @@ against each other to rounding in the tests, which also makes each an independen
 of the other.
 
 Vectors are 3-tuples and matrices row-major 9-tuples, so nothing is allocated per step.
-Every formula mirrors :mod:`pdav.control`, :mod:`pdav.plant` and :mod:`pdav.reference`
+Every formula mirrors :mod:`pdav.model.control`, :mod:`pdav.model.plant` and :mod:`pdav.model.reference`
 and cites the same equations.
 """
 
@@ -21,7 +21,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..closed_loop import LoopArrays
+from pdav.model.closed_loop import LoopArrays
 
 __all__ = ["pack", "run_chunk"]
 
@@ -133,7 +133,7 @@ def _dexpinv(u, v):
 
 @nb.njit(**_JIT)
 def _reference(t, ref, r_start):
-    """Mirror of :func:`pdav.reference.reference_state`; ``ref`` packs the segment table."""
+    """Mirror of :func:`pdav.model.reference.reference_state`; ``ref`` packs the segment table."""
     nk = r_start.shape[0]
     spin, consistent = ref[0], ref[1]
     k = 0

@@ -11,12 +11,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .lgvi import lgvi_step
-from .lie_rk import rkmk4_step
+from pdav.integrate.lgvi import lgvi_step
+from pdav.integrate.lie_rk import rkmk4_step
 
 __all__ = ["sample_flow", "STEPPERS"]
 

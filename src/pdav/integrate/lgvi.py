@@ -2,7 +2,7 @@
 
 The discrete Lagrange-d'Alembert principle for ``L = 1/2 omega . J omega`` on SO(3), with
 the applied torque ``M`` (everything on the right of eq:eom_1 except the gyroscopic term:
-control torque eq:u plus the external torques of :mod:`pdav.plant`) entering the discrete
+control torque eq:u plus the external torques of :mod:`pdav.model.plant`) entering the discrete
 virtual work by the trapezoidal rule, gives the forced LGVI of Lee, Leok & McClamroch
 (CDC 2005, "A Lie group variational integrator for the attitude dynamics of a rigid body
 with applications to the 3D pendulum"; CMAME 196 (2007) for the full body):
@@ -38,7 +38,7 @@ Two ways to use it:
   for an ordinary ``omega_dot`` field ``f``. The torque is recovered exactly as ``M = J
   omega_dot + omega x J omega`` (eq:eom_1 rearranged), so the LGVI integrates the very same
   vector field as RKMK4. ``J`` is read from ``f.inertia`` or, for the ``partial(field,
-  loop_arrays)`` that :func:`pdav.integrate.sample_flow` and :mod:`pdav.batch` build, from
+  loop_arrays)`` that :func:`pdav.integrate.sample_flow` and :mod:`pdav.integrate.batch` build, from
   ``loop_arrays.plant.J`` (the true plant's inertia).
 """
 
@@ -49,15 +49,17 @@ from collections.abc import Callable
 from functools import partial
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .. import so3
-from ..control import control_torque
-from ..errors import ParameterError
-from ..plant import external_torque
-from ..reference import reference_state
+from pdav import so3
+from pdav.errors import ParameterError
+from pdav.model.control import control_torque
+from pdav.model.plant import external_torque
+from pdav.model.reference import reference_state
 
 __all__ = [
     "LgviResidual",
@@ -231,7 +233,7 @@ def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:
     """Applied torque on the true plant under PDAV: ``u + M_p + S(d e3)(F_p - m g R^T E3)``.
 
     ``u`` is eq:u_1 from the controller's model (:func:`pdav.control_torque`), the rest the
-    plant's external torque (eq:eom_1, :func:`pdav.plant.external_torque`); ``la`` is a
+    plant's external torque (eq:eom_1, :func:`pdav.model.plant.external_torque`); ``la`` is a
     :class:`pdav.LoopArrays`. ``aux`` is the control torque ``u`` (N m).
     """
     ref = reference_state(la.ref, t)

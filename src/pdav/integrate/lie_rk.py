@@ -15,9 +15,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 from jax import Array
 
-from .. import so3
+from pdav import so3
 
 __all__ = ["rkmk4_step"]
 

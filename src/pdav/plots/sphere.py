@@ -94,8 +94,14 @@ def _draw_paths(ax, q: np.ndarray, spin: np.ndarray, elev: float, azim: float, n
         colour = cm(norm(0.5 * (spin[k, :-1] + spin[k, 1:])))
         front = (depth[:-1] >= 0.0) & (depth[1:] >= 0.0)
         ax.add_collection(
-            LineCollection(seg[~front], colors=colour[~front], linewidths=0.8, alpha=0.3,
-                           linestyles=(0, (2, 2)), zorder=2)
+            LineCollection(
+                seg[~front],
+                colors=colour[~front],
+                linewidths=0.8,
+                alpha=0.3,
+                linestyles=(0, (2, 2)),
+                zorder=2,
+            )
         )
         ax.add_collection(LineCollection(seg[front], colors=colour[front], linewidths=1.4, zorder=3))
         xy0, d0 = project(q[k, 0], elev, azim)
@@ -106,8 +112,9 @@ def _marks(ax, elev: float, azim: float) -> None:
     for p, m, lab in ((np.array([0, 0, 1.0]), "*", "q_d"), (np.array([0, 0, -1.0]), "X", "-q_d")):
         xy, d = project(p, elev, azim)
         ax.plot(*xy, m, ms=8, color="k", alpha=1.0 if d >= 0 else 0.3, zorder=5)
-        ax.annotate(lab, xy, xytext=(4, 4), textcoords="offset points", fontsize=7,
-                    alpha=1.0 if d >= 0 else 0.4)
+        ax.annotate(
+            lab, xy, xytext=(4, 4), textcoords="offset points", fontsize=7, alpha=1.0 if d >= 0 else 0.4
+        )
 
 
 def sphere_png(
@@ -146,7 +153,7 @@ def sphere_png(
         ax.set_ylim(-1.08, 1.08)
         ax.set_aspect("equal")
         ax.axis("off")
-    for ax in list(axes.flat)[len(panels):]:
+    for ax in list(axes.flat)[len(panels) :]:
         ax.axis("off")
     sm = plt.cm.ScalarMappable(norm=norm, cmap=CMAP)
     fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label=r"$\omega \cdot e_3$ (rad/s)")
@@ -169,24 +176,50 @@ def sphere_figure(q: np.ndarray, spin: np.ndarray, *, title: str = ""):
     r = 0.985  # just inside the paths, which lie on the unit sphere
     data = [
         go.Surface(
-            x=r * np.cos(u) * np.sin(v), y=r * np.sin(u) * np.sin(v), z=r * np.cos(v),
-            colorscale=[[0, "rgb(235,235,235)"], [1, "rgb(235,235,235)"]], showscale=False,
-            opacity=1.0, hoverinfo="skip", name="S^2",
+            x=r * np.cos(u) * np.sin(v),
+            y=r * np.sin(u) * np.sin(v),
+            z=r * np.cos(v),
+            colorscale=[[0, "rgb(235,235,235)"], [1, "rgb(235,235,235)"]],
+            showscale=False,
+            opacity=1.0,
+            hoverinfo="skip",
+            name="S^2",
         )
     ]
     cmid = 0.0 if lo < 0.0 < hi else None
     for k in range(q.shape[0]):
         data.append(
             go.Scatter3d(
-                x=q[k, :, 0], y=q[k, :, 1], z=q[k, :, 2], mode="lines", name=f"point {k}",
-                line=dict(color=spin[k], colorscale="RdBu_r", cmin=lo, cmax=hi, cmid=cmid, width=4,
-                          showscale=k == 0, colorbar=dict(title="ω·e3 (rad/s)")),
+                x=q[k, :, 0],
+                y=q[k, :, 1],
+                z=q[k, :, 2],
+                mode="lines",
+                name=f"point {k}",
+                line=dict(
+                    color=spin[k],
+                    colorscale="RdBu_r",
+                    cmin=lo,
+                    cmax=hi,
+                    cmid=cmid,
+                    width=4,
+                    showscale=k == 0,
+                    colorbar=dict(title="ω·e3 (rad/s)"),
+                ),
                 hovertemplate="spin %{line.color:.1f} rad/s<extra>point " + str(k) + "</extra>",
             )
         )
     for p, name in (((0, 0, 1), "q_d"), ((0, 0, -1), "-q_d")):
-        data.append(go.Scatter3d(x=[p[0]], y=[p[1]], z=[p[2]], mode="markers+text", text=[name],
-                                 marker=dict(size=4, color="black"), name=name))
+        data.append(
+            go.Scatter3d(
+                x=[p[0]],
+                y=[p[1]],
+                z=[p[2]],
+                mode="markers+text",
+                text=[name],
+                marker=dict(size=4, color="black"),
+                name=name,
+            )
+        )
     fig = go.Figure(data=data)
     fig.update_layout(
         title=title,

@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..metrics import Spectrum  # noqa: E402
-from ..simulate import SimulationResult  # noqa: E402
+from pdav.analysis.metrics import Spectrum  # noqa: E402
+from pdav.integrate.simulate import SimulationResult  # noqa: E402
 
 __all__ = ["fig2_panels"]
 

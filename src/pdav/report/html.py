@@ -11,7 +11,7 @@ import html
 import json
 from pathlib import Path
 
-from .model import Section
+from pdav.report.model import Section
 
 __all__ = ["render_report"]
 

@@ -17,11 +17,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..io import atomic_write_text, dumps_json, staged_output
-from ..params import Scenario
-from ..scenario import scenario_digest, scenario_to_dict
-from .html import render_report
-from .model import Section, section_from_dict
+from pdav.io.output import atomic_write_text, dumps_json, staged_output
+from pdav.io.scenario import scenario_digest, scenario_to_dict
+from pdav.model.params import Scenario
+from pdav.report.html import render_report
+from pdav.report.model import Section, section_from_dict
 
 __all__ = ["ReproduceResult", "reproduce", "study_key"]
 
@@ -60,7 +60,7 @@ def code_digest() -> str:
 
 def study_key(sc: Scenario, name: str, code: str | None = None) -> str:
     """Cache key of one study: the resolved scenario, pdav's version and code, the study."""
-    from .. import __version__
+    from pdav import __version__
 
     code = code_digest() if code is None else code
     blob = f"{scenario_digest(sc)}|{__version__}|{code}|{name}".encode()
@@ -107,8 +107,8 @@ def reproduce(
     use_cache: bool = True,
 ) -> ReproduceResult:
     """Run ``studies`` (default: all of :data:`pdav.report.studies.STUDIES`) into ``out``."""
-    from .. import __version__
-    from .studies import STUDIES
+    from pdav import __version__
+    from pdav.report.studies import STUDIES
 
     studies = STUDIES if studies is None else studies
     out = Path(out)

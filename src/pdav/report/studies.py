@@ -10,9 +10,9 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from ..io import dumps_json
-from ..params import Scenario
-from .model import Figure, Finding, Row, Section, difference
+from pdav.io.output import dumps_json
+from pdav.model.params import Scenario
+from pdav.report.model import Figure, Finding, Row, Section, difference
 
 __all__ = ["simulate_study", "STUDIES"]
 
@@ -30,11 +30,11 @@ def _bound_row(quantity: str, paper_text: str, bound: float, value: float, unit:
 
 def simulate_study(sc: Scenario, out: Path) -> Section:
     """Sec. IV, Fig. 2: the tracking case with the literal and the consistent reference."""
-    from ..dataset import simulation_dataset
-    from ..io import write_netcdf
-    from ..metrics import spectra, tracking_summary
-    from ..plots.tracking import fig2_panels
-    from ..simulate import simulate
+    from pdav.analysis.metrics import spectra, tracking_summary
+    from pdav.integrate.simulate import simulate
+    from pdav.io.dataset import simulation_dataset
+    from pdav.io.output import write_netcdf
+    from pdav.plots.tracking import fig2_panels
 
     res = simulate(sc)
     spec = spectra(res)
@@ -153,9 +153,9 @@ def _spectrum_figures(spec: dict, out: Path, est_hz: float, paper_hz: float) -> 
 
 def frequency_study(sc: Scenario, out: Path) -> Section:
     """Sec. VI: the nutation estimate eq:freqest against every measured line."""
-    from ..cli.frequency import frequency_report
-    from ..frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ, measure
-    from ..simulate import simulate
+    from pdav.analysis.frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ, measure
+    from pdav.cli.frequency import frequency_report
+    from pdav.integrate.simulate import simulate
 
     res = simulate(sc)
     rep = frequency_report(sc, res=res)
@@ -276,8 +276,8 @@ def linearize_study(sc: Scenario, out: Path) -> Section:
     """Secs. V-VII: eq:mat at both equilibria, frozen (paper) against the true exponents."""
     import numpy as np
 
-    from ..cli.linearize import linearize_report
-    from ..stability_sweep import critical_spins, stability_sweep, sweep_figure, sweep_table
+    from pdav.analysis.stability import critical_spins, stability_sweep, sweep_figure, sweep_table
+    from pdav.cli.linearize import linearize_report
 
     reps = {w: linearize_report(sc, w, None) for w in ("desired", "antipodal")}
     rows: list[Row] = []
@@ -324,7 +324,7 @@ def linearize_study(sc: Scenario, out: Path) -> Section:
     spins = np.linspace(200.0, 2000.0, 10)
     ds = stability_sweep(sc, spins)
     sweep_figure(ds, out / "stability_sweep.png")
-    from ..io import write_netcdf
+    from pdav.io.output import write_netcdf
 
     write_netcdf(ds, out / "stability_sweep.nc")
     crit = critical_spins(ds)
@@ -402,17 +402,17 @@ def _median(xs) -> float:
 
 def manifold_study(sc: Scenario, out: Path) -> Section:
     """Sec. VIII: flows near the saddle's stable manifold and into the desired focus."""
-    from .. import manifold as mf
-    from ..cli.manifold import manifold_figures
-    from ..io import write_netcdf
-    from ..plots.sphere import sphere_figure
+    from pdav.analysis import manifold as mf
+    from pdav.cli.manifold import manifold_figures
+    from pdav.io.output import write_netcdf
+    from pdav.plots.sphere import sphere_figure
 
     st_paper = mf.study(sc, "antipodal", "paper")
     st_true = mf.study(sc, "antipodal", "true")
     st_focus = mf.study(sc, "desired")
     saddle = mf.summarize(st_paper, st_true, mf.observations(st_paper))
     focus = mf.summarize(st_focus, None, mf.observations(st_focus))
-    from ..cli.manifold import flows_dataset
+    from pdav.cli.manifold import flows_dataset
 
     write_netcdf(flows_dataset(st_paper), out / "flows_saddle.nc")
     write_netcdf(flows_dataset(st_focus), out / "flows_focus.nc")

@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from . import so3
-from .params import Reference
+from pdav import so3
+from pdav.model.params import Reference
 
 __all__ = ["ReferenceArrays", "ReferenceState", "reference_arrays", "reference_state", "min_snap"]
 

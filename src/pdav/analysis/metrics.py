@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .simulate import SimulationResult
+from pdav.integrate.simulate import SimulationResult
 
 __all__ = [
     "Spectrum",
@@ -41,7 +41,12 @@ class SpectralPeak:
 
 @dataclass(frozen=True)
 class Spectrum:
-    """One-sided amplitude spectrum of one signal over a window ``[t0, t1]`` (s)."""
+    """One-sided amplitude spectrum of one signal over a window ``[t0, t1]`` (s).
+
+    The one spectrum type of pdav (tracking metrics and the frequency analysis alike):
+    Hann window, bin width ``resolution_hz`` = ``fs / N``, peaks strongest first and
+    refined below the bin by :func:`hann_interpolate`.
+    """
 
     name: str
     freqs: np.ndarray  # Hz
@@ -49,6 +54,11 @@ class Spectrum:
     resolution_hz: float
     window_s: tuple[float, float]
     peaks: tuple[SpectralPeak, ...]
+    description: str = ""
+
+    def amplitude_at(self, hz: float) -> float:
+        """Spectrum amplitude (signal units) at the bin nearest ``hz``."""
+        return float(self.amplitude[int(np.argmin(np.abs(self.freqs - hz)))])
 
     def to_dict(self) -> dict:
         return {
@@ -56,7 +66,26 @@ class Spectrum:
             "peaks": [{"hz": p.hz, "amplitude": p.amplitude} for p in self.peaks],
             "resolution_hz": self.resolution_hz,
             "window_s": list(self.window_s),
+            "window": "hann",
+            "interpolation": "hann three-bin ratio",
+            "description": self.description,
         }
+
+    def to_xarray(self):
+        """The spectrum as an xarray DataArray over ``frequency`` (Hz)."""
+        import xarray as xr
+
+        return xr.DataArray(
+            self.amplitude,
+            coords={"frequency": ("frequency", self.freqs, {"units": "Hz"})},
+            dims=("frequency",),
+            name=self.name,
+            attrs={
+                "long_name": f"Hann amplitude spectrum of {self.description or self.name}",
+                "resolution_hz": self.resolution_hz,
+                "window_s": list(self.window_s),
+            },
+        )
 
 
 def amplitude_spectrum(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:

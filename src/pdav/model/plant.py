@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import Array
 
-from . import so3
-from .model_arrays import PlantArrays
+from pdav import so3
+from pdav.model.arrays import PlantArrays
 
 __all__ = ["external_torque", "omega_dot", "known_torque"]
 

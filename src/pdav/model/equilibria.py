@@ -23,14 +23,16 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax.numpy as jnp
 from jax import Array
 
-from . import so3
-from .errors import ParameterError
-from .model_arrays import GainArrays, gain_arrays
-from .params import Scenario
-from .reference import ReferenceState
+from pdav import so3
+from pdav.errors import ParameterError
+from pdav.model.arrays import GainArrays, gain_arrays
+from pdav.model.params import Scenario
+from pdav.model.reference import ReferenceState
 
 __all__ = ["Equilibrium", "equilibrium", "constant_reference", "EQUILIBRIA"]
 
@@ -81,7 +83,7 @@ class Equilibrium(NamedTuple):
 def constant_reference(spin: float) -> ReferenceState:
     """The reference of Sec. eig: ``R_d = I``, ``q_d = e3``, ``omega_d = spin e3``, zero rates.
 
-    This is also what both reference kinds of :mod:`pdav.reference` give during a hold: the
+    This is also what both reference kinds of :mod:`pdav.model.reference` give during a hold: the
     consistent kind spins ``R_d`` about ``e3``, but eq:cld sees ``R_d`` only through
     ``q_d`` and ``R_d omega_d = spin e3``, which it leaves unchanged.
     """

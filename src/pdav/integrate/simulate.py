@@ -16,14 +16,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import so3
-from .closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
-from .errors import IntegrationError
-from .params import Scenario
+from pdav import so3
+from pdav.errors import IntegrationError
+from pdav.model.closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
+from pdav.model.params import Scenario
 
 __all__ = ["SimulationResult", "simulate", "initial_state", "sample_diagnostics"]
 
@@ -112,7 +114,7 @@ def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
 
 
 def _run_rkmk4(sc: Scenario, R0, w0, n_samples: int, progress: Progress | None):
-    from .integrate.compiled import pack, run_chunk
+    from pdav.integrate.compiled import pack, run_chunk
 
     integ = sc.integrator
     h, sps = integ.step, integ.steps_per_sample
@@ -138,7 +140,7 @@ def _run_rkmk4(sc: Scenario, R0, w0, n_samples: int, progress: Progress | None):
 
 
 def _run_adaptive(sc: Scenario, R0, w0, ts: np.ndarray, progress: Progress | None):
-    from .integrate.adaptive import adaptive_flow
+    from pdav.integrate.adaptive import adaptive_flow
 
     def field(la, t, R, w):  # noqa: N803
         return closed_loop_rhs(la, t, R, w), None

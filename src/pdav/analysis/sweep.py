@@ -13,7 +13,7 @@ A sweep is described by a SPEC.toml::
     "reference.segment_duration" = [1.0, 2.0]   # s, every segment
     "model.inertia_scale" = [0.9, 1.0, 1.1]     # controller's J = scale * true J
 
-    [flow]                       # pdav.batch.FlowSettings: horizon, step, tol, ...
+    [flow]                       # pdav.integrate.batch.FlowSettings: horizon, step, tol, ...
     horizon = 0.05
 
     [convergence]                # options of the analysis
@@ -28,7 +28,7 @@ Every table is checked when the spec is read (:data:`ANALYSIS_OPTIONS`): an unkn
 option, or a value of the wrong type or range, is a :class:`pdav.ScenarioError` before any
 grid point runs.
 
-The convergence analysis holds the reference at ``R_d = I`` (:func:`pdav.basin.basin_scenario`)
+The convergence analysis holds the reference at ``R_d = I`` (:func:`pdav.analysis.basin.basin_scenario`)
 unless ``keep_reference = true``, so ``reference.segment_duration`` only matters with that
 option or with ``analysis = "tracking"`` (the scenario's manoeuvre from its initial state).
 
@@ -55,12 +55,12 @@ from typing import Any, NamedTuple
 import numpy as np
 import xarray as xr
 
-from .basin import convergence_map, psi0_statistics
-from .batch import FlowSettings, batch_flow
-from .errors import ParameterError, PdavError, ScenarioError
-from .io import staged_output, write_netcdf
-from .params import Gains, Plant, Scenario
-from .scenario import load_scenario, scenario_digest
+from pdav.analysis.basin import convergence_map, psi0_statistics
+from pdav.errors import ParameterError, PdavError, ScenarioError
+from pdav.integrate.batch import FlowSettings, batch_flow
+from pdav.io.output import staged_output, write_netcdf
+from pdav.io.scenario import load_scenario, scenario_digest
+from pdav.model.params import Gains, Plant, Scenario
 
 __all__ = [
     "SweepSpec",
@@ -114,7 +114,7 @@ PARAMETERS: dict[str, Callable[[Scenario, float], Scenario]] = {
 
 
 def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
-    """A small convergence map per grid point, summarised (see :mod:`pdav.basin`)."""
+    """A small convergence map per grid point, summarised (see :mod:`pdav.analysis.basin`)."""
     keep = bool(opts.get("keep_reference", False))
     ds = convergence_map(sc, int(opts.get("points", 64)), opts.get("spins"), settings, keep_reference=keep)
     conv = ds["converged"].values
@@ -137,7 +137,7 @@ def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> 
 
 def _tracking(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
     """The scenario's own manoeuvre from its initial state: largest pointing error, end error."""
-    from . import so3
+    from pdav import so3
 
     horizon = float(opts.get("horizon", sc.reference.duration))
     s = dataclasses.replace(settings, horizon=horizon, chunk_size=1)
@@ -157,14 +157,14 @@ def _tracking(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tup
 
 def _exponents(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
     """Frozen (the paper's eq:mat) and true (time-invariant body-frame) exponents at both
-    equilibria (eq:des, eq:anti), from :mod:`pdav.linearize` and :mod:`pdav.floquet`.
+    equilibria (eq:des, eq:anti), from :mod:`pdav.analysis.linearize` and :mod:`pdav.analysis.floquet`.
 
     These linearize eq:cld, which depends on the gains and the spin only: the model
     mismatch parameters do not enter (use the convergence analysis for those).
     """
-    from .equilibria import equilibrium
-    from .floquet import true_linearization
-    from .linearize import frozen_eigen
+    from pdav.analysis.floquet import true_linearization
+    from pdav.analysis.linearize import frozen_eigen
+    from pdav.model.equilibria import equilibrium
 
     out: dict[str, float] = {}
     for which in ("desired", "antipodal"):
@@ -296,9 +296,7 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
     grid = []
     for name, values in params.items():
         if name not in PARAMETERS:
-            raise ScenarioError(
-                f"sweep spec: unknown parameter {name!r}; sweepable: {', '.join(PARAMETERS)}"
-            )
+            raise ScenarioError(f"sweep spec: unknown parameter {name!r}; sweepable: {', '.join(PARAMETERS)}")
         if not (
             isinstance(values, list)
             and values
@@ -449,7 +447,7 @@ def run_sweep(
     pending = [k for k in range(len(groups)) if k not in results]
     if progress is not None:
         progress(reused, len(groups))
-    from .cluster import run_tasks
+    from pdav.integrate.cluster import run_tasks
 
     computed_steps = 0
     tasks = [partial(_sweep_chunk, spec, groups[k]) for k in pending]

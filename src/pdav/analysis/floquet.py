@@ -35,18 +35,20 @@ import math
 from functools import partial
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 from jax import Array
 
-from . import so3
-from .control import commanded_omega_dot, errors
-from .equilibria import Equilibrium
-from .errors import ParameterError
-from .integrate import sample_flow
-from .linearize import classify, clean, paper_order, real_stable_basis
+from pdav import so3
+from pdav.analysis.linearize import classify, clean, paper_order, real_stable_basis
+from pdav.errors import ParameterError
+from pdav.integrate import sample_flow
+from pdav.model.control import commanded_omega_dot, errors
+from pdav.model.equilibria import Equilibrium
 
 __all__ = [
     "FRAMES",
@@ -150,11 +152,11 @@ def _true_A(eq: Equilibrium, frame: str) -> Array:
 def full_A(R: Array, omega: Array, ref_state, gains) -> Array:  # noqa: N803
     """Jacobian of eq:cld on SO(3) x R^3 in the paper's chart ``R(eps) = exp(eps S(xi)) R``.
 
-    Same ``dw`` rows as :func:`pdav.linearize.autodiff_A`; the ``xi`` rows are the variation
+    Same ``dw`` rows as :func:`pdav.analysis.linearize.autodiff_A`; the ``xi`` rows are the variation
     of ``R_dot = R S(omega)`` itself, ``xi_dot = R dw`` (no tangency constraint). At an
     equilibrium this is the periodic ``A(t)`` at ``t = 0`` of the full system.
     """
-    from .linearize import _omega_rate
+    from pdav.analysis.linearize import _omega_rate
 
     def field(x):
         xi, dw = x[:3], x[3:]

@@ -11,8 +11,13 @@ Sections and keys (any left out take the paper's values)::
     [integrator]        method = "rkmk4" | "adaptive", step (s), sample_rate (Hz), rtol, atol
     [initial]           rotation_vector (rad), omega (rad/s; default spin e3)
     [mismatch]          inertia_error, asymmetry_error, arm_offset (m): builds
-                        [controller_model] from [plant] (pdav.mismatch.Mismatch); not
+                        [controller_model] from [plant] (pdav.model.mismatch.Mismatch); not
                         together with [controller_model]
+    [implementation]    sample_rate (Hz, required), delay (s): the sampled controller
+    [actuator]          torque_limit = [x, y, z] (N m), rate_limit (N m/s), bandwidth_hz
+    [sensors]           gyro_noise_density (rad/s/sqrt(Hz)), gyro_bias = [x, y, z] (rad/s),
+                        gyro_range (rad/s), attitude_noise (rad), seed (integer)
+                        (the last three: pdav.model.implementation, docs/implementation.md)
 """
 
 from __future__ import annotations
@@ -25,8 +30,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .errors import ParameterError, ScenarioError
-from .params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
+from pdav.errors import ParameterError, ScenarioError
+from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
+from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
 
 __all__ = ["load_scenario", "parse_scenario", "paper_scenario", "scenario_to_dict", "scenario_digest"]
 
@@ -37,8 +43,12 @@ _SECTIONS: dict[str, type] = {
     "reference": Reference,
     "integrator": Integrator,
     "initial": Initial,
-    "mismatch": dict,  # pdav.mismatch.Mismatch, imported where used
+    "mismatch": dict,  # pdav.model.mismatch.Mismatch, imported where used
+    "implementation": Implementation,
+    "actuator": Actuator,
+    "sensors": Sensors,
 }
+_HARDWARE = ("implementation", "actuator", "sensors")  # absent = the ideal continuous loop
 _SEGMENT_KEYS = {f.name for f in dataclasses.fields(Segment)}
 _STRING_KEYS = {("reference", "kind"), ("integrator", "method")}
 
@@ -116,7 +126,7 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
         base = {f.name: getattr(plant, f.name) for f in dataclasses.fields(Plant)}
         model = _build("controller_model", Plant, data["controller_model"], base)
     if "mismatch" in data:
-        from .mismatch import Mismatch, model_plant
+        from pdav.model.mismatch import Mismatch, model_plant
 
         if model is not None:
             raise ScenarioError("[mismatch] and [controller_model] cannot both be given; use one")
@@ -124,14 +134,27 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
             model = model_plant(plant, _build("mismatch", Mismatch, data["mismatch"]))
         except ParameterError as e:
             raise ScenarioError(f"[mismatch] {e}") from None
-    return Scenario(
+    hardware = {}
+    for name in _HARDWARE:
+        if name in data:
+            table = data[name]
+            if name == "implementation" and isinstance(table, dict) and "sample_rate" not in table:
+                raise ScenarioError("[implementation] needs sample_rate (Hz) for the zero-order hold")
+            hardware[name] = _build(name, _SECTIONS[name], table)
+    sc = Scenario(
         plant=plant,
         controller_model=model,
         gains=_build("gains", Gains, data.get("gains", {})),
         reference=_build("reference", Reference, data.get("reference", {})),
         integrator=_build("integrator", Integrator, data.get("integrator", {})),
         initial=_build("initial", Initial, data.get("initial", {})),
+        **hardware,
     )
+    try:
+        check_sections(sc)
+    except ParameterError as e:
+        raise ScenarioError(str(e)) from None
+    return sc
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
@@ -170,6 +193,9 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
         d.pop("controller_model", None)
     if d["initial"]["omega"] is None:
         d["initial"].pop("omega")
+    for name in _HARDWARE:  # absent sections leave the dict (and the digest) as before
+        if d.get(name) is None:
+            d.pop(name, None)
     return d
 
 

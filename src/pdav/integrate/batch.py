@@ -39,12 +39,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from . import so3
-from .closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
-from .errors import ParameterError
-from .integrate import STEPPERS
-from .params import Scenario
-from .reference import reference_state
+from pdav import so3
+from pdav.errors import ParameterError
+from pdav.integrate import STEPPERS
+from pdav.model.closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
+from pdav.model.params import Scenario
+from pdav.model.reference import reference_state
 
 __all__ = [
     "FlowSettings",
@@ -310,18 +310,18 @@ def batch_flow(
     """Integrate ``N`` initial states of the closed loop and reduce each on the fly.
 
     Args:
-        model: a :class:`~pdav.params.Scenario` (its plant, controller model, gains and
+        model: a :class:`~pdav.model.params.Scenario` (its plant, controller model, gains and
             reference are used; its integrator and initial state are not) or ready
-            :class:`~pdav.closed_loop.LoopArrays`.
+            :class:`~pdav.model.closed_loop.LoopArrays`.
         R0: initial attitudes (N, 3, 3), body to inertial. omega0: body rates (N, 3), rad/s.
         settings: horizon, step, tolerances, chunk size, stepper.
         client: a ``distributed.Client`` to spread the chunks over (see
-            :mod:`pdav.cluster`); ``None`` runs them here. Same numbers either way.
+            :mod:`pdav.integrate.cluster`); ``None`` runs them here. Same numbers either way.
         threads: chunks run at once in this process when ``client`` is ``None``
             (default: one per CPU core).
         progress: called as ``progress(done, total)`` after each chunk.
     """
-    from .cluster import run_tasks
+    from pdav.integrate.cluster import run_tasks
 
     chunks = chunk_tasks(model, R0, omega0, settings)
     n = chunks[-1][1]
@@ -387,7 +387,6 @@ def memory_per_trajectory(
     ).compile()
     m = compiled.memory_analysis()
     total = float(
-        m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
-        - m.alias_size_in_bytes
+        m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
     )
     return {"bytes_per_trajectory": total / b, "chunk_bytes": total, "chunk_size": b}

@@ -12,11 +12,11 @@ from typing import NamedTuple
 
 from jax import Array
 
-from . import plant as plant_mod
-from .control import commanded_omega_dot, control_torque, errors
-from .model_arrays import GainArrays, PlantArrays, gain_arrays, plant_arrays
-from .params import Scenario
-from .reference import ReferenceArrays, reference_arrays, reference_state
+from pdav.model import plant as plant_mod
+from pdav.model.arrays import GainArrays, PlantArrays, gain_arrays, plant_arrays
+from pdav.model.control import commanded_omega_dot, control_torque, errors
+from pdav.model.params import Scenario
+from pdav.model.reference import ReferenceArrays, reference_arrays, reference_state
 
 __all__ = ["LoopArrays", "loop_arrays", "closed_loop_rhs", "cld_rhs", "torque_and_errors"]
 

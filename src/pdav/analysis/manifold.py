@@ -5,11 +5,11 @@ constant (:func:`manifold_scenario`):
 
 - :func:`saddle_points` samples the local stable eigenspace of the antipodal saddle per
   eq:elocs. ``method="paper"`` uses the frozen eigenvectors of eq:mat
-  (:func:`pdav.linearize.frozen_eigen`): ``v1``, ``v5`` and either ``v4`` (the stable real
+  (:func:`pdav.analysis.linearize.frozen_eigen`): ``v1``, ``v5`` and either ``v4`` (the stable real
   spin mode, ``lambda_4 = -gamma``, the default) or the printed ``v3`` (``lambda_3 = 0``,
   ``v3 = e3``; DESIGN item 4). ``method="true"`` is pdav's own: the same point with its
   component in the unstable subspace of the *true* time-invariant linearization
-  (:func:`pdav.floquet.true_linearization`) removed, i.e. the spectral projection onto
+  (:func:`pdav.analysis.floquet.true_linearization`) removed, i.e. the spectral projection onto
   ``E^s + E^c`` along ``E^u``, so both methods share ``epsilon``, ``sigma`` and the theta
   grid. (``E^c`` is the neutral turn about the pointing axis: moving along it goes to
   another member of the family of relative equilibria, which has the same stable set.)
@@ -25,7 +25,7 @@ constant (:func:`manifold_scenario`):
 Perturbation convention. eq:elocs writes ``q = exp(S(Delta_q x)) (-q_d)`` and ``omega =
 -omega_d + Delta_omega x``, ``x = (xi, dw)``; ``q`` alone does not fix ``R``. pdav uses
 ``R = exp(S(xi)) R_e`` (eq:delR at ``t = 0``), whose third column is exactly that ``q``, with
-``R_e = exp(pi S(e1))`` (:func:`pdav.equilibria.equilibrium`). Read literally, eq:elocs puts
+``R_e = exp(pi S(e1))`` (:func:`pdav.model.equilibria.equilibrium`). Read literally, eq:elocs puts
 the ``varsigma`` term only into ``omega`` and ``v3 = e3`` has no ``omega`` part: with ``v3``
 the ``varsigma sin(theta)`` term vanishes, so the points are ``theta``-symmetric
 (``theta_j`` and ``theta_{n-j}`` coincide). With ``v4 = e6`` it perturbs the spin.
@@ -38,22 +38,24 @@ import math
 from functools import partial
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 from jax import Array
 
-from . import so3
-from .closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
-from .equilibria import Equilibrium, equilibrium
-from .errors import IntegrationError, ParameterError
-from .floquet import true_linearization
-from .integrate.lgvi import closed_loop_torque, lgvi_step_torque
-from .integrate.lie_rk import rkmk4_step
-from .linearize import frozen_eigen
-from .params import Reference, Scenario
-from .reference import reference_state
+from pdav import so3
+from pdav.analysis.floquet import true_linearization
+from pdav.analysis.linearize import frozen_eigen
+from pdav.errors import IntegrationError, ParameterError
+from pdav.integrate.lgvi import closed_loop_torque, lgvi_step_torque
+from pdav.integrate.lie_rk import rkmk4_step
+from pdav.model.closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
+from pdav.model.equilibria import Equilibrium, equilibrium
+from pdav.model.params import Reference, Scenario
+from pdav.model.reference import reference_state
 
 __all__ = [
     "PAPER_EPSILON",
@@ -116,7 +118,7 @@ def manifold_scenario(sc: Scenario) -> Scenario:
     The plant, controller model, gains, spin and integrator step are kept; the pointing
     segments and hold are dropped (a reference with no segments is a pure hold at ``R_d =
     I``). Both reference kinds give the same closed loop then (see
-    :func:`pdav.equilibria.constant_reference`).
+    :func:`pdav.model.equilibria.constant_reference`).
     """
     ref = Reference(kind=sc.reference.kind, spin=sc.reference.spin, hold=0.0, segments=())
     return dataclasses.replace(sc, reference=ref)
@@ -213,7 +215,8 @@ def saddle_points(
     # paper order (Sec. anti): v1 stable pair, v3 lambda = 0, v4 = -gamma, v5 = conj(v1)
     if not (lam[0].real < 0.0 and lam[3].real < 0.0 and abs(lam[2]) < 1e-6 * abs(lam[3])):
         raise ParameterError(
-            "equilibrium", "antipodal",
+            "equilibrium",
+            "antipodal",
             f"frozen eigenvalues {lam} are not in the paper's pattern (v1, v5 stable, "
             "lambda_3 = 0, lambda_4 < 0); eq:elocs does not apply to these gains",
         )
@@ -436,8 +439,14 @@ def flow(
     n_steps = n_out * save_every
     h_eff = math.copysign(abs(duration) / n_steps, duration)
     Rs, ws, dss, dds, st, rmax, orth, wmax = _flow_kernel(  # noqa: N806
-        la, jnp.asarray(R0), jnp.asarray(w0), jnp.asarray(h_eff), jnp.asarray(threshold),
-        jnp.asarray(save_every, dtype=jnp.int64), n_out, integrator,
+        la,
+        jnp.asarray(R0),
+        jnp.asarray(w0),
+        jnp.asarray(h_eff),
+        jnp.asarray(threshold),
+        jnp.asarray(save_every, dtype=jnp.int64),
+        n_out,
+        integrator,
     )
     ws = np.asarray(ws)
     if not np.all(np.isfinite(ws)):
@@ -526,8 +535,13 @@ def study(
         raise ParameterError("h", h, "must be a positive, finite step in s")
     if which == "antipodal":
         pts = saddle_points(
-            sc, n_points, epsilon,
-            PAPER_VARSIGMA_SADDLE if varsigma is None else varsigma, sigma, method, spin_vector,
+            sc,
+            n_points,
+            epsilon,
+            PAPER_VARSIGMA_SADDLE if varsigma is None else varsigma,
+            sigma,
+            method,
+            spin_vector,
         )
         t_max = FIG3_TIMES[-1] if t_max is None else t_max
     elif which == "desired":
@@ -732,14 +746,16 @@ def summarize(
     flows = (st.backward, st.forward_from_backward, st.forward_from_sample)
     trajectories = []
     for k in range(pts.theta.size):
-        trajectories.append({
-            "theta": float(pts.theta[k]),
-            "x": pts.x[k],
-            "unstable_component": float(pts.unstable_norm[k]),
-            "backward": _stats(st.backward.approach, k),
-            "forward_from_sample": _stats(st.forward_from_sample.approach, k),
-            "forward_from_backward": _stats(st.forward_from_backward.approach, k),
-        })
+        trajectories.append(
+            {
+                "theta": float(pts.theta[k]),
+                "x": pts.x[k],
+                "unstable_component": float(pts.unstable_norm[k]),
+                "backward": _stats(st.backward.approach, k),
+                "forward_from_sample": _stats(st.forward_from_sample.approach, k),
+                "forward_from_backward": _stats(st.forward_from_backward.approach, k),
+            }
+        )
     out = {
         "equilibrium": pts.equilibrium,
         "method": pts.method,
@@ -799,13 +815,13 @@ def refine_points(
 
     Unknowns: the two coordinates ``a`` of the correction ``x0 + Q_u a`` in the true
     unstable subspace; equations: the unstable coordinates of the state at ``horizon``
-    (s) in the co-rotating chart (:func:`pdav.floquet.coordinates`) vanish. The Jacobian is
+    (s) in the co-rotating chart (:func:`pdav.analysis.floquet.coordinates`) vanish. The Jacobian is
     the linear one, ``C_u expm(A T) Q_u`` (a chord iteration; the flow within 1e-6 of the
     saddle is linear to ~1e-6 and the integrator's to ``(h lambda)^2``). What it can reach
     is bounded by how finely ``omega`` near 1000 rad/s can be represented (see
     :func:`precision_limit`).
     """
-    from .floquet import coordinates
+    from pdav.analysis.floquet import coordinates
 
     if pts.equilibrium != "antipodal":
         raise ParameterError("points", pts.equilibrium, "shooting applies to the antipodal saddle only")
@@ -819,7 +835,7 @@ def refine_points(
     eq = equilibrium(sc, "antipodal")
     qu, qsc, _ = unstable_split(eq)
     basis = np.hstack([qsc, qu])
-    cu = np.linalg.inv(basis)[qsc.shape[1]:]  # unstable coordinates of a chart vector
+    cu = np.linalg.inv(basis)[qsc.shape[1] :]  # unstable coordinates of a chart vector
     A = np.asarray(true_linearization(eq, "inertial").A)
     jac = cu @ scipy.linalg.expm(A * horizon) @ qu
 

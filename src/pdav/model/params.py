@@ -2,7 +2,7 @@
 
 Every dataclass checks its fields on construction and raises :class:`ParameterError`
 naming the field, the value and the rule it broke. The numerical kernels do not take
-these objects directly; they take the plain arrays of :mod:`pdav.model_arrays`, so the
+these objects directly; they take the plain arrays of :mod:`pdav.model.arrays`, so the
 validated objects never meet a JAX tracer.
 """
 
@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from .errors import ParameterError
+from pdav.errors import ParameterError
+
+if TYPE_CHECKING:  # implementation.py imports this module's validators
+    from pdav.model.implementation import Actuator, Implementation, Sensors
 
 __all__ = [
     "Plant",
@@ -272,6 +275,10 @@ class Scenario:
     integrator: Integrator = field(default_factory=Integrator)
     initial: Initial = field(default_factory=Initial)
     controller_model: Plant | None = None
+    # issue 14 (pdav.model.implementation): None = the ideal continuous loop
+    implementation: Implementation | None = None
+    actuator: Actuator | None = None
+    sensors: Sensors | None = None
 
     @property
     def controller_plant(self) -> Plant:

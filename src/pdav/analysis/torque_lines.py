@@ -1,4 +1,4 @@
-"""Model mismatch stated simply, and the analytic torque lines of a spinning, asymmetric body.
+"""The analytic torque lines of a spinning, asymmetric body, with and without model mismatch.
 
 Mismatch (:class:`Mismatch`): the controller's plant model differs from the true plant by
 
@@ -55,19 +55,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
+
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import so3
-from .errors import ParameterError
-from .metrics import amplitude_spectrum, find_peaks
-from .params import Plant, Scenario
-from .reference import reference_arrays, reference_state
-from .simulate import SimulationResult
+from pdav import so3
+from pdav.analysis.metrics import amplitude_spectrum, find_peaks
+from pdav.errors import ParameterError
+from pdav.integrate.simulate import SimulationResult
+from pdav.model.mismatch import Mismatch, apply_mismatch, inplane_asymmetry, model_plant
+from pdav.model.params import Plant, Scenario
+from pdav.model.reference import reference_arrays, reference_state
 
 __all__ = [
     "Mismatch",
@@ -82,73 +86,9 @@ __all__ = [
     "predict_torque",
     "LineComparison",
     "compare_lines",
+    "TorqueComparison",
     "compare_with_simulation",
 ]
-
-
-@dataclass(frozen=True)
-class Mismatch:
-    """How the controller's model differs from the true plant (all zero: a perfect model).
-
-    Attributes:
-        inertia_error: relative error of the model's inertia, ``J_model = (1 + e) J``.
-        asymmetry_error: relative error of the model's in-plane asymmetry ``kappa``;
-            ``-1`` means the model is axisymmetric about ``e3``.
-        arm_offset: error of the model's centre-of-mass position along ``e3`` (m).
-    """
-
-    inertia_error: float = 0.0
-    asymmetry_error: float = 0.0
-    arm_offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("inertia_error", "asymmetry_error", "arm_offset"):
-            v = getattr(self, name)
-            try:
-                f = float(v)
-            except (TypeError, ValueError):
-                raise ParameterError(name, v, "must be a real number") from None
-            if not math.isfinite(f):
-                raise ParameterError(name, v, "must be finite")
-            object.__setattr__(self, name, f)
-        if self.inertia_error <= -1.0:
-            raise ParameterError("inertia_error", self.inertia_error, "must be above -1 (J_model = (1+e) J)")
-
-    @property
-    def is_zero(self) -> bool:
-        return self.inertia_error == 0.0 and self.asymmetry_error == 0.0 and self.arm_offset == 0.0
-
-
-def inplane_asymmetry(J: np.ndarray) -> tuple[float, complex, float]:
-    """``(Jbar, kappa, J33)``: the in-plane mean ``(J11+J22)/2``, ``kappa = (J11-J22)/2 + i J12``
-    and the axial moment (kg m^2), the decomposition ``J v = Jbar v + kappa conj(v)`` in-plane."""
-    J = np.asarray(J, dtype=float)
-    return 0.5 * (J[0, 0] + J[1, 1]), complex(0.5 * (J[0, 0] - J[1, 1]), J[0, 1]), float(J[2, 2])
-
-
-def model_plant(plant: Plant, mismatch: Mismatch) -> Plant:
-    """The controller's model: ``plant`` with ``mismatch`` applied (validated like any Plant)."""
-    J = np.array(plant.inertia, dtype=float)
-    jbar, kappa, _ = inplane_asymmetry(J)
-    k = (1.0 + mismatch.asymmetry_error) * kappa
-    J[0, 0], J[1, 1], J[0, 1], J[1, 0] = jbar + k.real, jbar - k.real, k.imag, k.imag
-    J *= 1.0 + mismatch.inertia_error
-    try:
-        return dataclasses.replace(plant, inertia=tuple(map(tuple, J)), arm=plant.arm + mismatch.arm_offset)
-    except ParameterError as e:
-        raise ParameterError(
-            "mismatch",
-            mismatch,
-            f"gives an invalid model inertia ({e.rule}); keep |1 + asymmetry_error| |kappa| below "
-            "the in-plane mean (J11 + J22)/2 and inertia_error above -1",
-        ) from None
-
-
-def apply_mismatch(sc: Scenario, mismatch: Mismatch) -> Scenario:
-    """``sc`` with ``controller_model`` = the true plant with ``mismatch`` applied."""
-    return dataclasses.replace(
-        sc, controller_model=None if mismatch.is_zero else model_plant(sc.plant, mismatch)
-    )
 
 
 class IdealMotion(NamedTuple):
@@ -352,33 +292,70 @@ def compare_lines(
     return out
 
 
-def compare_with_simulation(res: SimulationResult, *, n: int = 2) -> dict:
-    """Predicted against simulated torque: lines, peaks per axis, and the tracking it cost.
+@dataclass(frozen=True)
+class TorqueComparison:
+    """Predicted against simulated torque (N m): lines, peaks per axis, the tracking it cost.
 
-    ``peak_torque``/``peak_torque_components`` hold the prediction (exact tracking plus the
-    model-error response), ``exact_tracking`` the prediction without that response.
+    ``peak_*_predicted`` hold the prediction (exact tracking plus the model-error response),
+    ``exact_*`` the prediction without that response; ``tracking``: the run's max Psi% and
+    max |e_omega3| (rad/s).
     """
+
+    lines: Mapping[str, LineComparison]
+    peak_torque_predicted: float
+    peak_torque_simulated: float
+    peak_components_predicted: tuple[float, float, float]
+    peak_components_simulated: tuple[float, float, float]
+    exact_peak_torque: float
+    exact_peak_components: tuple[float, float, float]
+    mismatch_response_poles: np.ndarray | None  # 1/s
+    max_pointing_error_percent: float
+    max_spin_error: float  # rad/s
+    max_abs_torque_difference: tuple[float, float, float]
+
+    def to_dict(self) -> dict:
+        return {
+            "lines": {k: v._asdict() for k, v in self.lines.items()},
+            "peak_torque": {"predicted": self.peak_torque_predicted, "simulated": self.peak_torque_simulated},
+            "peak_torque_components": {
+                "predicted": list(self.peak_components_predicted),
+                "simulated": list(self.peak_components_simulated),
+            },
+            "exact_tracking": {
+                "peak_torque": self.exact_peak_torque,
+                "peak_torque_components": list(self.exact_peak_components),
+            },
+            "mismatch_response_poles": self.mismatch_response_poles,
+            "tracking": {
+                "max_pointing_error_percent": self.max_pointing_error_percent,
+                "max_spin_error": self.max_spin_error,
+            },
+            "max_abs_torque_difference": list(self.max_abs_torque_difference),
+        }
+
+
+def _triple(a) -> tuple[float, float, float]:
+    return tuple(float(v) for v in np.asarray(a).ravel()[:3])  # type: ignore[return-value]
+
+
+def compare_with_simulation(res: SimulationResult, *, n: int = 2) -> TorqueComparison:
+    """Predicted against simulated torque: lines, peaks per axis, and the tracking it cost."""
     sc = res.scenario
     pred = predict_torque(sc, res.t)
     fs = sc.integrator.sample_rate
     lines = compare_lines(res.t, res.u, pred, fs, n=n)
     m = res.step_max
     exact = pred if pred.response is None else predict_torque(sc, res.t, mismatch=False)
-    return {
-        "lines": {k: v._asdict() for k, v in lines.items()},
-        "peak_torque": {"predicted": pred.peak_torque, "simulated": float(m[:, 5].max())},
-        "peak_torque_components": {
-            "predicted": pred.peak_components.tolist(),
-            "simulated": m[:, 2:5].max(axis=0).tolist(),
-        },
-        "exact_tracking": {
-            "peak_torque": exact.peak_torque,
-            "peak_torque_components": exact.peak_components.tolist(),
-        },
-        "mismatch_response_poles": None if pred.response is None else pred.response.poles,
-        "tracking": {
-            "max_pointing_error_percent": float(100.0 * m[:, 0].max() / 2.0),
-            "max_spin_error": float(m[:, 1].max()),
-        },
-        "max_abs_torque_difference": np.abs(res.u - pred.u).max(axis=0).tolist(),
-    }
+    return TorqueComparison(
+        lines=lines,
+        peak_torque_predicted=float(pred.peak_torque),
+        peak_torque_simulated=float(m[:, 5].max()),
+        peak_components_predicted=_triple(pred.peak_components),
+        peak_components_simulated=_triple(m[:, 2:5].max(axis=0)),
+        exact_peak_torque=float(exact.peak_torque),
+        exact_peak_components=_triple(exact.peak_components),
+        mismatch_response_poles=None if pred.response is None else pred.response.poles,
+        max_pointing_error_percent=float(100.0 * m[:, 0].max() / 2.0),
+        max_spin_error=float(m[:, 1].max()),
+        max_abs_torque_difference=_triple(np.abs(res.u - pred.u).max(axis=0)),
+    )

@@ -4,28 +4,30 @@ Perturbation coordinates (eq:delR, eq:delo): ``R(eps) = exp(eps S(xi)) R`` with 
 inertial rotation vector, body ``omega(eps) = omega + eps dw``; the state of eq:mat is
 ``x = (xi, dw)`` (rad, rad/s). :func:`paper_A` implements eq:mat with its blocks exactly as
 printed (using eq:deqe, eq:Ddeqe, eq:deoe); :func:`autodiff_A` differentiates the closed loop
-itself (:func:`pdav.control.errors` and :func:`pdav.control.commanded_omega_dot`, i.e.
+itself (:func:`pdav.model.control.errors` and :func:`pdav.model.control.commanded_omega_dot`, i.e.
 eq:cld) with ``jax.jacfwd``. Both work at any state and reference, not only at equilibria.
 
 :func:`frozen_eigen` gives the eigen-structure of ``A`` frozen at an equilibrium (what the
 paper prints, Sec. des and Sec. anti); the true exponents of the spinning equilibria are in
-:mod:`pdav.floquet`.
+:mod:`pdav.analysis.floquet`.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from . import so3
-from .control import commanded_omega_dot, errors
-from .equilibria import Equilibrium
-from .model_arrays import GainArrays
-from .reference import ReferenceState
+from pdav import so3
+from pdav.model.arrays import GainArrays
+from pdav.model.control import commanded_omega_dot, errors
+from pdav.model.equilibria import Equilibrium
+from pdav.model.reference import ReferenceState
 
 __all__ = [
     "paper_A",
@@ -148,8 +150,8 @@ def autodiff_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArr
       for every ``xi`` in R^3 (the closed loop depends on all of ``R``, not only on ``q``).
 
     ``jax.jacfwd`` over the six directions assembles the matrix. The Jacobian of the full
-    SO(3) x R^3 flow in the same chart is :func:`pdav.floquet.full_A`; the true exponents
-    come from the time-invariant charts of :mod:`pdav.floquet`.
+    SO(3) x R^3 flow in the same chart is :func:`pdav.analysis.floquet.full_A`; the true exponents
+    come from the time-invariant charts of :mod:`pdav.analysis.floquet`.
     """
 
     def field(x):
@@ -382,7 +384,7 @@ def frozen_eigen(eq: Equilibrium) -> EigenStructure:
     the paper's argument that ``lambda_3 = 0`` (``v3 = e3``, xi along ``q``) does not partake.
 
     This is the *frozen* analysis: ``A`` is evaluated at ``t = 0`` while the body spins, so
-    these are not the characteristic exponents (see :mod:`pdav.floquet`). In particular the
+    these are not the characteristic exponents (see :mod:`pdav.analysis.floquet`). In particular the
     frozen stable subspace of the antipodal saddle (``Re v1, Im v1, v4``) is not the true
     one: ``v1`` has a component along the true unstable modes, and the nonlinear flow
     started along it leaves the saddle. For the tangent of the true stable manifold use

@@ -26,8 +26,8 @@ approximation can be compared with the full linear solution ``expm(A t) x0`` of 
    by ``sin(theta)``, singular at the equilibrium itself, but not its frequency).
 
 Measurement (:func:`measure`): Hann-windowed one-sided amplitude spectra
-(:func:`pdav.metrics.amplitude_spectrum`), resolution ``fs / N`` stated with each, peaks
-refined below the bin by the Hann three-bin interpolation of :func:`pdav.metrics.find_peaks`.
+(:func:`pdav.analysis.metrics.amplitude_spectrum`), resolution ``fs / N`` stated with each, peaks
+refined below the bin by the Hann three-bin interpolation of :func:`pdav.analysis.metrics.find_peaks`.
 Besides the issue's signals it measures theta_dot with psi's sign reversed (the reading
 that puts a doublet at ``2 omega_d / (2 pi)``) and high-pass filtered Euler rates, so the
 manoeuvre's low-frequency content cannot hide small lines. Euler convention: 3-1-3,
@@ -43,12 +43,12 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-from .equilibria import equilibrium
-from .errors import ParameterError
-from .linearize import EigenStructure, frozen_eigen
-from .metrics import EULER_MIN_THETA_DEG, SpectralPeak, amplitude_spectrum, find_peaks
-from .params import Scenario
-from .simulate import SimulationResult
+from pdav.analysis.linearize import EigenStructure, frozen_eigen
+from pdav.analysis.metrics import EULER_MIN_THETA_DEG, SpectralPeak, amplitude_spectrum, find_peaks
+from pdav.errors import ParameterError
+from pdav.integrate.simulate import SimulationResult
+from pdav.model.equilibria import equilibrium
+from pdav.model.params import Scenario
 
 __all__ = [
     "PAPER_FFT_HZ",
@@ -98,7 +98,7 @@ class NutationEstimate(NamedTuple):
     nutation_hz: float
     precession_hz: float
     difference_hz: float
-    eigen: EigenStructure  # pdav.linearize.frozen_eigen at eq:des
+    eigen: EigenStructure  # pdav.analysis.linearize.frozen_eigen at eq:des
 
 
 def _frozen(sc: Scenario, spin: float | None) -> tuple[float, EigenStructure]:
@@ -375,7 +375,7 @@ def measured_signals(res: SimulationResult, *, highpass_hz: float = 20.0) -> dic
     """``name -> (t, x, description)`` for every signal :func:`measure` analyses.
 
     Euler rates are taken over the longest run with theta above
-    :data:`pdav.metrics.EULER_MIN_THETA_DEG` (phi_dot divides by sin(theta)).
+    :data:`pdav.analysis.metrics.EULER_MIN_THETA_DEG` (phi_dot divides by sin(theta)).
     """
     fs = res.scenario.integrator.sample_rate
     eul = res.euler

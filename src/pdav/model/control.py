@@ -7,10 +7,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from . import so3
-from .model_arrays import GainArrays, PlantArrays
-from .plant import known_torque
-from .reference import ReferenceState
+from pdav import so3
+from pdav.model.arrays import GainArrays, PlantArrays
+from pdav.model.plant import known_torque
+from pdav.model.reference import ReferenceState
 
 __all__ = ["Errors", "errors", "commanded_omega_dot", "control_torque"]
 

@@ -20,7 +20,7 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from .errors import ParameterError, PdavError
+from pdav.errors import ParameterError, PdavError
 
 __all__ = ["ClusterError", "open_client", "run_tasks"]
 

@@ -1,7 +1,7 @@
 """Plain-array views of the validated parameters, for the jit-compiled kernels.
 
 These NamedTuples are JAX pytrees, so kernels can be vmapped over plants or gains (sweeps)
-without the validated dataclasses of :mod:`pdav.params` ever meeting a tracer.
+without the validated dataclasses of :mod:`pdav.model.params` ever meeting a tracer.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from .params import Gains, Plant
+from pdav.model.params import Gains, Plant
 
 __all__ = ["PlantArrays", "GainArrays", "plant_arrays", "gain_arrays"]
 

@@ -7,15 +7,15 @@ import json
 import numpy as np
 import xarray as xr
 
-from .scenario import scenario_to_dict
-from .simulate import SimulationResult
+from pdav.integrate.simulate import SimulationResult
+from pdav.io.scenario import scenario_to_dict
 
 __all__ = ["simulation_dataset"]
 
 
 def simulation_dataset(res: SimulationResult) -> xr.Dataset:
     """Time series of a run: states, references, errors, torque, Euler angles and rates."""
-    from . import __version__
+    from pdav import __version__
 
     with np.errstate(divide="ignore", invalid="ignore"):
         rates = res.euler_rates

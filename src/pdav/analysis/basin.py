@@ -7,7 +7,7 @@ directions ``q(0)`` cover ``S^2`` evenly (a Fibonacci lattice), each starts at
 ``R(0)`` = the shortest-arc rotation taking ``e3`` to ``q(0)`` with ``omega(0) = spin e3``
 for each spin of a set, and the reference is held at ``R_d = I``, ``omega_d = spin_d e3``
 (eq:des, eq:anti: the setting of the paper's eigen-analysis) unless asked otherwise. For
-every trajectory the batched engine (:mod:`pdav.batch`) reports the eq:dmet settling
+every trajectory the batched engine (:mod:`pdav.integrate.batch`) reports the eq:dmet settling
 time, the closest approach to the antipodal saddle and the largest pointing error on the
 way; :func:`psi0_statistics` bins them by the initial error ``Psi(0) = 1 - q(0) . q_d``
 (eq:psi).
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .batch import FlowSettings, batch_flow, rotation_from_e3
-from .errors import ParameterError
-from .params import Reference, Scenario
+from pdav.errors import ParameterError
+from pdav.integrate.batch import FlowSettings, batch_flow, rotation_from_e3
+from pdav.model.params import Reference, Scenario
 
 __all__ = [
     "fibonacci_sphere",
@@ -98,7 +98,7 @@ def convergence_map(
 
     Returns an :class:`xarray.Dataset` with dimensions ``point`` and ``spin``: the lattice
     coordinates ``x, y, z``, ``psi0`` (eq:psi at t = 0) and every reduction of
-    :class:`pdav.batch.BatchResult`; attributes hold the settings and ``steps`` (all
+    :class:`pdav.integrate.batch.BatchResult`; attributes hold the settings and ``steps`` (all
     integration steps). ``spins`` default to ``[spin_d]`` (rad/s).
     """
     spins = [sc.reference.spin] if spins is None else list(spins)
@@ -106,7 +106,7 @@ def convergence_map(
     bsc = basin_scenario(sc, settings.t0 + settings.horizon, keep_reference)
     R0, w0 = basin_states(points, spins)
     res = batch_flow(bsc, R0, w0, settings, client=client, progress=progress)
-    from .reference import reference_arrays, reference_state
+    from pdav.model.reference import reference_arrays, reference_state
 
     q_d0 = np.asarray(reference_state(reference_arrays(bsc.reference), settings.t0).q_d)
     shape = (n_points, len(spins))
@@ -258,7 +258,10 @@ def plot_map_html(ds: xr.Dataset, path: str | Path) -> None:
         text = [
             f"Psi(0)={p:.3g}<br>t_settle={t:.4g} s<br>d_saddle_min={d:.3g}<br>psi_max={m:.3g}"
             for p, t, d, m in zip(
-                ds["psi0"].values, ts, ds["d_saddle_min"].values[:, r], ds["psi_max"].values[:, r],
+                ds["psi0"].values,
+                ts,
+                ds["d_saddle_min"].values[:, r],
+                ds["psi_max"].values[:, r],
                 strict=True,
             )
         ]

@@ -1,5 +1,5 @@
 """Actuator demand: peak torque per axis and its frequency content over a grid of segment
-durations and spins, simulated and predicted (:func:`pdav.mismatch.predict_torque`).
+durations and spins, simulated and predicted (:func:`pdav.model.mismatch.predict_torque`).
 
 For each grid point the scenario's reference gets every segment lasting ``duration`` s and
 the spin ``omega_d`` (the initial body rate is set to ``omega_d e3``, the paper's start at
@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .errors import ParameterError
-from .metrics import amplitude_spectrum, find_peaks
-from .mismatch import predict_torque
-from .params import Scenario
-from .simulate import simulate
+from pdav.analysis.metrics import amplitude_spectrum, find_peaks
+from pdav.analysis.torque_lines import predict_torque
+from pdav.errors import ParameterError
+from pdav.integrate.simulate import simulate
+from pdav.model.params import Scenario
 
 __all__ = [
     "with_spin_and_duration",

@@ -1,0 +1,382 @@
+"""The sampled PDAV loop: zero-order hold, delay, actuator, gyro (issue 14; JAX).
+
+One sample period ``[t_k, t_{k+1})`` of the loop (semantics in
+:mod:`pdav.model.implementation` and ``docs/implementation.md``):
+
+1. the controller reads ``R_m = R exp(S(n_a))`` and ``omega_m = clip(omega + bias + n_g,
+   +-range)`` at ``t_k``, evaluates the reference at ``t_k`` and computes ``u_k`` by eq:u
+   with its plant model (:func:`pdav.model.control.control_torque`);
+2. with ``delay = n T + f`` (``0 <= f < T``), the actuator command is ``u_{k-n-1}`` on
+   ``[t_k, t_k + f)`` and ``u_{k-n}`` on ``[t_k + f, t_{k+1})`` (zero for negative
+   indices), so the loop carries the last ``ceil(delay / T)`` commands in a buffer;
+3. the actuator state ``z`` obeys ``z_dot = clip(w_b (c - z), +-rate_limit)`` per axis with
+   ``c`` the held command; with ``c`` constant on each sub-interval this has a closed form
+   (:func:`actuator_state`), so ``z`` is never integrated numerically; the body torque is
+   ``clip(z, +-torque_limit)``;
+4. the true plant (:func:`pdav.model.plant.omega_dot`) is integrated with RKMK4
+   (:func:`pdav.integrate.lie_rk.rkmk4_step`) on each sub-interval with a step that divides
+   it, so steps land on ``t_k`` and on ``t_k + f`` and the held torque is smooth within
+   every step: the method keeps its 4th order (a test checks it). A saturation or
+   rate-limit corner inside a step lowers the order of that one step only.
+
+:func:`period_map` is that period as a pure function (used by
+:mod:`pdav.analysis.sampling` for the exact one-sample map and its Jacobian);
+:func:`simulate_sampled` runs it with ``lax.scan`` over a whole manoeuvre.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+from jax import Array
+
+from pdav import so3
+from pdav.errors import ParameterError
+from pdav.integrate.lie_rk import rkmk4_step
+from pdav.model.arrays import PlantArrays
+from pdav.model.closed_loop import loop_arrays
+from pdav.model.control import control_torque, errors
+from pdav.model.implementation import Actuator, Implementation, Sensors, noise_samples
+from pdav.model.params import Scenario
+from pdav.model.plant import omega_dot
+from pdav.model.reference import reference_state
+
+__all__ = [
+    "ActuatorArrays",
+    "HoldLayout",
+    "actuator_arrays",
+    "hold_layout",
+    "actuator_state",
+    "held_flow",
+    "period_map",
+    "SampledResult",
+    "simulate_sampled",
+    "default_steps_per_sample",
+]
+
+
+class ActuatorArrays(NamedTuple):
+    """The actuator as arrays: lag corner ``w_b`` (rad/s), rate limit (N m/s), torque limit
+    (3,) N m; ``inf`` where the scenario sets no limit."""
+
+    w_b: Array
+    rate: Array
+    limit: Array
+
+
+class HoldLayout(NamedTuple):
+    """The static shape of one sample period (hashable: a jit static argument).
+
+    ``lag``/``rate``: whether the actuator has a lag / a rate limit; ``n_buffer``: commands
+    in flight, ``ceil(delay / T)``; ``split``: whether the delay's fraction ``f`` of a
+    period is nonzero (two sub-intervals); ``m1``, ``m2``: RKMK4 steps on ``[0, f)`` and on
+    ``[f, T)`` (``m1 = 0`` without a split).
+    """
+
+    lag: bool
+    rate: bool
+    n_buffer: int
+    split: bool
+    m1: int
+    m2: int
+
+    @property
+    def memory(self) -> bool:
+        """Whether the actuator has a state ``z``."""
+        return self.lag or self.rate
+
+
+def actuator_arrays(act: Actuator | None, bandwidth_hz: float | None = None) -> ActuatorArrays:
+    """:class:`ActuatorArrays` of ``act`` (``None``: ideal); ``bandwidth_hz`` overrides its lag."""
+    inf = jnp.inf
+    if act is None:
+        return ActuatorArrays(jnp.asarray(inf), jnp.asarray(inf), jnp.full(3, inf))
+    bw = act.bandwidth_hz if bandwidth_hz is None else bandwidth_hz
+    return ActuatorArrays(
+        jnp.asarray(inf if bw is None else 2.0 * math.pi * bw),
+        jnp.asarray(inf if act.rate_limit is None else act.rate_limit),
+        jnp.full(3, inf) if act.torque_limit is None else jnp.asarray(act.torque_limit),
+    )
+
+
+def hold_layout(
+    impl: Implementation, act: Actuator | None, steps: int, *, lag: bool | None = None
+) -> HoldLayout:
+    """The :class:`HoldLayout` for ``impl`` and ``act`` with ``steps`` RKMK4 steps per period.
+
+    The steps are shared between the two sub-intervals in proportion to their lengths (at
+    least one each), so the step is about ``T / steps`` throughout.
+    """
+    if steps < 1:
+        raise ParameterError("steps per sample", steps, "must be a positive integer")
+    n, f = impl.delay_periods
+    split = f > 0.0
+    n_buffer = n + 1 if split else n
+    has_lag = (act is not None and act.bandwidth_hz is not None) if lag is None else lag
+    has_rate = act is not None and act.rate_limit is not None
+    if split:
+        m1 = min(steps - 1, max(1, round(steps * f / impl.period))) if steps > 1 else 1
+        m2 = max(1, steps - m1)
+    else:
+        m1, m2 = 0, steps
+    return HoldLayout(has_lag, has_rate, n_buffer, split, m1, m2)
+
+
+def actuator_state(z0: Array, c: Array, s: Array, act: ActuatorArrays, lay: HoldLayout) -> Array:
+    """``z(s)`` of ``z_dot = clip(w_b (c - z), +-rate)``, ``z(0) = z0``, ``c`` held (per axis).
+
+    Closed form: while ``|w_b (c - z)| > rate`` the state slews at ``+-rate`` until ``|c - z|
+    = rate / w_b`` (at ``s_1 = (|c - z0| - rate / w_b) / rate``), then decays as ``c - (c -
+    z(s_1)) exp(-w_b (s - s_1))``. Without a lag: a pure slew ``z0 + clip(c - z0, +-rate
+    s)``; without a rate limit: the plain lag; with neither, ``z = c``.
+    """
+    if not lay.memory:
+        return c
+    if not lay.lag:
+        return z0 + jnp.clip(c - z0, -act.rate * s, act.rate * s)
+    e0 = c - z0
+    if not lay.rate:
+        return c - e0 * jnp.exp(-act.w_b * s)
+    knee = act.rate / act.w_b
+    mag = jnp.abs(e0)
+    sgn = jnp.sign(e0)
+    slewing = mag > knee
+    s1 = jnp.where(slewing, (mag - knee) / act.rate, 0.0)
+    ramp = z0 + sgn * act.rate * s
+    # max(., 0): the unused branch must not overflow (its gradient would be NaN)
+    tail = c - sgn * knee * jnp.exp(-act.w_b * jnp.maximum(s - s1, 0.0))
+    big = jnp.where(s <= s1, ramp, tail)
+    small = c - e0 * jnp.exp(-act.w_b * s)
+    return jnp.where(slewing, big, small)
+
+
+def held_flow(
+    plant: PlantArrays,
+    R: Array,  # noqa: N803
+    w: Array,
+    z0: Array,
+    c: Array,
+    duration: Array,
+    steps: int,
+    act: ActuatorArrays,
+    lay: HoldLayout,
+):
+    """The true plant under the held command ``c`` for ``duration`` s: ``(R, w, z)`` at the end.
+
+    ``steps`` RKMK4 steps of ``duration / steps``; the vector field is eq:eom_1 alone
+    (:func:`pdav.model.plant.omega_dot`) with the torque ``clip(z(s), +-limit)``.
+    """
+    h = duration / steps
+
+    def field(s, R, w):  # noqa: N803
+        tau = jnp.clip(actuator_state(z0, c, s, act, lay), -act.limit, act.limit)
+        return omega_dot(plant, R, w, tau), None  # eq:eom_1
+
+    def body(carry, _):
+        i, R, w = carry  # noqa: N806
+        R1, w1, _ = rkmk4_step(field, i * h, R, w, h)  # noqa: N806
+        return (i + 1, R1, w1), None
+
+    (_, R, w), _ = jax.lax.scan(body, (jnp.asarray(0.0), R, w), None, length=steps)  # noqa: N806
+    return R, w, actuator_state(z0, c, duration, act, lay)
+
+
+def period_map(
+    plant: PlantArrays,
+    R: Array,  # noqa: N803
+    w: Array,
+    z: Array,
+    buf: Array,
+    u: Array,
+    T: Array,
+    f: Array,
+    act: ActuatorArrays,
+    lay: HoldLayout,
+):
+    """One sample period from ``t_k`` given this sample's command ``u = u_k``.
+
+    ``buf`` (``n_buffer``, 3): the commands in flight, oldest first (``u_{k-n_buffer}`` ..
+    ``u_{k-1}``); ``f`` the delay's fraction of a period (s). Returns ``(R, w, z, buf)`` at
+    ``t_{k+1}``.
+    """
+    cmds = jnp.concatenate([buf, u[None, :]], axis=0)
+    if lay.split:
+        R, w, z = held_flow(plant, R, w, z, cmds[0], f, lay.m1, act, lay)  # noqa: N806
+        R, w, z = held_flow(plant, R, w, z, cmds[1], T - f, lay.m2, act, lay)  # noqa: N806
+    else:
+        R, w, z = held_flow(plant, R, w, z, cmds[0], T, lay.m2, act, lay)  # noqa: N806
+    return R, w, z, cmds[1:]
+
+
+def default_steps_per_sample(sc: Scenario) -> int:
+    """RKMK4 steps per sample period: ``ceil(T / integrator.step)``, at least 4."""
+    return max(4, math.ceil(sc.implementation.period / sc.integrator.step - 1e-9))
+
+
+@dataclass(frozen=True)
+class SampledResult:
+    """A run of the sampled loop, recorded at the sample instants ``t_k = k T``.
+
+    Attributes:
+        t: (n+1,) s. R: (n+1, 3, 3). omega: (n+1, 3) rad/s, true body rate.
+        Psi: (n+1,) eq:psi of the true state. e_omega: (n+1, 3) rad/s, true eq:eo.
+        u: (n, 3) N m, the command ``u_k`` computed at ``t_k``.
+        torque: (n, 3) N m, the torque on the body at ``t_k`` (after actuator and delay).
+        omega_meas: (n, 3) rad/s, the gyro reading at ``t_k``.
+        steps_per_sample, wall_time (s, compilation excluded).
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    Psi: np.ndarray
+    e_omega: np.ndarray
+    u: np.ndarray
+    torque: np.ndarray
+    omega_meas: np.ndarray
+    steps_per_sample: int
+    wall_time: float
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the state stopped being finite or the pointing error reached ``Psi >= 1``
+        (90 degrees off)."""
+        return bool(not np.all(np.isfinite(self.Psi)) or np.nanmax(self.Psi) >= 1.0)
+
+    def to_dict(self) -> dict:
+        """Summary numbers (JSON-ready)."""
+        psi = self.Psi[np.isfinite(self.Psi)]
+        return {
+            "samples": int(self.t.size - 1),
+            "sample_rate_hz": float(self.scenario.implementation.sample_rate),
+            "duration_s": float(self.t[-1]),
+            "steps_per_sample": self.steps_per_sample,
+            "max_Psi": float(psi.max()) if psi.size else math.nan,
+            "final_Psi": float(self.Psi[-1]),
+            "max_abs_torque": np.abs(self.torque).max(axis=0) if self.torque.size else np.zeros(3),
+            "diverged": self.diverged,
+            "wall_time_s": self.wall_time,
+        }
+
+    def to_xarray(self) -> xr.Dataset:
+        n = self.u.shape[0]
+        ax = ["x", "y", "z"]
+        return xr.Dataset(
+            {
+                "Psi": (("t",), self.Psi),
+                "omega": (("t", "axis"), self.omega),
+                "e_omega": (("t", "axis"), self.e_omega),
+                "R": (("t", "row", "col"), self.R),
+                "u": (("t_cmd", "axis"), self.u),
+                "torque": (("t_cmd", "axis"), self.torque),
+                "omega_meas": (("t_cmd", "axis"), self.omega_meas),
+            },
+            coords={"t": self.t, "t_cmd": self.t[:n], "axis": ax},
+            attrs={"sample_rate_hz": float(self.scenario.implementation.sample_rate),
+                   "delay_s": float(self.scenario.implementation.delay),
+                   "steps_per_sample": self.steps_per_sample},
+        )  # fmt: skip
+
+
+@partial(jax.jit, static_argnames=("lay", "n_samples"))
+def _run(la, act, sens, R0, w0, noise, T, f, lay: HoldLayout, n_samples: int):  # noqa: N803
+    bias, sig_g, rng, sig_a = sens
+
+    def sample(carry, inp):
+        k, R, w, z, buf = carry  # noqa: N806
+        t_k = k * T
+        n = inp
+        R_m = so3.matmul(R, so3.expm_so3(sig_a * n[3:]))  # noqa: N806
+        w_m = jnp.clip(w + bias + sig_g * n[:3], -rng, rng)
+        ref = reference_state(la.ref, t_k)
+        u, _ = control_torque(la.model, la.gains, R_m, w_m, ref)  # eq:u at the sample
+        c0 = buf[0] if lay.n_buffer > 0 else u
+        tau0 = jnp.clip(actuator_state(z, c0, 0.0, act, lay), -act.limit, act.limit)
+        err = errors(R, w, ref, la.gains)
+        R1, w1, z1, buf1 = period_map(la.plant, R, w, z, buf, u, T, f, act, lay)  # noqa: N806
+        return (k + 1, R1, w1, z1, buf1), (R, w, err.Psi, err.e_omega, u, tau0, w_m)
+
+    init = (jnp.asarray(0.0), R0, w0, jnp.zeros(3), jnp.zeros((lay.n_buffer, 3)))
+    (k, R, w, z, _), out = jax.lax.scan(sample, init, noise, length=n_samples)  # noqa: N806
+    ref = reference_state(la.ref, k * T)
+    err = errors(R, w, ref, la.gains)
+    return out, (R, w, err.Psi, err.e_omega)
+
+
+def simulate_sampled(
+    sc: Scenario,
+    *,
+    duration: float | None = None,
+    steps_per_sample: int | None = None,
+    sample_rate: float | None = None,
+) -> SampledResult:
+    """Simulate the sampled loop of ``sc`` over ``duration`` s (default: the reference).
+
+    ``steps_per_sample`` RKMK4 steps per period (default :func:`default_steps_per_sample`);
+    ``sample_rate`` (Hz) overrides the scenario's. The run starts with no command in flight
+    and the actuator at rest (``z = 0``). Raises :class:`ParameterError` without an
+    ``[implementation]`` section.
+    """
+    from pdav.integrate.simulate import initial_state
+
+    impl = sc.implementation
+    if impl is None:
+        raise ParameterError(
+            "[implementation]", None, "the sampled loop needs a sample_rate (add the section)"
+        )
+    if sample_rate is not None:
+        impl = Implementation(sample_rate=sample_rate, delay=impl.delay)
+        sc = _with_implementation(sc, impl)
+    T_total = sc.reference.duration if duration is None else float(duration)
+    if not (math.isfinite(T_total) and T_total > 0.0):
+        raise ParameterError("duration", duration, "must be positive and finite (s)")
+    m = default_steps_per_sample(sc) if steps_per_sample is None else int(steps_per_sample)
+    lay = hold_layout(impl, sc.actuator, m)
+    n = int(math.ceil(T_total * impl.sample_rate - 1e-9))
+    sens = sc.sensors if sc.sensors is not None else Sensors()
+    rng = math.inf if sens.gyro_range is None else sens.gyro_range
+    sens_arr = (
+        jnp.asarray(sens.gyro_bias),
+        jnp.asarray(sens.gyro_noise_density * math.sqrt(impl.sample_rate)),
+        jnp.asarray(rng),
+        jnp.asarray(sens.attitude_noise),
+    )
+    noise = jnp.asarray(noise_samples(sc.sensors, n))
+    R0, w0 = initial_state(sc)
+    args = (loop_arrays(sc), actuator_arrays(sc.actuator), sens_arr, jnp.asarray(R0), jnp.asarray(w0), noise,
+            jnp.asarray(impl.period), jnp.asarray(impl.delay_periods[1]))  # fmt: skip
+    compiled = _run.lower(*args, lay=lay, n_samples=n).compile()
+    tic = time.perf_counter()
+    out, last = compiled(*args)
+    jax.block_until_ready(last)
+    wall = time.perf_counter() - tic
+    R, w, psi, e_w, u, tau, w_m = (np.asarray(x) for x in out)
+    R_n, w_n, psi_n, e_n = (np.asarray(x) for x in last)
+    return SampledResult(
+        scenario=sc,
+        t=np.arange(n + 1) * impl.period,
+        R=np.concatenate([R, R_n[None]]),
+        omega=np.concatenate([w, w_n[None]]),
+        Psi=np.concatenate([psi, [psi_n]]),
+        e_omega=np.concatenate([e_w, e_n[None]]),
+        u=u,
+        torque=tau,
+        omega_meas=w_m,
+        steps_per_sample=m,
+        wall_time=wall,
+    )
+
+
+def _with_implementation(sc: Scenario, impl: Implementation) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(sc, implementation=impl)

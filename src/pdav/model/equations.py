@@ -1,0 +1,374 @@
+"""The one source of pdav's equations: geometry, references, plant, control law, closed loop.
+
+Everything pdav integrates or differentiates is written here once, as plain Python
+functions over scalars and tuples: vectors are 3-tuples, matrices row-major 9-tuples,
+parameters flat arrays indexed by the named offsets of :mod:`pdav.model.layout`. Such
+text is what both compilers accept unchanged:
+
+- :mod:`pdav.model.backends` hands each function, with its globals rebound, to
+  ``numba.njit`` (the fast single-trajectory and batched CPU kernels: nothing is allocated
+  per step, the state lives in registers), to JAX (``sqrt``/``sin``/``cos``/``select``
+  become ``jnp`` functions: the result traces, differentiates, vmaps and runs on GPUs),
+  and to NumPy (scipy baselines, predictions).
+- Branches are written as ``select(cond, a, b)`` so that JAX can trace them; both sides are
+  evaluated, so every expression is kept finite on both sides (the "safe" arguments below).
+
+Adding a term to the plant means editing :func:`external_torque` here; every backend
+follows. The array-level JAX API (:mod:`pdav.model.control`, :mod:`pdav.model.plant`,
+:mod:`pdav.model.reference`, :mod:`pdav.model.closed_loop`) wraps these functions.
+
+Equation labels are the paper's (``docs/equations.md`` gives their numbers).
+"""
+
+from __future__ import annotations
+
+from math import cos, sin, sqrt  # rebound per backend
+
+from pdav.model.layout import (
+    G_ETA,
+    G_GAMMA,
+    G_LAMBDA,
+    P_ARM,
+    P_F_P,
+    P_GRAVITY,
+    P_J,
+    P_J_INV,
+    P_M_P,
+    P_MASS,
+    REF_CONSISTENT,
+    REF_SEG0,
+    REF_SPIN,
+    SEG_ANGLE,
+    SEG_AXIS,
+    SEG_C,
+    SEG_DURATION,
+    SEG_PSI_BEFORE,
+    SEG_STRIDE,
+    SEG_T0,
+)
+
+__all__ = [
+    "select",
+    "fmin",
+    "fmax",
+    "select3",
+    "select9",
+    "cross",
+    "dot",
+    "axpy",
+    "scale",
+    "sub",
+    "add",
+    "mv",
+    "mtv",
+    "mm",
+    "mat9",
+    "vec3",
+    "expm_minus_eye",
+    "expm",
+    "times_expm",
+    "dexpinv",
+    "rot_z",
+    "min_snap",
+    "reference",
+    "errors",
+    "commanded_omega_dot",
+    "external_torque",
+    "known_torque",
+    "control_torque",
+    "plant_omega_dot",
+    "closed_loop",
+    "closed_loop_at",
+    "dmet",
+]
+
+# the series of exp's coefficients is used below this squared angle (rad^2): there its
+# truncation error t^6/5040 is below 1e-27 while sin(t)/t would lose digits
+_SERIES_T2 = 1e-8
+
+
+def select(c, a, b):
+    """``a`` where ``c`` else ``b`` (JAX: ``jnp.where``)."""
+    return a if c else b
+
+
+def fmin(a, b):
+    return a if a < b else b
+
+
+def fmax(a, b):
+    return a if a > b else b
+
+
+def select3(c, a, b):
+    return (select(c, a[0], b[0]), select(c, a[1], b[1]), select(c, a[2], b[2]))
+
+
+def select9(c, a, b):
+    return (
+        select(c, a[0], b[0]), select(c, a[1], b[1]), select(c, a[2], b[2]),
+        select(c, a[3], b[3]), select(c, a[4], b[4]), select(c, a[5], b[5]),
+        select(c, a[6], b[6]), select(c, a[7], b[7]), select(c, a[8], b[8]),
+    )  # fmt: skip
+
+
+# --- small linear algebra (eq:iso: S(a) b = a x b) -----------------------------------------
+
+
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def axpy(s, a, b):
+    """``s a + b``."""
+    return (s * a[0] + b[0], s * a[1] + b[1], s * a[2] + b[2])
+
+
+def scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def mv(m, v):
+    """``m v`` for a row-major 9-tuple ``m``."""
+    return (
+        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
+        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
+    )
+
+
+def mtv(m, v):
+    """``m^T v``."""
+    return (
+        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
+        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
+    )
+
+
+def mm(a, b):
+    return (
+        a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
+        a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+        a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+        a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+        a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+        a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+        a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
+        a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+        a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
+    )
+
+
+def mat9(p, i):
+    """The row-major 3x3 matrix stored at ``p[i:i+9]`` as a 9-tuple."""
+    return (p[i], p[i + 1], p[i + 2], p[i + 3], p[i + 4], p[i + 5], p[i + 6], p[i + 7], p[i + 8])
+
+
+def vec3(p, i):
+    return (p[i], p[i + 1], p[i + 2])
+
+
+# --- Rodrigues (eq:expm) ------------------------------------------------------------------------
+
+
+def expm_minus_eye(u):
+    """``exp(S(u)) - I`` by Rodrigues (eq:expm), formed apart from the identity.
+
+    ``1 - cos t = 2 sin^2(t/2)`` avoids the cancellation whose one-signed error would
+    otherwise accumulate in ``R``; below ``_SERIES_T2`` the coefficients come from their
+    series (and the angle is replaced by a safe 1 so that the unused side stays finite).
+    """
+    t2 = dot(u, u)
+    small = t2 < _SERIES_T2
+    t = sqrt(select(small, 1.0, t2))
+    sh = sin(0.5 * t) / t
+    a = select(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, sin(t) / t)
+    b = select(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * sh * sh)
+    x, y, z = u[0], u[1], u[2]
+    return (
+        -b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z,
+        a * z + b * x * y, -b * (x * x + z * z), -a * x + b * y * z,
+        -a * y + b * x * z, a * x + b * y * z, -b * (x * x + y * y),
+    )  # fmt: skip
+
+
+def expm(u):
+    """``exp(S(u))`` (eq:expm)."""
+    d = expm_minus_eye(u)
+    return (d[0] + 1.0, d[1], d[2], d[3], d[4] + 1.0, d[5], d[6], d[7], d[8] + 1.0)
+
+
+def times_expm(R, u):
+    """``R exp(S(u))`` as ``R + R (exp(S(u)) - I)``: the small increment is formed apart from
+    the identity, so the rounding of each step is that of one addition to ``R``."""
+    rd = mm(R, expm_minus_eye(u))
+    return (R[0] + rd[0], R[1] + rd[1], R[2] + rd[2], R[3] + rd[3], R[4] + rd[4],
+            R[5] + rd[5], R[6] + rd[6], R[7] + rd[7], R[8] + rd[8])  # fmt: skip
+
+
+def dexpinv(u, v):
+    """``dexp_{-u}^{-1}(v)`` to third order: ``v + u x v / 2 + u x (u x v) / 12``."""
+    uv = cross(u, v)
+    return axpy(1.0 / 12.0, cross(u, uv), axpy(0.5, uv, v))
+
+
+def rot_z(a):
+    c, s = cos(a), sin(a)
+    return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+
+
+# --- references ---------------------------------------------------------------------------------
+
+
+def min_snap(tau):
+    """Minimum-snap profile ``35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7`` and its first two
+    derivatives in ``tau``, with ``tau`` clipped to [0, 1] (rest before and after)."""
+    tau = fmin(fmax(tau, 0.0), 1.0)
+    w = 1.0 - tau
+    s = tau**4 * (35.0 - 84.0 * tau + 70.0 * tau * tau - 20.0 * tau**3)
+    ds = 140.0 * tau**3 * w**3
+    dds = 420.0 * tau * tau * w * w * (1.0 - 2.0 * tau)
+    return s, ds, dds
+
+
+def reference(t, ref, r_start):
+    """The reference at time ``t`` (s): ``(R_d, q_d, q_d_dot, omega_d, omega_d_dot)``.
+
+    ``ref`` is the segment table (:mod:`pdav.model.layout`), ``r_start`` (K, 9) the pointing
+    rotation at each segment's start. Segments follow one another, so at most one moves:
+    the last one that has started is evaluated. Kinds (docs/design.md, the references):
+    ``paper`` gives ``R_d = R_p``, ``omega_d = spin e3``, ``omega_d_dot = 0`` literally;
+    ``consistent`` gives ``R_d = R_p Rz(psi)`` with ``omega_d`` its true body rate.
+    """
+    nk = r_start.shape[0]
+    k = 0
+    for j in range(1, nk):
+        k = select(t >= ref[REF_SEG0 + SEG_STRIDE * j + SEG_T0], j, k)
+    base = REF_SEG0 + SEG_STRIDE * k
+    spin, consistent = ref[REF_SPIN], ref[REF_CONSISTENT]
+    axis = (ref[base + SEG_AXIS], ref[base + SEG_AXIS + 1], ref[base + SEG_AXIS + 2])
+    t0, dur, angle = ref[base + SEG_T0], ref[base + SEG_DURATION], ref[base + SEG_ANGLE]
+    ck, psi_before = ref[base + SEG_C], ref[base + SEG_PSI_BEFORE]
+    s, ds, dds = min_snap((t - t0) / dur)
+    theta = angle * s
+    theta_dot = angle * ds / dur
+    theta_ddot = angle * dds / (dur * dur)
+    rs = (r_start[k, 0], r_start[k, 1], r_start[k, 2], r_start[k, 3], r_start[k, 4],
+          r_start[k, 5], r_start[k, 6], r_start[k, 7], r_start[k, 8])  # fmt: skip
+    r_p = mm(expm(scale(theta, axis)), rs)
+    q_d = (r_p[2], r_p[5], r_p[8])
+    w_in = scale(theta_dot, axis)  # inertial rate of the pointing frame
+    a_in = scale(theta_ddot, axis)
+    q_d_dot = cross(w_in, q_d)
+    # consistent kind: R_d = R_p Rz(psi), psi_dot = spin - c_k theta_dot
+    psi = spin * t - psi_before - ck * theta
+    psi_dot = spin - ck * theta_dot
+    psi_ddot = -ck * theta_ddot
+    r_c = mm(r_p, rot_z(psi))
+    w_tot = axpy(psi_dot, q_d, w_in)
+    w_tot_dot = axpy(psi_dot, q_d_dot, axpy(psi_ddot, q_d, a_in))
+    is_c = consistent > 0.5
+    r_d = select9(is_c, r_c, r_p)
+    omega_d = select3(is_c, mtv(r_c, w_tot), (0.0, 0.0, spin))
+    omega_d_dot = select3(is_c, mtv(r_c, w_tot_dot), (0.0, 0.0, 0.0))  # d/dt(R_d^T w) = R_d^T w_dot
+    return r_d, q_d, q_d_dot, omega_d, omega_d_dot
+
+
+# --- the control law (eq:u) -------------------------------------------------------------------
+
+
+def errors(R, w, r_d, q_d, q_d_dot, om_d, om_d_dot, gains):
+    """``(Psi, Psi_dot, e_q, e_q_dot, e_omega, s, alpha)`` at ``(R, w)`` (body frame).
+
+    eq:psi, eq:eq, eq:eo, eq:dpsi, eq:deq, eq:S and eq:u's alpha.
+    """
+    q = (R[2], R[5], R[8])
+    psi = 1.0 - dot(q, q_d)  # eq:psi
+    e_q = mtv(R, cross(q_d, q))  # eq:eq
+    w_db = mtv(R, mv(r_d, om_d))  # R^T R_d omega_d
+    e_w = sub(w, w_db)  # eq:eo
+    q_dot = mv(R, (w[1], -w[0], 0.0))  # eq:dq, R S(w) e3
+    e_q_dot = sub(mtv(R, axpy(1.0, cross(q_d_dot, q), cross(q_d, q_dot))), cross(w, e_q))  # eq:deq
+    psi_dot = dot(e_q, e_w)  # eq:dpsi: R e_q . R e_omega = e_q . e_omega (R orthogonal)
+    alpha = sub(cross(w, w_db), mtv(R, mv(r_d, om_d_dot)))  # eq:u
+    s = axpy(gains[G_LAMBDA] + psi, e_q, scale(gains[G_ETA], e_w))  # eq:S
+    return psi, psi_dot, e_q, e_q_dot, e_w, s, alpha
+
+
+def commanded_omega_dot(psi, psi_dot, e_q, e_q_dot, s, alpha, gains):
+    """The closed-loop body acceleration eq:cld_1 that the control law imposes (rad/s^2)."""
+    lam = gains[G_LAMBDA] + psi
+    return sub(
+        scale(-1.0 / gains[G_ETA], axpy(lam, e_q_dot, axpy(psi_dot, e_q, scale(gains[G_GAMMA], s)))), alpha
+    )  # eq:cld_1
+
+
+def external_torque(p, R):
+    """``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` about the pivot, body axes (N m; eq:eom_1).
+
+    The thrust acts at the centre of mass ``d e3``.
+    """
+    m, d, g = p[P_MASS], p[P_ARM], p[P_GRAVITY]
+    r = (0.0, 0.0, d)
+    grav = (m * g * R[6], m * g * R[7], m * g * R[8])  # m g R^T E3
+    return sub(axpy(1.0, vec3(p, P_M_P), cross(r, vec3(p, P_F_P))), cross(r, grav))
+
+
+def known_torque(p, R, w):
+    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust."""
+    return sub(external_torque(p, R), cross(w, mv(mat9(p, P_J), w)))
+
+
+def control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot):
+    """Control torque ``u`` (N m, body) of eq:u_1 from the controller's plant ``model``.
+
+    ``u = J (eq:cld_1) - f``: with a perfect model the plant then follows eq:cld exactly.
+    Returns ``(u, (Psi, Psi_dot, e_q, e_q_dot, e_omega, s, alpha))``.
+    """
+    err = errors(R, w, r_d, q_d, q_d_dot, om_d, om_d_dot, gains)
+    psi, psi_dot, e_q, e_q_dot, e_w, s, alpha = err
+    wd_cmd = commanded_omega_dot(psi, psi_dot, e_q, e_q_dot, s, alpha, gains)
+    u = sub(mv(mat9(model, P_J), wd_cmd), known_torque(model, R, w))  # eq:u_1
+    return u, err
+
+
+def plant_omega_dot(p, R, w, u):
+    """``J omega_dot + S(omega) J omega = u + M_p - S(d e3) m g R^T E3`` (eq:eom_1), solved."""
+    return mv(mat9(p, P_J_INV), axpy(1.0, u, known_torque(p, R, w)))
+
+
+def closed_loop_at(R, w, plant, model, gains, r_d, q_d, q_d_dot, om_d, om_d_dot):
+    """The true plant under eq:u at one reference state: ``(omega_dot, Psi, e_omega3, u)``."""
+    u, err = control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return plant_omega_dot(plant, R, w, u), err[0], err[4][2], u
+
+
+def closed_loop(t, R, w, plant, model, gains, ref, r_start):
+    """Closed-loop body acceleration at time ``t`` and the diagnostics ``(Psi, e_omega3, u)``.
+
+    The attitude obeys ``R_dot = R S(omega)`` (eq:eom_2); the integrators handle that part.
+    """
+    r_d, q_d, q_d_dot, om_d, om_d_dot = reference(t, ref, r_start)
+    return closed_loop_at(R, w, plant, model, gains, r_d, q_d, q_d_dot, om_d, om_d_dot)
+
+
+def dmet(q1, w1, q2, w2):
+    """The paper's distance ``Psi(q1, q2) + |w1 - w2|`` on ``S^2 x R^3`` (eq:dmet).
+
+    It adds the dimensionless ``Psi`` (eq:psi) to a rate in rad/s, as the paper does.
+    """
+    dw = sub(w1, w2)
+    return (1.0 - dot(q1, q2)) + sqrt(dot(dw, dw))
