@@ -10,8 +10,8 @@ steps, the points vmapped inside each step, eq:dmet reduced on the fly) with the
 with RKMK4 at the scenario step h = 5e-6 s (10,000 steps per flow). Baselines measured in
 this same process on a few of the same points and scaled to 1,000:
 
-- scipy ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12) with a plain NumPy right-hand side
-  of eq:eom + eq:u written here independently of pdav (state: the 9 entries of R, omega);
+- scipy ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12) on pdav's NumPy right-hand side
+  (:func:`pdav.integrate.scipy_rhs.closed_loop_ode`, the one model source; state: R, omega);
 - pdav's own LGVI one trajectory at a time (the same kernel with N = 1).
 
     python benchmarks/bench_manifold.py                 # 1000 points, 0.05 s
@@ -32,43 +32,8 @@ from scipy.integrate import solve_ivp
 
 import pdav  # noqa: F401  (float64)
 from pdav.analysis import manifold as mf
+from pdav.integrate.scipy_rhs import closed_loop_ode
 from pdav.model.params import Scenario
-
-
-def numpy_rhs_factory(sc: Scenario):
-    """eq:eom + eq:u for R_d = I, omega_d = spin e3 (constant), in plain NumPy."""
-    J = np.asarray(sc.plant.inertia)
-    Jinv = np.linalg.inv(J)
-    m, d, g = sc.plant.mass, sc.plant.arm, sc.plant.gravity
-    Mp = np.asarray(sc.plant.propeller_torque)
-    lam, eta, gam = sc.gains.Lambda, sc.gains.eta, sc.gains.gamma
-    spin = sc.reference.spin
-    e3 = np.array([0.0, 0.0, 1.0])
-
-    def ext(R):  # noqa: N803
-        return Mp - np.cross(d * e3, m * g * R[2, :])
-
-    def rhs(t, y):
-        R = y[:9].reshape(3, 3)  # noqa: N806
-        w = y[9:]
-        q = R[:, 2]
-        psi = 1.0 - q @ e3
-        e_q = R.T @ np.cross(e3, q)
-        wd_b = R.T @ (spin * e3)
-        e_w = w - wd_b
-        q_dot = R @ np.cross(w, e3)
-        e_q_dot = R.T @ np.cross(e3, q_dot) - np.cross(w, e_q)
-        psi_dot = e_q @ e_w
-        alpha = np.cross(w, wd_b)
-        s = (lam + psi) * e_q + eta * e_w
-        cld = (-(lam + psi) * e_q_dot - psi_dot * e_q - gam * s) / eta - alpha
-        f = ext(R) - np.cross(w, J @ w)
-        u = J @ cld - f
-        w_dot = Jinv @ (u + f)
-        S = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])  # noqa: N806
-        return np.concatenate([(R @ S).ravel(), w_dot])
-
-    return rhs
 
 
 def main() -> None:
@@ -115,7 +80,7 @@ def main() -> None:
     single = (time.perf_counter() - t0) / k1 * args.points
     out["lgvi_one_at_a_time_s"] = single
     # scipy DOP853 baseline (independent NumPy right-hand side)
-    rhs = numpy_rhs_factory(mf.manifold_scenario(sc))
+    rhs = closed_loop_ode(mf.manifold_scenario(sc))
     ks = max(1, min(args.scipy, args.points))
     t0 = time.perf_counter()
     diffs = []

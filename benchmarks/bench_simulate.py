@@ -1,8 +1,9 @@
 """Benchmark: pdav's paper-scenario simulation against scipy solve_ivp (DOP853).
 
 Both integrate the same closed loop (true plant under eq:u, paper reference) from the
-paper's start over the same window. The scipy baseline uses a plain NumPy right-hand side
-written here independently of pdav (state: the 9 entries of R and omega). Each result's
+paper's start over the same window. The scipy baseline uses pdav's NumPy right-hand side
+(:func:`pdav.integrate.scipy_rhs.closed_loop_ode`: the one model source over NumPy; state:
+the 9 entries of R and omega), so both time the same equations. Each result's
 error is measured against a tight adaptive reference (diffrax Dopri8, rtol = atol = 1e-12)
 at the output samples.
 
@@ -21,75 +22,11 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-import pdav
 from pdav.integrate import adaptive_flow
+from pdav.integrate.scipy_rhs import closed_loop_ode
 from pdav.integrate.simulate import initial_state, simulate
 from pdav.io.scenario import paper_scenario
 from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
-
-
-def numpy_rhs_factory(sc: pdav.Scenario):
-    """eq:eom + eq:u in plain NumPy (independent of pdav's kernels)."""
-    J = np.asarray(sc.plant.inertia)
-    Jinv = np.linalg.inv(J)
-    m, d, g = sc.plant.mass, sc.plant.arm, sc.plant.gravity
-    Mp = np.asarray(sc.plant.propeller_torque)
-    G = sc.gains
-    ref = sc.reference
-    segs = ref.segments
-    t0s = np.concatenate([[0.0], np.cumsum([s.duration for s in segs])[:-1]])
-    starts = [np.eye(3)]
-    for s in segs:
-        a = s.unit_axis * np.deg2rad(s.angle_deg)
-        starts.append(rodrigues(a) @ starts[-1])
-    e3 = np.array([0.0, 0.0, 1.0])
-    wd = ref.spin * e3
-
-    def reference(t):
-        k = max(0, int(np.searchsorted(t0s, t, side="right")) - 1)
-        s = segs[k]
-        tau = min(max((t - t0s[k]) / s.duration, 0.0), 1.0)
-        prof = 35 * tau**4 - 84 * tau**5 + 70 * tau**6 - 20 * tau**7
-        dprof = 140 * tau**3 * (1 - tau) ** 3 / s.duration
-        ang = np.deg2rad(s.angle_deg)
-        Rd = rodrigues(s.unit_axis * ang * prof) @ starts[k]
-        qd = Rd[:, 2]
-        qd_dot = np.cross(s.unit_axis * ang * dprof, qd)
-        return Rd, qd, qd_dot
-
-    def rhs(t, y):
-        R = y[:9].reshape(3, 3)
-        w = y[9:]
-        Rd, qd, qd_dot = reference(t)
-        q = R[:, 2]
-        psi = 1 - q @ qd
-        e_q = R.T @ np.cross(qd, q)
-        wdb = R.T @ (Rd @ wd)
-        e_w = w - wdb
-        q_dot = R @ np.cross(w, e3)
-        e_q_dot = R.T @ (np.cross(qd_dot, q) + np.cross(qd, q_dot)) - np.cross(w, e_q)
-        psi_dot = (R @ e_q) @ (R @ e_w)
-        alpha = np.cross(w, wdb)
-        s = (G.Lambda + psi) * e_q + G.eta * e_w
-        grav = -np.cross(d * e3, m * g * R.T @ e3)
-        f = Mp + grav - np.cross(w, J @ w)
-        u = J @ ((-G.eta * alpha - (G.Lambda + psi) * e_q_dot - psi_dot * e_q - G.gamma * s) / G.eta) - f
-        w_dot = Jinv @ (u + Mp + grav - np.cross(w, J @ w))
-        return np.concatenate([(R @ hat(w)).reshape(9), w_dot])
-
-    return rhs
-
-
-def hat(w):
-    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-
-
-def rodrigues(u):
-    t = np.linalg.norm(u)
-    if t < 1e-12:
-        return np.eye(3) + hat(u)
-    k = hat(u / t)
-    return np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * k @ k
 
 
 def errors(R, w, R_ref, w_ref):
@@ -128,7 +65,7 @@ def main() -> None:
     e_pdav = errors(res.R[1:], res.omega[1:], R_ref, w_ref)
 
     # scipy DOP853 with the NumPy right-hand side
-    rhs = numpy_rhs_factory(sc)
+    rhs = closed_loop_ode(sc)
     y0 = np.concatenate([R0.reshape(9), w0])
     tic = time.perf_counter()
     sol = solve_ivp(rhs, (0.0, T), y0, method="DOP853", rtol=args.rtol, atol=args.rtol * 1e-3, t_eval=ts)

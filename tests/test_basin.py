@@ -120,8 +120,10 @@ def test_dask_path_gives_the_same_numbers(cmap, paper):
 
 
 def test_figures(cmap, tmp_path):
-    basin.plot_map_png(cmap, tmp_path / "m.png")
-    basin.plot_map_html(cmap, tmp_path / "m.html")
+    from pdav.plots.basin import plot_map_html, plot_map_png
+
+    plot_map_png(cmap, tmp_path / "m.png")
+    plot_map_html(cmap, tmp_path / "m.html")
     assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     html = (tmp_path / "m.html").read_text()
     assert "plotly" in html and "Psi(0)=" in html

@@ -66,11 +66,29 @@ def single(held, states):
     return out
 
 
-def test_matches_single_trajectory_path(result, single):
-    # same vector field, same stepper, same step: the batch must not change the arithmetic
+def test_matches_single_trajectory_path(held, states, settings, result, single):
+    """Same vector field, same stepper, same step: batching must not change the arithmetic.
+
+    The Numba batch (the default engine) equals the Numba single-trajectory kernel bit for
+    bit (one RKMK4 text, :mod:`pdav.integrate.kernel_source`); the JAX batch equals the JAX
+    single path to a few ulps (XLA may fuse a vmapped loop differently).
+    """
+    from pdav.integrate.compiled import pack, run_chunk
+
+    assert settings.resolved_engine == "numba"
+    packed = pack(pdav.loop_arrays(held))
+    for k, (R0, w0) in enumerate(zip(*states, strict=True)):
+        R, w, _ = run_chunk(0.0, 0, R0.reshape(9), w0, H, 1, N_STEPS, *packed)
+        np.testing.assert_array_equal(result.R[k], R[-1].reshape(3, 3))
+        np.testing.assert_array_equal(result.omega[k], w[-1])
+    jx = batch.batch_flow(held, *states, dataclasses.replace(settings, engine="jax"))
     for k, (_, R, w) in enumerate(single):
-        assert close_ulps(result.R[k], R[-1])
-        assert close_ulps(result.omega[k], w[-1])
+        assert close_ulps(jx.R[k], R[-1])
+        assert close_ulps(jx.omega[k], w[-1])
+    # the two engines: RKMK4 in both, stage rotations rounded differently (R exp(S(u)) in
+    # registers, R + R (exp(S(u)) - I) in JAX); 400 steps keep them within 1e-13
+    assert np.abs(jx.R - result.R).max() < 1e-13
+    assert np.abs(jx.omega - result.omega).max() < 1e-13 * SPIN
 
 
 def test_chunk_composition_does_not_change_numbers(held, states, settings, result):

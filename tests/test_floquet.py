@@ -51,7 +51,11 @@ def test_floquet_agrees_with_body_frame_eigenvalues(results, name, which):
     scale = np.max(np.abs(lam))
     # multipliers against exp(lambda T), relative
     want = np.exp(lam * fl.period)
-    assert np.max(np.abs(fl.multipliers - want) / np.abs(want)) < 1e-6
+    # eig's backward error is eps ||M||: at the saddle ||M|| ~ 1e8, so the small multipliers
+    # exp(-gamma T) ~ 1e-2 are known only to ~3e-8 absolute (2e-6 relative), whatever the
+    # integrator; the bound adds that floor to the 1e-6 relative agreement
+    floor = 10.0 * np.finfo(float).eps * np.linalg.norm(fl.monodromy, 2)
+    assert np.all(np.abs(fl.multipliers - want) <= 1e-6 * np.abs(want) + floor)
     # exponents against lambda, relative (|lambda| for nonzero ones, max |lambda| for 0)
     err = np.abs(fl.exponents - lam) / np.maximum(np.abs(lam), scale * (np.abs(lam) == 0.0))
     assert np.max(err) < 1e-6
@@ -94,7 +98,9 @@ def test_three_charts_give_one_spectrum(results, name, which):
     # and the full SO(3) Jacobian in the paper's chart (xi_dot = R dw), corrected by K
     full = np.asarray(full_A(eq.R, eq.omega, eq.ref_state, eq.gains))
     ad = np.asarray(autodiff_A(eq.R, eq.omega, eq.ref_state, eq.gains))
-    np.testing.assert_array_equal(full[3:], ad[3:])
+    # two autodiff Jacobians of one source, whose perturbation enters R along different
+    # rounding paths (R exp(S(eta)) against exp(S(xi)) R): equal to a few ulps of max |A|
+    np.testing.assert_allclose(full[3:], ad[3:], rtol=0, atol=8 * np.finfo(float).eps * np.max(np.abs(ad)))
     np.testing.assert_allclose(full[:3, 3:], np.asarray(eq.R), atol=1e-15)
     rot_full = np.sort_complex(np.linalg.eigvals(clean(full) - k))
     assert np.max(np.abs(rot_full - lam)) < 1e-7 * scale

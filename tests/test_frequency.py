@@ -172,7 +172,11 @@ def test_cli_frequency_json(tmp_path, capsys):
         m = d["measured"][name]
         assert m["resolution_hz"] > 0
         amps = [p["amplitude"] for p in m["peaks"]]
-        assert amps == sorted(amps, reverse=True) and {"hz", "amplitude"} <= set(m["peaks"][0])
+        assert amps == sorted(amps, reverse=True) and all({"hz", "amplitude"} <= set(p) for p in m["peaks"])
+        # the body rates and the torque carry the spin line; the Euler rates of a short run may
+        # show none above their floor (only maxima 10x above their surroundings count)
+        if name in ("omega1", "omega2", "u1", "u2"):
+            assert m["peaks"], name
     assert len(d["actuator"]["peak_torque_components"]) == 3
     assert d["actuator"]["peak_torque"] > 0
     assert "318.6454" not in json.dumps(d["estimate_hz"])  # the estimate is computed, not copied

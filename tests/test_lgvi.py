@@ -49,28 +49,28 @@ def la():
     return loop_arrays(sc)
 
 
-def _field(la, t, R, w):  # noqa: N803
+def _field(la, t, R, w):
     return closed_loop_rhs(la, t, R, w), jnp.zeros(())
 
 
 @jax.jit
-def _lgvi(la, R, w, h, n):  # noqa: N803
+def _lgvi(la, R, w, h, n):
     tq = partial(closed_loop_torque, la)
 
     def body(i, c):
-        R, w, r = c  # noqa: N806
-        R1, w1, _, res = lgvi_step_torque(la.plant.J, tq, i * h, R, w, h)  # noqa: N806
+        R, w, r = c
+        R1, w1, _, res = lgvi_step_torque(la.plant.J, tq, i * h, R, w, h)
         return R1, w1, jnp.maximum(r, jnp.maximum(res.rotation, res.momentum))
 
     return jax.lax.fori_loop(0, n, body, (R, w, jnp.asarray(0.0)))
 
 
 @jax.jit
-def _rk(la, R, w, h, n):  # noqa: N803
+def _rk(la, R, w, h, n):
     f = partial(_field, la)
 
     def body(i, c):
-        R1, w1, _ = rkmk4_step(f, i * h, c[0], c[1], h)  # noqa: N806
+        R1, w1, _ = rkmk4_step(f, i * h, c[0], c[1], h)
         return R1, w1
 
     return jax.lax.fori_loop(0, n, body, (R, w))
@@ -165,13 +165,13 @@ def test_free_rigid_body_conserves_spatial_momentum():
     # M = 0: the LGVI preserves the momentum map R J W exactly (Lee, Leok, McClamroch)
     J = jnp.asarray(Scenario().plant.J)
 
-    def free(t, R, w):  # noqa: N803
+    def free(t, R, w):
         return jnp.zeros(3), jnp.zeros(())
 
     @jax.jit
-    def run(R, w):  # noqa: N803
+    def run(R, w):
         def body(i, c):
-            R1, w1, _, _ = lgvi_step_torque(J, free, 0.0, c[0], c[1], 2e-4)  # noqa: N806
+            R1, w1, _, _ = lgvi_step_torque(J, free, 0.0, c[0], c[1], 2e-4)
             return R1, w1
 
         return jax.lax.fori_loop(0, 5000, body, (R, w))
@@ -233,7 +233,7 @@ def test_lgvi_flow_vmapped(la):
 
 
 def test_plain_field_without_inertia_is_refused():
-    def f(t, R, w):  # noqa: N803
+    def f(t, R, w):
         return jnp.zeros(3), jnp.zeros(())
 
     with pytest.raises(ParameterError, match="inertia"):

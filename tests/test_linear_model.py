@@ -75,6 +75,7 @@ def test_body_matrix_is_floquets_true_linearization(which):
     assert np.max(np.abs(lm.A - ref)) <= 1e-14 * np.max(np.abs(ref))
     loop = broken_loop(eq, sc)
     assert np.max(np.abs(loop.A_p + loop.B_p @ loop.K - ref)) <= 1e-14 * np.max(np.abs(ref))
+    assert np.array_equal(np.array(json.loads(json.dumps(loop.to_dict()))["K"]), loop.K)
 
 
 @pytest.mark.parametrize("frame", ["frozen", "body"])
@@ -137,4 +138,5 @@ def test_bad_arguments():
     # the body frame linearizes the actual loop: e3 stays principal, so the equilibrium
     # holds, but the poles are no longer the eq:cld ones
     poles = linear_model(mism, "desired", "body").poles()
-    assert np.max(np.abs(poles.real + 2083.333)) > 1.0
+    exact = linear_model(sc, "desired", "body").poles()
+    assert np.max(np.abs(match_eigenvalues(exact, poles) - exact)) > 1.0

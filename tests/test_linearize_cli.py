@@ -24,8 +24,27 @@ def linearize_json():
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        main(["linearize", "--equilibrium", "antipodal", "--json"])
+        main(["linearize", "--equilibrium", "antipodal", "--json", "--floquet"])
     return json.loads(buf.getvalue())
+
+
+def test_linearize_default_skips_floquet_and_checks_the_closed_form(capsys, linearize_json):
+    """Without --floquet no monodromy is computed (its values are null, with a note), every
+    other key is as with it, and the body-chart exponents match the closed form of
+    docs/design.md item 6: 0, -gamma (x3), +(Lambda + 2)/eta (x2) at the antipodal point."""
+    rep = json.loads(_run(capsys, ["linearize", "--equilibrium", "antipodal", "--json"]).out)
+    fl = rep["floquet"]
+    assert fl["computed"] is False and "--floquet" in fl["note"]
+    assert all(fl[k] is None for k in ("steps", "multipliers", "exponents", "fd_rel_error"))
+    assert linearize_json["floquet"]["computed"] is True
+    for key in ("equilibrium", "frozen", "body", "inertial", "jacobian_check", "classification"):
+        assert rep[key] == linearize_json[key], key  # same computation, bitwise
+    cf = rep["closed_form"]
+    want = sorted([0.0, -500.0, -500.0, -500.0, (25e6 + 2.0) / 12e3, (25e6 + 2.0) / 12e3])
+    assert sorted(p[0] for p in cf["eigenvalues"]) == want
+    # the body-chart Jacobian's eigenvalues carry LAPACK rounding of a matrix whose entries
+    # reach 1e6: 1e-12 relative to the largest exponent is a few hundred ulps
+    assert cf["body_max_rel_error"] < 1e-12
 
 
 def test_linearize_json_keys_and_values(linearize_json):
@@ -122,3 +141,19 @@ def test_multiplier_error_survives_under_and_overflow():
 def test_multiplier_check_is_reported_finite(linearize_json):
     err = linearize_json["floquet"]["multiplier_vs_body_rel_error"]
     assert err is not None and 0.0 <= err < 1e-6
+
+
+def test_linearize_json_state_space(linearize_json):
+    """Issue 15: ``state_space`` in both charts; its poles are the printed eigenvalues."""
+    ss = linearize_json["state_space"]
+    assert set(ss) == {"frozen", "body"}
+    for frame, eig_key in (("frozen", "frozen"), ("body", "body")):
+        m = ss[frame]
+        A, B, C, D = (np.array(m[k]) for k in "ABCD")
+        assert A.shape == (6, 6) and B.shape == (6, 3) and C.shape == (3, 6) and D.shape == (3, 3)
+        assert m["inputs"] == ["d1", "d2", "d3"] and m["outputs"] == ["e_q1", "e_q2", "e_omega3"]
+        want = np.array([complex(*p) for p in linearize_json[eig_key]["eigenvalues"]])
+        got = np.linalg.eigvals(A)
+        # each printed eigenvalue is a pole of the exported A (same matrix, same LAPACK)
+        assert max(np.min(np.abs(got - w)) for w in want) < 1e-6 * np.max(np.abs(want))
+    assert ss["frozen"]["states"][0] == "xi1" and ss["body"]["states"][0] == "eta1"

@@ -80,7 +80,7 @@ def run(request):
     if mism:
         sc = mm.apply_mismatch(sc, MISMATCH)
     res = simulate(sc)
-    return spin, mism, res, mm.compare_with_simulation(res)
+    return spin, mism, res, mm.compare_with_simulation(res).to_dict()
 
 
 def test_torque_lines_against_simulation(run):

@@ -14,7 +14,7 @@ from pdav.io.scenario import paper_scenario
 @pytest.fixture(scope="module")
 def paper_run():
     res = simulate(paper_scenario())
-    return res, tracking_summary(res)
+    return res, tracking_summary(res).to_dict()
 
 
 def test_papers_reported_figures(paper_run):
@@ -30,7 +30,7 @@ def test_papers_reported_figures(paper_run):
 def test_the_figures_are_converged_in_the_step(paper_run):
     _, fine = paper_run
     sc = paper_scenario()
-    coarse = tracking_summary(simulate(dataclasses.replace(sc, integrator=Integrator(step=1e-5))))
+    coarse = tracking_summary(simulate(dataclasses.replace(sc, integrator=Integrator(step=1e-5)))).to_dict()
     for key in ("max_pointing_error_percent", "max_spin_error", "max_torque"):
         assert coarse[key] == pytest.approx(fine[key], rel=1e-6), key
 
@@ -38,7 +38,7 @@ def test_the_figures_are_converged_in_the_step(paper_run):
 def test_consistent_reference_tracks_to_the_floor():
     sc = paper_scenario()
     sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, kind="consistent"))
-    s = tracking_summary(simulate(sc))
+    s = tracking_summary(simulate(sc)).to_dict()
     assert s["max_pointing_error_percent"] < 1e-7
     assert s["max_spin_error"] < 1e-6
 

@@ -14,7 +14,9 @@ second ``pdav linearize`` loads its compiled Jacobians instead of compiling them
 Where: ``$PDAV_JAX_CACHE`` if set (an empty value turns pdav's cache off), else JAX's own
 ``$JAX_COMPILATION_CACHE_DIR`` if set (JAX reads that itself), else
 ``$XDG_CACHE_HOME/pdav/jax`` (``~/.cache/pdav/jax``). Entries are keyed by JAX, jaxlib and
-the compiled program, so a stale entry is never used; deleting the folder is always safe.
+the compiled program, so a stale entry is never used; deleting the folder is always safe
+(it is not size-capped: JAX's LRU eviction needs the ``filelock`` package, which pdav does
+not depend on; entries are 10-100 kB).
 """
 
 from __future__ import annotations

@@ -6,12 +6,14 @@ instead of calling ``jnp.dot``/``jnp.cross``: on the CPU, XLA fuses elementwise 
 one loop body, whereas each 3x3 ``dot`` becomes a separate library call whose overhead
 dominates a closed-loop right-hand side evaluated millions of times.
 
-Conventions (see ``DESIGN.md``): ``R`` maps body to inertial, ``q = R e3``, the hat map is
+Conventions (docs/design.md item 13): ``R`` maps body to inertial, ``q = R e3``, the hat map is
 the paper's ``S`` (appendix, eq. iso), Euler angles are 3-1-3 with
 ``R = Rz(phi) Rx(theta) Rz(psi)``.
 """
 
 from __future__ import annotations
+
+import functools
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
@@ -96,29 +98,36 @@ def matmul(a: Array, b: Array) -> Array:
     )
 
 
+@functools.cache
+def _scalar():
+    """:mod:`pdav.so3_scalar` over ``jnp`` (Rodrigues is written there once, eq:expm)."""
+    from pdav import so3_scalar
+    from pdav._rebind import build_backend, jax_primitives
+
+    return build_backend(so3_scalar, jax_primitives())
+
+
+def _vec(v: Array) -> tuple:
+    return (v[..., 0], v[..., 1], v[..., 2])
+
+
+def _mat(t: tuple) -> Array:
+    a = jnp.stack(jnp.broadcast_arrays(*t), axis=-1)
+    return a.reshape(a.shape[:-1] + (3, 3))
+
+
 def rodrigues_coefficients(u: Array) -> tuple[Array, Array]:
     """``a = sin(t)/t`` and ``b = (1 - cos t)/t^2`` for ``t = |u|`` (eq:expm).
 
     Below ``t = 1e-4`` both switch to their Taylor series (error below 1e-17) so the map
-    and its derivatives stay finite at ``u = 0``.
+    and its derivatives stay finite at ``u = 0`` (:func:`pdav.so3_scalar.rodrigues_ab`).
     """
-    t2 = dot(u, u)
-    small = t2 < 1e-8
-    t = jnp.sqrt(jnp.where(small, 1.0, t2))
-    a = jnp.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, jnp.sin(t) / t)
-    # 1 - cos t = 2 sin^2(t/2): the direct difference loses digits for the small angles of
-    # one integration step, and that error has one sign, so it would accumulate in R.
-    sh = jnp.sin(0.5 * t) / t
-    b = jnp.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * sh * sh)
-    return a, b
+    return _scalar().rodrigues_ab(_vec(jnp.asarray(u, dtype=float)))
 
 
 def expm_minus_eye(u: Array) -> Array:
     """``exp(S(u)) - I`` by Rodrigues (eq:expm), without forming the identity."""
-    u = jnp.asarray(u)
-    a, b = rodrigues_coefficients(u)
-    k = hat(u)
-    return a[..., None, None] * k + b[..., None, None] * matmul(k, k)
+    return _mat(_scalar().expm_minus_eye(_vec(jnp.asarray(u, dtype=float))))
 
 
 def expm_so3(u: Array) -> Array:
@@ -131,7 +140,7 @@ def expm_so3(u: Array) -> Array:
     return jnp.eye(3, dtype=u.dtype) + expm_minus_eye(u)
 
 
-def times_expm(R: Array, u: Array) -> Array:  # noqa: N803
+def times_expm(R: Array, u: Array) -> Array:
     """``R exp(S(u))`` formed as ``R + R (exp(S(u)) - I)``.
 
     The small increment is kept apart from the identity, so one integration step adds the

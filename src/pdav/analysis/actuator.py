@@ -6,14 +6,14 @@ the spin ``omega_d`` (the initial body rate is set to ``omega_d e3``, the paper'
 equilibrium); the closed loop is simulated and the per-step maxima of ``|u_i|`` and ``|u|``
 are taken (N m), with the strongest Hann-interpolated line of each torque component (Hz,
 N m). The analytic peak of exact tracking is computed beside it. :func:`demand_dataset`
-gives an xarray Dataset (NetCDF), :func:`demand_table` CSV rows, :func:`demand_chart` the PNG.
+gives an xarray Dataset (NetCDF), :func:`demand_table` CSV rows; the PNG is drawn by
+:func:`pdav.plots.actuator.demand_chart`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -28,7 +28,6 @@ __all__ = [
     "with_spin_and_duration",
     "actuator_demand",
     "demand_table",
-    "demand_chart",
     "DEFAULT_DURATIONS",
     "DEFAULT_SPINS",
 ]
@@ -139,46 +138,3 @@ def demand_table(ds: xr.Dataset) -> str:
             vals += [float(ds.resolution_hz[i, j])]
             rows.append(",".join(f"{v:.9g}" for v in vals))
     return "\n".join(rows) + "\n"
-
-
-def demand_chart(ds: xr.Dataset, path: str | Path) -> None:
-    """PNG: peak torque per axis against segment duration (one line per spin, simulated solid,
-    predicted dashed) and the strongest line of each torque component against spin."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.2))
-    d = ds.segment_duration.values
-    for j, spin in enumerate(ds.spin.values):
-        for k in range(3):
-            ax = axes[k]
-            (ln,) = ax.loglog(d, ds.peak_torque_components.values[:, j, k], "o-", label=f"{spin:g} rad/s")
-            ax.loglog(d, ds.predicted_peak_torque_components.values[:, j, k], "--", color=ln.get_color())
-    for k in range(3):
-        axes[k].set_xlabel("segment duration (s)")
-        axes[k].set_ylabel(f"peak |u{k + 1}| (N m)")
-        axes[k].set_title(f"u{k + 1}: simulated (o-), exact-tracking prediction (--)", fontsize=9)
-        axes[k].grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    ax = axes[3]
-    for i, dur in enumerate(d):
-        for k, mk in zip(range(3), ("o", "s", "^"), strict=True):
-            ax.plot(
-                ds.spin.values,
-                ds.line_hz.values[i, :, k],
-                mk,
-                label=f"u{k + 1}, {dur:g} s" if i == 0 else None,
-            )
-    ws = np.linspace(ds.spin.values.min(), ds.spin.values.max(), 50)
-    ax.plot(ws, ws / (2 * np.pi), "k--", lw=0.8, label="spin/(2 pi)")
-    ax.plot(ws, ws / np.pi, "k:", lw=0.8, label="2 spin/(2 pi)")
-    ax.set_xlabel("spin omega_d (rad/s)")
-    ax.set_ylabel("strongest torque line (Hz)")
-    ax.set_title("frequency content (Hann, interpolated)", fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -29,13 +29,12 @@ from pdav.model.params import Reference, Scenario
 
 __all__ = [
     "fibonacci_sphere",
+    "check_batch_size",
     "basin_scenario",
     "basin_states",
     "convergence_map",
     "psi0_statistics",
     "PSI0_EDGES",
-    "plot_map_png",
-    "plot_map_html",
 ]
 
 #: Bin edges of Psi(0) for :func:`psi0_statistics`; Psi(0) = 1 is a 90 degree error.
@@ -55,6 +54,34 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
     phi = i * math.pi * (3.0 - math.sqrt(5.0))  # golden angle
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+#: Bytes per trajectory of a batch kept at once (initial and final states, reductions,
+#: the lattice and the dataset built from them; measured about 0.6 kB, doubled for copies).
+BYTES_PER_TRAJECTORY = 1200
+
+
+def check_batch_size(trajectories: int, settings: FlowSettings, spin: float = 0.0) -> None:
+    """Refuse a batch this machine cannot hold or a horizon of too many steps, before any
+    allocation; warn when ``settings.step`` cannot resolve ``spin`` (rad/s)."""
+    from pdav.model.params import MAX_STEPS, check_spin_step, memory_limit_bytes
+
+    steps = settings.horizon / settings.step
+    if steps > MAX_STEPS:
+        raise ParameterError(
+            "horizon",
+            settings.horizon,
+            f"gives {steps:.3g} steps of {settings.step:g} s per trajectory; the limit is {MAX_STEPS:.0e}",
+        )
+    need, limit = trajectories * BYTES_PER_TRAJECTORY, memory_limit_bytes()
+    if need > limit:
+        raise ParameterError(
+            "trajectories",
+            trajectories,
+            f"need about {need / 2**30:.3g} GiB; the limit on this machine is {limit / 2**30:.3g} GiB "
+            "(a quarter of its memory): use fewer points or spins",
+        )
+    check_spin_step(spin, settings.step, "--step")
 
 
 def basin_scenario(sc: Scenario, horizon: float, keep_reference: bool = False) -> Scenario:
@@ -93,6 +120,7 @@ def convergence_map(
     keep_reference: bool = False,
     client: object | None = None,
     progress: Callable[[int, int], None] | None = None,
+    warn: bool = True,
 ) -> xr.Dataset:
     """Integrate the closed loop from a Fibonacci lattice of ``n_points`` directions x spins.
 
@@ -100,8 +128,13 @@ def convergence_map(
     coordinates ``x, y, z``, ``psi0`` (eq:psi at t = 0) and every reduction of
     :class:`pdav.integrate.batch.BatchResult`; attributes hold the settings and ``steps`` (all
     integration steps). ``spins`` default to ``[spin_d]`` (rad/s).
+
+    ``diverged`` marks trajectories whose final state is not finite (the fixed step was
+    too large for them); they count as not converged, their fraction is the attribute
+    ``fraction_diverged``, and with ``warn`` a warning suggests a smaller step.
     """
     spins = [sc.reference.spin] if spins is None else list(spins)
+    check_batch_size(n_points * len(spins), settings, max(abs(w) for w in [*spins, sc.reference.spin]))
     points = fibonacci_sphere(n_points)
     bsc = basin_scenario(sc, settings.t0 + settings.horizon, keep_reference)
     R0, w0 = basin_states(points, spins)
@@ -111,12 +144,22 @@ def convergence_map(
     q_d0 = np.asarray(reference_state(reference_arrays(bsc.reference), settings.t0).q_d)
     shape = (n_points, len(spins))
     dims = ("point", "spin")
+    diverged = ~(
+        np.isfinite(res.d_final) & np.isfinite(res.R).all(axis=(1, 2)) & np.isfinite(res.omega).all(axis=1)
+    )
+    if warn and diverged.any():
+        warnings.warn(
+            f"{int(diverged.sum())} of {diverged.size} trajectories diverged (state not finite) "
+            f"with step {settings.step:g} s: use a smaller --step",
+            stacklevel=2,
+        )
     ds = xr.Dataset(
         {
             "psi0": (("point",), 1.0 - points @ q_d0),  # eq:psi
             "t_reach": (dims, res.t_reach.reshape(shape), {"units": "s"}),
             "t_settle": (dims, res.t_settle.reshape(shape), {"units": "s"}),
-            "converged": (dims, res.converged.reshape(shape)),
+            "converged": (dims, (res.converged & ~diverged).reshape(shape)),
+            "diverged": (dims, diverged.reshape(shape)),
             "d_final": (dims, res.d_final.reshape(shape)),
             "d_saddle_min": (dims, res.d_saddle_min.reshape(shape)),
             "t_saddle_min": (dims, res.t_saddle_min.reshape(shape), {"units": "s"}),
@@ -139,6 +182,7 @@ def convergence_map(
             "method": settings.method,
             "spin_d": sc.reference.spin,
             "steps": res.steps,
+            "fraction_diverged": float(diverged.mean()),
             "reference": "scenario" if keep_reference else "held at R_d = I",
         },
     )
@@ -181,110 +225,3 @@ def psi0_statistics(ds: xr.Dataset, edges: Sequence[float] = PSI0_EDGES) -> list
             }
         )
     return rows
-
-
-def _lonlat(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
-    lon = np.degrees(np.arctan2(ds["y"].values, ds["x"].values))
-    lat = np.degrees(np.arcsin(np.clip(ds["z"].values, -1.0, 1.0)))
-    return lon, lat
-
-
-def plot_map_png(ds: xr.Dataset, path: str | Path, stats: list[dict] | None = None) -> None:
-    """Maps on the sphere (one row per spin: settling time, closest saddle approach,
-    largest pointing error, on longitude/latitude of ``q(0)``) and the Psi(0) statistics."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    lon, lat = _lonlat(ds)
-    spins = ds["spin"].values
-    rows = len(spins) + 1
-    fig, axes = plt.subplots(rows, 3, figsize=(14, 3.4 * rows), squeeze=False)
-    fields = [
-        ("t_settle", "eq:dmet settling time (s)", "viridis", False),
-        ("d_saddle_min", "closest eq:dmet approach to saddle", "magma", True),
-        ("psi_max", "max Psi along the way", "cividis", False),
-    ]
-    size = max(1.0, 6000.0 / max(len(lon), 1))
-    for r, spin in enumerate(spins):
-        for c, (name, label, cmap, logc) in enumerate(fields):
-            ax = axes[r, c]
-            v = ds[name].values[:, r]
-            if logc:
-                v = np.log10(np.maximum(v, 1e-300))
-                label = "log10 " + label
-            sc = ax.scatter(lon, lat, c=v, s=size, cmap=cmap, linewidths=0)
-            fig.colorbar(sc, ax=ax, label=label)
-            ax.set_title(f"omega(0) = {spin:g} e3 rad/s")
-            ax.set_xlabel("longitude of q(0) (deg)")
-            ax.set_ylabel("latitude of q(0) (deg)")
-            ax.set_xlim(-180, 180)
-            ax.set_ylim(-90, 90)
-    stats = psi0_statistics(ds) if stats is None else stats
-    mid = [0.5 * (s["psi0_lo"] + s["psi0_hi"]) for s in stats]
-    ax = axes[-1, 0]
-    ax.plot(mid, [s["fraction_converged"] for s in stats], "o-", label="converged")
-    ax.plot(mid, [s["fraction_near_saddle"] for s in stats], "s-", label="near saddle")
-    ax.plot(mid, [s["fraction_overshoot"] for s in stats], "^-", label="Psi grew first")
-    ax.set_xlabel("Psi(0)")
-    ax.set_ylabel("fraction")
-    ax.legend()
-    ax = axes[-1, 1]
-    ax.plot(mid, [s["t_settle_median"] for s in stats], "o-", label="median")
-    ax.plot(mid, [s["t_settle_p90"] for s in stats], "s-", label="90th percentile")
-    ax.set_xlabel("Psi(0)")
-    ax.set_ylabel("settling time (s)")
-    ax.legend()
-    ax = axes[-1, 2]
-    psi0 = np.broadcast_to(ds["psi0"].values[:, None], ds["t_settle"].shape)
-    ax.scatter(psi0.ravel(), ds["psi_max"].values.ravel(), s=2, linewidths=0)
-    ax.plot([0, 2], [0, 2], "k--", lw=0.8)
-    ax.set_xlabel("Psi(0)")
-    ax.set_ylabel("max Psi along the way")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def plot_map_html(ds: xr.Dataset, path: str | Path) -> None:
-    """An interactive 3-D sphere (plotly, self-contained HTML): one trace per spin,
-    coloured by the eq:dmet settling time; hover shows Psi(0) and the saddle approach."""
-    import plotly.graph_objects as go
-
-    fig = go.Figure()
-    for r, spin in enumerate(ds["spin"].values):
-        ts = ds["t_settle"].values[:, r]
-        text = [
-            f"Psi(0)={p:.3g}<br>t_settle={t:.4g} s<br>d_saddle_min={d:.3g}<br>psi_max={m:.3g}"
-            for p, t, d, m in zip(
-                ds["psi0"].values,
-                ts,
-                ds["d_saddle_min"].values[:, r],
-                ds["psi_max"].values[:, r],
-                strict=True,
-            )
-        ]
-        fig.add_trace(
-            go.Scatter3d(
-                x=ds["x"].values,
-                y=ds["y"].values,
-                z=ds["z"].values,
-                mode="markers",
-                name=f"omega(0) = {spin:g} e3",
-                visible=True if r == 0 else "legendonly",
-                marker={
-                    "size": 3,
-                    "color": ts,
-                    "colorscale": "Viridis",
-                    "colorbar": {"title": "t_settle (s)"},
-                },
-                text=text,
-                hoverinfo="text",
-            )
-        )
-    fig.update_layout(
-        title="PDAV convergence map: initial pointing direction q(0) on S^2",
-        scene={"aspectmode": "data"},
-    )
-    fig.write_html(str(path), include_plotlyjs=True, full_html=True)

@@ -1,6 +1,6 @@
 """True local stability of the spinning equilibria: time-invariant linearizations and Floquet.
 
-Why the frozen analysis is not the answer (DESIGN item 2): along an equilibrium of eq:cle
+Why the frozen analysis is not the answer (docs/design.md item 2): along an equilibrium of eq:cle
 the body spins, ``R_e(t) = R_e(0) exp(t S(omega_e)) = Rz(W t) R_e(0)`` with ``W`` the
 inertial spin rate (``+omega_d`` on both branches). In the paper's coordinates (``xi``
 inertial, ``dw`` body) the linearization is ``x_dot = A(t) x`` with ``A(t) = P(t) A(0)
@@ -40,7 +40,6 @@ import pdav._jax  # noqa: F401  (float64 before any JAX use)
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.linalg
 from jax import Array
 
 from pdav import so3
@@ -64,13 +63,14 @@ __all__ = [
     "default_steps",
     "closed_loop_field",
     "match_eigenvalues",
+    "closed_form_exponents",
 ]
 
 FRAMES = ("body", "inertial")
 _E3 = jnp.array([0.0, 0.0, 1.0])
 
 
-def closed_loop_field(args, t, R, w):  # noqa: N803
+def closed_loop_field(args, t, R, w):
     """eq:cld_1 for a constant reference, in :func:`pdav.integrate.sample_flow`'s form.
 
     ``args = (ref_state, gains)``; the aux output is a dummy zero.
@@ -107,7 +107,7 @@ def coordinates(
     R: Array,
     omega: Array,
     frame: str = "body",
-    t: float = 0.0,  # noqa: N803
+    t: float = 0.0,
 ) -> Array:
     """Inverse of :func:`perturb`: ``x6`` of the state ``(R, omega)`` at time ``t`` (s)."""
     _check_frame(frame)
@@ -149,7 +149,7 @@ def _true_A(eq: Equilibrium, frame: str) -> Array:
     return jax.jacfwd(field)(jnp.zeros(6))
 
 
-def full_A(R: Array, omega: Array, ref_state, gains) -> Array:  # noqa: N803
+def full_A(R: Array, omega: Array, ref_state, gains) -> Array:
     """Jacobian of eq:cld on SO(3) x R^3 in the paper's chart ``R(eps) = exp(eps S(xi)) R``.
 
     Same ``dw`` rows as :func:`pdav.analysis.linearize.autodiff_A`; the ``xi`` rows are the variation
@@ -192,7 +192,7 @@ class TrueLinearization(NamedTuple):
     residual: float
 
 
-def _eigen_clusters(A: np.ndarray, lam: np.ndarray, rel: float = 1e-7):  # noqa: N803
+def _eigen_clusters(A: np.ndarray, lam: np.ndarray, rel: float = 1e-7):
     """Eigenvectors by SVD null spaces of ``A - lambda I``, one cluster of equal
     eigenvalues at a time (so a double eigenvalue with a 2-D eigenspace gets two vectors)."""
     n = lam.size
@@ -380,6 +380,25 @@ def floquet(eq: Equilibrium, steps: int | None = None, check_fd: bool = True) ->
     if check_fd:
         Mfd = monodromy_fd(eq, n)
         fd_err = float(np.max(np.abs(s_inv @ (Mfd - M) @ s)) / np.max(np.abs(s_inv @ M @ s)))
+    import scipy.linalg  # here: 0.15 s of import that only the monodromy check needs
+
     E = scipy.linalg.expm(tl.A * T)
     expm_err = float(np.max(np.abs(s_inv @ (E - M) @ s)) / np.max(np.abs(s_inv @ M @ s)))
     return Floquet(T, n, M, mu, expo, fd_err, expm_err)
+
+
+def closed_form_exponents(eq: Equilibrium) -> np.ndarray:
+    """The true exponents (1/s) in closed form, in the order of :func:`paper_order`.
+
+    With a constant reference ``ds/dt = -gamma s`` holds exactly for the sliding variable
+    ``s`` of eq:S (three exponents ``-gamma``); on ``s = 0`` the tilt obeys ``eta e_omega =
+    -(Lambda + Psi) e_q``, which decays at ``-Lambda/eta`` (twice) at the desired equilibrium
+    (``Psi = 0``) and grows at ``+(Lambda + 2)/eta`` (twice) at the antipodal one (``Psi = 2``,
+    ``e_q`` flips sign); the symmetry about the pointing axis gives the exponent 0
+    (docs/design.md item 6). A check on every numerical route, and what ``pdav linearize``
+    shows without ``--floquet``.
+    """
+    lam, eta, gam = float(eq.gains.Lambda), float(eq.gains.eta), float(eq.gains.gamma)
+    tilt = -lam / eta if eq.which == "desired" else (lam + 2.0) / eta
+    ev = np.array([0.0, -gam, -gam, -gam, tilt, tilt], dtype=complex)
+    return ev[paper_order(ev)]

@@ -37,14 +37,20 @@ manoeuvre's low-frequency content cannot hide small lines. Euler convention: 3-1
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
 
 from pdav.analysis.linearize import EigenStructure, frozen_eigen
-from pdav.analysis.metrics import EULER_MIN_THETA_DEG, SpectralPeak, amplitude_spectrum, find_peaks
+from pdav.analysis.metrics import (
+    EULER_MIN_THETA_DEG,
+    LINE_FLOOR_RATIO,
+    SpectralPeak,
+    Spectrum,
+    amplitude_spectrum,
+    find_peaks,
+)
 from pdav.errors import ParameterError
 from pdav.integrate.simulate import SimulationResult
 from pdav.model.equilibria import equilibrium
@@ -67,7 +73,6 @@ __all__ = [
     "TwoTone",
     "two_tone",
     "two_tone_signal",
-    "LineSpectrum",
     "measure_signal",
     "measured_signals",
     "measure",
@@ -310,33 +315,6 @@ def derivation_errors(
 # --- measurement ---------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class LineSpectrum:
-    """The lines of one signal: Hann window over ``window_s`` (s), bin width ``resolution_hz``."""
-
-    name: str
-    description: str
-    freqs: np.ndarray
-    amplitude: np.ndarray
-    resolution_hz: float
-    window_s: tuple[float, float]
-    peaks: tuple[SpectralPeak, ...]
-
-    def amplitude_at(self, hz: float) -> float:
-        """Spectrum amplitude (signal units) at the bin nearest ``hz``."""
-        return float(self.amplitude[int(np.argmin(np.abs(self.freqs - hz)))])
-
-    def to_dict(self) -> dict:
-        return {
-            "resolution_hz": self.resolution_hz,
-            "window_s": list(self.window_s),
-            "window": "hann",
-            "interpolation": "hann three-bin ratio",
-            "description": self.description,
-            "peaks": [{"hz": p.hz, "amplitude": p.amplitude} for p in self.peaks],
-        }
-
-
 def measure_signal(
     name: str,
     t: np.ndarray,
@@ -347,17 +325,19 @@ def measure_signal(
     n_peaks: int = 5,
     min_hz: float = 5.0,
     max_hz: float | None = None,
-) -> LineSpectrum:
+) -> Spectrum:
     """Hann amplitude spectrum of ``x`` (sampled at ``fs`` Hz) and its ``n_peaks`` strongest lines."""
     f, a = amplitude_spectrum(x, fs)
-    return LineSpectrum(
+    return Spectrum(
         name=name,
         description=description,
         freqs=f,
         amplitude=a,
         resolution_hz=fs / len(x),
         window_s=(float(t[0]), float(t[-1])),
-        peaks=find_peaks(f, a, n=n_peaks, min_hz=min_hz, max_hz=max_hz, rel=1e-12),
+        peaks=find_peaks(
+            f, a, n=n_peaks, min_hz=min_hz, max_hz=max_hz, rel=1e-12, floor_ratio=LINE_FLOOR_RATIO
+        ),
     )
 
 
@@ -412,7 +392,7 @@ def measured_signals(res: SimulationResult, *, highpass_hz: float = 20.0) -> dic
     return out
 
 
-def measure(res: SimulationResult, *, n_peaks: int = 5, highpass_hz: float = 20.0) -> dict[str, LineSpectrum]:
+def measure(res: SimulationResult, *, n_peaks: int = 5, highpass_hz: float = 20.0) -> dict[str, Spectrum]:
     """The dominant lines of every signal of :func:`measured_signals` (strongest first)."""
     fs = res.scenario.integrator.sample_rate
     out = {}
@@ -423,7 +403,7 @@ def measure(res: SimulationResult, *, n_peaks: int = 5, highpass_hz: float = 20.
 
 
 def line_near(
-    spec: LineSpectrum, hz: float, halfwidth_hz: float, *, above: float = 0.0
+    spec: Spectrum, hz: float, halfwidth_hz: float, *, above: float = 0.0
 ) -> SpectralPeak | None:
     """The interpolated local maximum of ``spec`` nearest ``hz`` within ``hz +- halfwidth_hz``
     whose amplitude exceeds ``above`` (signal units); ``None`` if there is none."""
@@ -435,7 +415,7 @@ def line_near(
 
 
 def paper_line_report(
-    spectra: dict[str, LineSpectrum], hz: float = PAPER_FFT_HZ, halfwidth_hz: float = 5.0
+    spectra: dict[str, Spectrum], hz: float = PAPER_FFT_HZ, halfwidth_hz: float = 5.0
 ) -> dict:
     """Where the paper's line (318.6454 Hz) does or does not appear, signal by signal.
 

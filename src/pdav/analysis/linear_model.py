@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import partial
 from typing import Any
 
 import jax
@@ -82,10 +81,11 @@ OUTPUT_UNITS = ("1", "1", "rad/s")
 EQUILIBRIUM_TOL = 1e-9
 
 
-def _chart(eq: Equilibrium, frame: str, x: Array) -> tuple[Array, Array, Array]:
+def _chart(eq: Equilibrium, body: Array, x: Array) -> tuple[Array, Array, Array]:
     """``(R, omega, rot_dot)`` of chart coordinates ``x`` at ``t = 0``.
 
-    ``frame="body"`` is the chart of :func:`pdav.analysis.floquet.perturb`; ``rot_dot`` is
+    ``body`` (a traced boolean, so that one compilation serves both charts) selects the
+    frame. ``frame="body"`` is the chart of :func:`pdav.analysis.floquet.perturb`; ``rot_dot`` is
     ``eta_dot`` of ``R_dot = R S(omega)`` in it (as in floquet's ``_true_A``): ``exp(S(eta))^-1
     d/dt exp(S(eta)) = S(omega - exp(S(eta))^T omega_e)``, solved by ``dexp^-1``.
     ``frame="frozen"`` is eq:delR/eq:delo; its ``rot_dot`` is not used (the paper's ``xi``
@@ -94,10 +94,9 @@ def _chart(eq: Equilibrium, frame: str, x: Array) -> tuple[Array, Array, Array]:
     rot, dw = x[:3], x[3:]
     E = so3.expm_so3(rot)
     w = eq.omega + dw  # eq:delo
-    if frame == "body":
-        R = so3.matmul(eq.R, E)
-        return R, w, so3.dexpinv(rot, w - so3.matTvec(E, eq.omega))
-    return so3.matmul(E, eq.R), w, jnp.zeros(3)  # eq:delR
+    R = jnp.where(body, so3.matmul(eq.R, E), so3.matmul(E, eq.R))  # body chart, or eq:delR
+    rot_dot = jnp.where(body, so3.dexpinv(rot, w - so3.matTvec(E, eq.omega)), 0.0)
+    return R, w, rot_dot
 
 
 def _outputs(eq: Equilibrium, R: Array, w: Array) -> Array:  # noqa: N803
@@ -105,8 +104,8 @@ def _outputs(eq: Equilibrium, R: Array, w: Array) -> Array:  # noqa: N803
     return jnp.stack([err.e_q[0], err.e_q[1], err.e_omega[2]])  # eq:eq, eq:eo
 
 
-@partial(jax.jit, static_argnames=("frame",))
-def _jacobians(eq: Equilibrium, plant: PlantArrays, model: PlantArrays, frame: str):
+@jax.jit
+def _jacobians(eq: Equilibrium, plant: PlantArrays, model: PlantArrays, frame: Array):
     """``A_p, B_p`` (plant, torque input), ``K = du/dx`` (controller), ``C`` at ``x = 0``."""
     x0 = jnp.zeros(6)
 
@@ -154,6 +153,15 @@ class BrokenLoop:
         """The closed-loop matrix ``A_p + B_p K`` (1/s and 1/s^2 blocks)."""
         return self.A_p + self.B_p @ self.K
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: matrices as nested lists."""
+        keys = ("A_p", "B_p", "K", "C", "u_eq")
+        return {
+            "frame": self.frame,
+            "residual": self.residual,
+            **{k: getattr(self, k).tolist() for k in keys},
+        }
+
 
 def broken_loop(eq: Equilibrium, scenario: Scenario, frame: str = "body") -> BrokenLoop:
     """Linearize plant (eq:eom, torque input) and controller (eq:u) separately at ``eq``.
@@ -165,7 +173,10 @@ def broken_loop(eq: Equilibrium, scenario: Scenario, frame: str = "body") -> Bro
     if frame not in LINEAR_FRAMES:
         raise ParameterError("frame", frame, "must be 'frozen' or 'body'")
     a_p, b_p, k, c, u0, wdot = _jacobians(
-        eq, plant_arrays(scenario.plant), plant_arrays(scenario.controller_plant), frame
+        eq,
+        plant_arrays(scenario.plant),
+        plant_arrays(scenario.controller_plant),
+        jnp.asarray(frame == "body"),
     )
     res = float(jnp.max(jnp.abs(wdot)))
     if not res <= EQUILIBRIUM_TOL * max(1.0, eq.spin**2):

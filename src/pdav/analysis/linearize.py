@@ -52,7 +52,7 @@ def _outer(a: Array, b: Array) -> Array:
 
 
 @jax.jit
-def paper_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:  # noqa: N803
+def paper_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:
     """The matrix ``A`` (6x6) of eq:mat, ``x_dot = A x`` with ``x = (xi, dw)``.
 
     Every block is transcribed from the paper as printed, at the state ``(R, omega)`` (body
@@ -103,7 +103,7 @@ def paper_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays
     return jnp.concatenate([top, bottom], axis=0)
 
 
-def _xi_rate(R: Array, omega: Array, xi: Array, dw: Array) -> Array:  # noqa: N803
+def _xi_rate(R: Array, omega: Array, xi: Array, dw: Array) -> Array:
     """``xi_dot`` from the variation of eq:cld_2, solved as in eq:Ddelqint_1..3.
 
     ``jax.jvp`` gives ``delta q_dot`` (eq:Ddelqalt) of ``q_dot = R(eps) S(omega(eps)) e3``;
@@ -122,7 +122,7 @@ def _xi_rate(R: Array, omega: Array, xi: Array, dw: Array) -> Array:  # noqa: N8
     return normal - so3.dot(xi, q_dot) * q
 
 
-def _omega_rate(R, omega, ref_state, gains, xi, dw):  # noqa: N803
+def _omega_rate(R, omega, ref_state, gains, xi, dw):
     """``d/d eps`` of eq:cld_1 along ``R(eps) = exp(eps S(xi)) R``, ``omega + eps dw``."""
 
     def rhs(eps):
@@ -134,7 +134,7 @@ def _omega_rate(R, omega, ref_state, gains, xi, dw):  # noqa: N803
 
 
 @jax.jit
-def autodiff_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:  # noqa: N803
+def autodiff_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:
     """The autodiff counterpart of eq:mat: the same 6x6 map ``(xi, dw) -> (xi_dot, dw_dot)``.
 
     What "the same" must mean: the paper's ``x = (xi, dw)`` is not a chart of SO(3) x R^3.
@@ -170,7 +170,7 @@ class JacobianCheck(NamedTuple):
 
 
 def jacobian_check(
-    R: Array,  # noqa: N803
+    R: Array,
     omega: Array,
     ref_state: ReferenceState,
     gains: GainArrays,
@@ -243,7 +243,7 @@ class EigenStructure(NamedTuple):
     residual: float
 
 
-def clean(A: np.ndarray, threshold: float = CLEAN_THRESHOLD) -> np.ndarray:  # noqa: N803
+def clean(A: np.ndarray, threshold: float = CLEAN_THRESHOLD) -> np.ndarray:
     """``A`` with the entries below ``threshold * max |A|`` set to exactly zero.
 
     Why: LAPACK balances a matrix (``dgebal``) before its eigen-decomposition, scaling rows
@@ -273,7 +273,7 @@ def paper_order(eigenvalues: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return np.array(cplx_up + real + dn + cplx_dn, dtype=int)
 
 
-def null_vector(A: np.ndarray, lam: complex) -> np.ndarray:  # noqa: N803
+def null_vector(A: np.ndarray, lam: complex) -> np.ndarray:
     """Unit vector spanning the (numerical) null space of ``A - lam I``, from the SVD.
 
     Independent of LAPACK's eigenvector scaling and balancing; for a simple eigenvalue the

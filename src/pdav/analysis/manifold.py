@@ -7,7 +7,7 @@ constant (:func:`manifold_scenario`):
   eq:elocs. ``method="paper"`` uses the frozen eigenvectors of eq:mat
   (:func:`pdav.analysis.linearize.frozen_eigen`): ``v1``, ``v5`` and either ``v4`` (the stable real
   spin mode, ``lambda_4 = -gamma``, the default) or the printed ``v3`` (``lambda_3 = 0``,
-  ``v3 = e3``; DESIGN item 4). ``method="true"`` is pdav's own: the same point with its
+  ``v3 = e3``; docs/design.md item 4). ``method="true"`` is pdav's own: the same point with its
   component in the unstable subspace of the *true* time-invariant linearization
   (:func:`pdav.analysis.floquet.true_linearization`) removed, i.e. the spectral projection onto
   ``E^s + E^c`` along ``E^u``, so both methods share ``epsilon``, ``sigma`` and the theta
@@ -35,8 +35,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
@@ -50,11 +52,12 @@ from pdav import so3
 from pdav.analysis.floquet import true_linearization
 from pdav.analysis.linearize import frozen_eigen
 from pdav.errors import IntegrationError, ParameterError
+from pdav.integrate.batch import dmet
 from pdav.integrate.lgvi import closed_loop_torque, lgvi_step_torque
 from pdav.integrate.lie_rk import rkmk4_step
 from pdav.model.closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
 from pdav.model.equilibria import Equilibrium, equilibrium
-from pdav.model.params import Reference, Scenario
+from pdav.model.params import Reference, Scenario, integrator_name
 from pdav.model.reference import reference_state
 
 __all__ = [
@@ -88,6 +91,13 @@ __all__ = [
     "spiral_pitch",
     "precision_limit",
     "summarize",
+    "ManifoldSummary",
+    "TrajectorySummary",
+    "ApproachStats",
+    "Comparison",
+    "ManifoldAnalysis",
+    "analyse",
+    "flows_dataset",
     "Shooting",
     "refine_points",
 ]
@@ -107,7 +117,8 @@ LEAVE_DISTANCE = 1e-3
 LGVI_STEP_DIVISOR = 4
 METHODS = ("paper", "true")
 SPIN_VECTORS = ("v4", "v3")
-INTEGRATORS = ("lgvi", "rk4")
+#: the integrators of the flows (pdav.model.params.IntegratorName; "rk4" is accepted for rkmk4)
+INTEGRATORS = ("lgvi", "rkmk4")
 
 _E3 = np.array([0.0, 0.0, 1.0])
 
@@ -258,12 +269,6 @@ def focus_points(
     return Points(R, w, x, theta, "desired", "paper", np.full(theta.size, np.nan))
 
 
-def dmet(q1: Array, w1: Array, q2: Array, w2: Array) -> Array:
-    """``Psi(q1, q2) + |w1 - w2|`` (eq:dmet with eq:psi); ``q`` unit, ``w`` body rad/s."""
-    dw = w1 - w2
-    return (1.0 - so3.dot(q1, q2)) + jnp.sqrt(so3.dot(dw, dw))
-
-
 class Approach(NamedTuple):
     """Per-trajectory reductions of eq:dmet, taken at every integration step.
 
@@ -323,28 +328,28 @@ def _targets(la: LoopArrays, t: Array):
 
 
 @partial(jax.jit, static_argnames=("n_out", "integrator"))
-def _flow_kernel(la: LoopArrays, R0, w0, h, thr, save_every, n_out: int, integrator: str):  # noqa: N803
+def _flow_kernel(la: LoopArrays, R0, w0, h, thr, save_every, n_out: int, integrator: str):
     """Scan over samples, loop over steps, the N points vmapped inside each step.
 
     ``save_every`` is traced (a ``fori_loop`` bound), so flows of any length with the same
     number of samples share one compilation.
     """
-    J = la.plant.J  # noqa: N806
+    J = la.plant.J
     tq = partial(closed_loop_torque, la)
 
-    def field(t, R, w):  # noqa: N803
+    def field(t, R, w):
         return closed_loop_rhs(la, t, R, w), jnp.zeros(())
 
-    def one(t, R, w):  # noqa: N803
+    def one(t, R, w):
         if integrator == "lgvi":
-            R1, w1, _, res = lgvi_step_torque(J, tq, t, R, w, h)  # noqa: N806
+            R1, w1, _, res = lgvi_step_torque(J, tq, t, R, w, h)
             return R1, w1, jnp.maximum(res.rotation, res.momentum)
-        R1, w1, _ = rkmk4_step(field, t, R, w, h)  # noqa: N806
+        R1, w1, _ = rkmk4_step(field, t, R, w, h)
         return R1, w1, jnp.zeros(())
 
     step_all = jax.vmap(one, in_axes=(None, 0, 0))
 
-    def dist(t, R, w):  # noqa: N803
+    def dist(t, R, w):
         q_d, w_d = _targets(la, t)
         q = R[:, :, 2]
         return dmet(q, w, -q_d, -w_d), dmet(q, w, q_d, w_d)  # eq:anti, eq:des
@@ -364,8 +369,8 @@ def _flow_kernel(la: LoopArrays, R0, w0, h, thr, save_every, n_out: int, integra
         return (dmin, imin, ienter, ileave, iabove)
 
     def inner(_, carry):
-        i, R, w, st, rmax, wmax = carry  # noqa: N806
-        R1, w1, res = step_all(t0 + i * h, R, w)  # noqa: N806
+        i, R, w, st, rmax, wmax = carry
+        R1, w1, res = step_all(t0 + i * h, R, w)
         ds, _ = dist(t0 + (i + 1) * h, R1, w1)
         st = reduce(st, i + 1, ds)
         wmax = jnp.maximum(wmax, jnp.max(jnp.sqrt(so3.dot(w1, w1))))
@@ -373,7 +378,7 @@ def _flow_kernel(la: LoopArrays, R0, w0, h, thr, save_every, n_out: int, integra
 
     def outer(carry, _):
         carry = jax.lax.fori_loop(0, save_every, inner, carry)
-        i, R, w = carry[:3]  # noqa: N806
+        i, R, w = carry[:3]
         ds, dd = dist(t0 + i * h, R, w)
         return carry, (R, w, ds, dd)
 
@@ -382,8 +387,8 @@ def _flow_kernel(la: LoopArrays, R0, w0, h, thr, save_every, n_out: int, integra
     st0 = reduce((jnp.full((b,), jnp.inf), neg, neg, neg, neg), jnp.asarray(0, jnp.int64), ds0)
     wmax0 = jnp.max(jnp.sqrt(so3.dot(w0, w0)))
     init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, st0, jnp.asarray(0.0), wmax0)
-    (_, R, w, st, rmax, wmax), (Rs, ws, dss, dds) = jax.lax.scan(outer, init, None, length=n_out)  # noqa: N806
-    Rs = jnp.concatenate([R0[None], Rs], axis=0)  # noqa: N806
+    (_, R, w, st, rmax, wmax), (Rs, ws, dss, dds) = jax.lax.scan(outer, init, None, length=n_out)
+    Rs = jnp.concatenate([R0[None], Rs], axis=0)
     ws = jnp.concatenate([w0[None], ws], axis=0)
     dss = jnp.concatenate([ds0[None], dss], axis=0)
     dds = jnp.concatenate([dd0[None], dds], axis=0)
@@ -399,7 +404,7 @@ MAX_ANGLE_PER_STEP = 0.2
 
 def flow(
     model: Scenario | LoopArrays,
-    R0: np.ndarray,  # noqa: N803
+    R0: np.ndarray,
     w0: np.ndarray,
     duration: float,
     *,
@@ -417,8 +422,7 @@ def flow(
     initial one. Raises :class:`pdav.IntegrationError` if a state stops being finite or an
     LGVI Newton residual exceeds ``check_residual``.
     """
-    if integrator not in INTEGRATORS:
-        raise ParameterError("integrator", integrator, "must be 'lgvi' or 'rk4'")
+    integrator = integrator_name(integrator, INTEGRATORS)
     if isinstance(model, Scenario):
         h = model.integrator.step if h is None else h
         la = loop_arrays(manifold_scenario(model))
@@ -431,14 +435,14 @@ def flow(
     h = abs(float(h))
     if not (math.isfinite(h) and h > 0.0):
         raise ParameterError("h", h, "must be a positive step in s")
-    R0 = np.asarray(R0, dtype=float).reshape(-1, 3, 3)  # noqa: N806
+    R0 = np.asarray(R0, dtype=float).reshape(-1, 3, 3)
     w0 = np.asarray(w0, dtype=float).reshape(-1, 3)
     n_min = max(1, math.ceil(abs(duration) / h - 1e-9))
     n_out = min(int(max_samples), n_min)
     save_every = math.ceil(n_min / n_out)
     n_steps = n_out * save_every
     h_eff = math.copysign(abs(duration) / n_steps, duration)
-    Rs, ws, dss, dds, st, rmax, orth, wmax = _flow_kernel(  # noqa: N806
+    Rs, ws, dss, dds, st, rmax, orth, wmax = _flow_kernel(
         la,
         jnp.asarray(R0),
         jnp.asarray(w0),
@@ -547,6 +551,14 @@ def study(
     elif which == "desired":
         if method not in METHODS:
             raise ParameterError("method", method, "must be 'paper' or 'true'")
+        if method == "true":
+            raise ParameterError(
+                "method",
+                method,
+                "applies to the antipodal saddle only: the true stable subspace is a saddle "
+                "construction, and the desired equilibrium is stable in every direction "
+                "(use --method paper, the default, near the desired equilibrium)",
+            )
         pts = focus_points(sc, n_points, epsilon, PAPER_VARSIGMA_FOCUS if varsigma is None else varsigma)
         t_max = FIG5_TIMES[-1] if t_max is None else t_max
     else:
@@ -556,8 +568,14 @@ def study(
     t_forward = t_max + 0.05 if t_forward is None else t_forward
     if not (math.isfinite(t_forward) and t_forward > 0.0):
         raise ParameterError("t_forward", t_forward, "must be a positive time in s")
+    integrator = integrator_name(integrator, INTEGRATORS)
     if h is None:
         h = sc.integrator.step / (LGVI_STEP_DIVISOR if integrator == "lgvi" else 1)
+    from pdav.model.params import MAX_STEPS  # refused before allocating (issue 11)
+
+    for name, t in (("t_max", t_max), ("t_forward", t_forward)):
+        if t / h > MAX_STEPS:
+            raise ParameterError(name, t, f"gives {t / h:.3g} steps of {h:g} s; the limit is {MAX_STEPS:.0e}")
     kw = dict(h=h, integrator=integrator, max_samples=max_samples)
     back = flow(sc, pts.R, pts.w, -t_max, **kw)
     fwd_b = flow(sc, back.R[:, -1], back.w[:, -1], t_forward, **kw)
@@ -670,16 +688,125 @@ def observations(st: Study) -> dict:
 # --------------------------------------------------------------------------------------
 
 
-def _stats(a: Approach, k: int) -> dict:
-    return {
-        "min_distance_to_saddle": float(a.min_distance_to_saddle[k]),
-        "time_of_min_distance": float(a.time_of_min_distance[k]),
-        "time_entering_saddle": float(a.time_entering_saddle[k]),
-        "time_leaving_saddle": float(a.time_leaving_saddle[k]),
-        "stay_near_saddle": float(a.stay[k]),
-        "final_distance_to_saddle": float(a.final_distance_to_saddle[k]),
-        "final_distance_to_desired": float(a.final_distance_to_desired[k]),
-    }
+@dataclass(frozen=True)
+class ApproachStats:
+    """eq:dmet statistics of one trajectory of one flow (distances as eq:dmet, times in s)."""
+
+    min_distance_to_saddle: float
+    time_of_min_distance: float
+    time_entering_saddle: float
+    time_leaving_saddle: float
+    stay_near_saddle: float
+    final_distance_to_saddle: float
+    final_distance_to_desired: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _stats(a: Approach, k: int) -> ApproachStats:
+    return ApproachStats(
+        min_distance_to_saddle=float(a.min_distance_to_saddle[k]),
+        time_of_min_distance=float(a.time_of_min_distance[k]),
+        time_entering_saddle=float(a.time_entering_saddle[k]),
+        time_leaving_saddle=float(a.time_leaving_saddle[k]),
+        stay_near_saddle=float(a.stay[k]),
+        final_distance_to_saddle=float(a.final_distance_to_saddle[k]),
+        final_distance_to_desired=float(a.final_distance_to_desired[k]),
+    )
+
+
+@dataclass(frozen=True)
+class TrajectorySummary:
+    """One sampled point: its grid angle theta (rad), perturbation x (xi rad, dw rad/s), its
+    component along the true unstable subspace (``|x_u|``), and the stats of its three flows."""
+
+    theta: float
+    x: np.ndarray
+    unstable_component: float
+    backward: ApproachStats
+    forward_from_sample: ApproachStats
+    forward_from_backward: ApproachStats
+
+    def to_dict(self) -> dict:
+        return {
+            "theta": self.theta,
+            "x": self.x,
+            "unstable_component": self.unstable_component,
+            "backward": self.backward.to_dict(),
+            "forward_from_sample": self.forward_from_sample.to_dict(),
+            "forward_from_backward": self.forward_from_backward.to_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Forward flows from one set of saddle points: per point and medians (s, eq:dmet)."""
+
+    unstable_component: np.ndarray
+    min_distance_to_saddle: np.ndarray
+    time_of_min_distance: np.ndarray
+    time_leaving_saddle: np.ndarray
+    predicted_time_leaving: np.ndarray
+    final_distance_to_desired: np.ndarray
+    median_time_leaving: float
+    median_min_distance: float
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
+class ManifoldSummary:
+    """What ``pdav manifold`` reports for one study (``to_dict()``: its ``--json`` object).
+
+    ``precision_limit`` and ``comparison`` exist for the antipodal saddle only;
+    ``observations`` (:func:`observations`) when computed; ``files`` once written.
+    """
+
+    equilibrium: str
+    method: str
+    points: int
+    t_max: float
+    t_forward: float
+    integrator: str
+    step: float
+    leave_distance: float
+    trajectories: tuple[TrajectorySummary, ...]
+    max_newton_residual: float
+    max_orthogonality_error: float
+    max_angle_per_step: float
+    precision_limit: Mapping[str, float] | None = None
+    comparison: Mapping[str, Comparison] | None = None
+    observations: Mapping[str, Any] | None = None
+    files: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        out: dict[str, Any] = {
+            "equilibrium": self.equilibrium,
+            "method": self.method,
+            "points": self.points,
+            "t_max": self.t_max,
+            "t_forward": self.t_forward,
+            "integrator": self.integrator,
+            "step": self.step,
+            "leave_distance": self.leave_distance,
+            "trajectories": [t.to_dict() for t in self.trajectories],
+            "checks": {
+                "max_newton_residual": self.max_newton_residual,
+                "max_orthogonality_error": self.max_orthogonality_error,
+                "max_angle_per_step": self.max_angle_per_step,
+            },
+        }
+        if self.precision_limit is not None:
+            out["precision_limit"] = dict(self.precision_limit)
+        if self.comparison is not None:
+            out["comparison"] = {k: v.to_dict() for k, v in self.comparison.items()}
+        if self.observations is not None:
+            out["observations"] = dict(self.observations)
+        if self.files:
+            out["files"] = list(self.files)
+        return out
 
 
 def precision_limit(
@@ -716,18 +843,18 @@ def precision_limit(
     }
 
 
-def _comparison(pts: Points, a: Approach, lim: dict) -> dict:
+def _comparison(pts: Points, a: Approach, lim: dict) -> Comparison:
     un = np.maximum(np.nan_to_num(pts.unstable_norm), lim["rate_floor"])
-    return {
-        "unstable_component": pts.unstable_norm,
-        "min_distance_to_saddle": a.min_distance_to_saddle,
-        "time_of_min_distance": a.time_of_min_distance,
-        "time_leaving_saddle": a.time_leaving_saddle,
-        "predicted_time_leaving": np.log(LEAVE_DISTANCE / un) / lim["unstable_exponent_true"],
-        "final_distance_to_desired": a.final_distance_to_desired,
-        "median_time_leaving": float(np.nanmedian(a.time_leaving_saddle)),
-        "median_min_distance": float(np.nanmedian(a.min_distance_to_saddle)),
-    }
+    return Comparison(
+        unstable_component=pts.unstable_norm,
+        min_distance_to_saddle=a.min_distance_to_saddle,
+        time_of_min_distance=a.time_of_min_distance,
+        time_leaving_saddle=a.time_leaving_saddle,
+        predicted_time_leaving=np.log(LEAVE_DISTANCE / un) / lim["unstable_exponent_true"],
+        final_distance_to_desired=a.final_distance_to_desired,
+        median_time_leaving=float(np.nanmedian(a.time_leaving_saddle)),
+        median_min_distance=float(np.nanmedian(a.min_distance_to_saddle)),
+    )
 
 
 def summarize(
@@ -735,8 +862,8 @@ def summarize(
     other: Study | None = None,
     obs: dict | None = None,
     extra: dict[str, tuple[Points, Flow]] | None = None,
-) -> dict:
-    """JSON-ready summary of a study (the keys of ``pdav manifold --json``).
+) -> ManifoldSummary:
+    """The summary of a study (``to_dict()``: the keys of ``pdav manifold --json``).
 
     ``other``: the same points sampled with the other method (antipodal only), whose
     forward flows from the samples are reported beside this study's under ``comparison``;
@@ -744,47 +871,118 @@ def summarize(
     """
     pts = st.points
     flows = (st.backward, st.forward_from_backward, st.forward_from_sample)
-    trajectories = []
-    for k in range(pts.theta.size):
-        trajectories.append(
-            {
-                "theta": float(pts.theta[k]),
-                "x": pts.x[k],
-                "unstable_component": float(pts.unstable_norm[k]),
-                "backward": _stats(st.backward.approach, k),
-                "forward_from_sample": _stats(st.forward_from_sample.approach, k),
-                "forward_from_backward": _stats(st.forward_from_backward.approach, k),
-            }
+    trajectories = tuple(
+        TrajectorySummary(
+            theta=float(pts.theta[k]),
+            x=pts.x[k],
+            unstable_component=float(pts.unstable_norm[k]),
+            backward=_stats(st.backward.approach, k),
+            forward_from_sample=_stats(st.forward_from_sample.approach, k),
+            forward_from_backward=_stats(st.forward_from_backward.approach, k),
         )
-    out = {
-        "equilibrium": pts.equilibrium,
-        "method": pts.method,
-        "points": int(pts.theta.size),
-        "t_max": st.t_max,
-        "t_forward": st.t_forward,
-        "integrator": st.backward.integrator,
-        "step": abs(st.backward.h),
-        "leave_distance": LEAVE_DISTANCE,
-        "trajectories": trajectories,
-        "checks": {
-            "max_newton_residual": max(f.newton_residual for f in flows),
-            "max_orthogonality_error": max(f.orthogonality for f in flows),
-            "max_angle_per_step": max(f.max_angle_per_step for f in flows),
-        },
-    }
+        for k in range(pts.theta.size)
+    )
+    lim = comp = None
     if pts.equilibrium == "antipodal":
         lim = precision_limit(st.scenario)
-        out["precision_limit"] = lim
         studies = {pts.method: st}
         if other is not None:
             studies[other.points.method] = other
         comp = {n: _comparison(x.points, x.forward_from_sample.approach, lim) for n, x in studies.items()}
         for name, (p, f) in (extra or {}).items():
             comp[name] = _comparison(p, f.approach, lim)
-        out["comparison"] = comp
-    if obs is not None:
-        out["observations"] = obs
-    return out
+    return ManifoldSummary(
+        equilibrium=pts.equilibrium,
+        method=pts.method,
+        points=int(pts.theta.size),
+        t_max=st.t_max,
+        t_forward=st.t_forward,
+        integrator=st.backward.integrator,
+        step=abs(st.backward.h),
+        leave_distance=LEAVE_DISTANCE,
+        trajectories=trajectories,
+        max_newton_residual=max(f.newton_residual for f in flows),
+        max_orthogonality_error=max(f.orthogonality for f in flows),
+        max_angle_per_step=max(f.max_angle_per_step for f in flows),
+        precision_limit=lim,
+        comparison=comp,
+        observations=obs,
+    )
+
+
+def flows_dataset(st: Study):
+    """The three flows of a study as an xarray Dataset (dims ``point``, ``sample_*``)."""
+    import xarray as xr
+
+    data = {}
+    coords = {"point": np.arange(st.points.theta.size), "xyz": ["x", "y", "z"]}
+    for name in ("backward", "forward_from_backward", "forward_from_sample"):
+        f = getattr(st, name)
+        dim = f"sample_{name}"
+        coords[f"t_{name}"] = ((dim,), f.t, {"units": "s"})
+        data[f"q_{name}"] = (("point", dim, "xyz"), f.q, {"long_name": "pointing axis R e3"})
+        data[f"omega_{name}"] = (("point", dim, "xyz"), f.w, {"units": "rad/s", "long_name": "body rate"})
+        data[f"d_saddle_{name}"] = (("point", dim), f.d_saddle, {"long_name": "eq:dmet to (-q_d, -omega_d)"})
+        data[f"d_desired_{name}"] = (("point", dim), f.d_desired, {"long_name": "eq:dmet to (q_d, omega_d)"})
+    data["theta"] = (("point",), st.points.theta, {"units": "rad"})
+    data["x"] = (("point", "coord"), st.points.x, {"long_name": "perturbation (xi [rad], dw [rad/s])"})
+    return xr.Dataset(
+        data,
+        coords=coords,
+        attrs={
+            "equilibrium": st.points.equilibrium,
+            "method": st.points.method,
+            "integrator": st.backward.integrator,
+            "t_max": st.t_max,
+            "t_forward": st.t_forward,
+        },
+    )
+
+
+@dataclass(frozen=True)
+class ManifoldAnalysis:
+    """One ``pdav manifold`` run: the study (its flows) and its summary."""
+
+    study: Study
+    summary: ManifoldSummary
+
+    def to_dict(self) -> dict:
+        return self.summary.to_dict()
+
+    def to_xarray(self):
+        return flows_dataset(self.study)
+
+
+def analyse(
+    sc: Scenario,
+    which: str = "antipodal",
+    method: str = "paper",
+    n_points: int = PAPER_POINTS,
+    *,
+    t_max: float | None = None,
+    t_forward: float | None = None,
+    integrator: str = "lgvi",
+    h: float | None = None,
+    spin_vector: str = "v4",
+    shoot: float = 0.0,
+) -> ManifoldAnalysis:
+    """The study of ``which``/``method`` with its observations; at the saddle also the other
+    method's forward flows and, for ``shoot > 0`` (s), the shooting-refined true points."""
+    if not (math.isfinite(shoot) and shoot >= 0.0):
+        raise ParameterError("shoot", shoot, "must be a finite shooting horizon >= 0 s (0 = off)")
+    kw = dict(t_max=t_max, t_forward=t_forward, integrator=integrator, h=h, spin_vector=spin_vector)
+    st = study(sc, which, method, n_points, **kw)
+    other = None
+    extra = {}
+    if which == "antipodal":
+        other = study(sc, which, "true" if method == "paper" else "paper", n_points, **kw)
+        if shoot > 0.0:
+            true = st if method == "true" else other
+            hh = abs(true.backward.h)
+            sh = refine_points(sc, true.points, shoot, integrator=integrator, h=hh)
+            fwd = flow(sc, sh.points.R, sh.points.w, true.t_forward, h=hh, integrator=integrator)
+            extra["true+shooting"] = (sh.points, fwd)
+    return ManifoldAnalysis(st, summarize(st, other, observations(st), extra))
 
 
 # --------------------------------------------------------------------------------------
@@ -839,7 +1037,7 @@ def refine_points(
     A = np.asarray(true_linearization(eq, "inertial").A)
     jac = cu @ scipy.linalg.expm(A * horizon) @ qu
 
-    def coords(R, w):  # noqa: N803  (eager: Equilibrium's properties need concrete values)
+    def coords(R, w):  # eager: Equilibrium's properties need concrete values
         return np.array([np.asarray(coordinates(eq, R[k], w[k], "inertial", horizon)) for k in range(len(R))])
 
     x = np.array(pts.x, dtype=float)

@@ -10,7 +10,8 @@ through the log-amplitudes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -25,11 +26,15 @@ __all__ = [
     "signals",
     "spectra",
     "tracking_summary",
+    "TrackingSummary",
     "EULER_MIN_THETA_DEG",
 ]
 
 #: Euler-rate spectra use only samples with theta above this (phi_dot divides by sin(theta)).
 EULER_MIN_THETA_DEG = 5.0
+#: a spectral maximum is reported as a line only this many times above its surroundings
+#: (20 dB; see :func:`find_peaks`)
+LINE_FLOOR_RATIO = 10.0
 SIGNALS = ("theta_dot", "phi_dot", "omega1", "omega2", "u1", "u2", "u3")
 
 
@@ -110,6 +115,14 @@ def hann_interpolate(a_minus: float, a0: float, a_plus: float) -> tuple[float, f
     return d, float(a0 * (1.0 - d * d) / np.sinc(d))
 
 
+def _local_floor(a: np.ndarray, idx: np.ndarray, half: int) -> np.ndarray:
+    """Median of ``a`` over ``idx +- half`` bins, the main lobe (``idx +- 2``) left out."""
+    pad = np.pad(np.asarray(a, dtype=float), half, mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)[idx]
+    keep = np.r_[0 : half - 2, half + 3 : 2 * half + 1]
+    return np.median(win[:, keep], axis=1)
+
+
 def find_peaks(
     freqs: np.ndarray,
     amp: np.ndarray,
@@ -119,6 +132,8 @@ def find_peaks(
     rel: float = 1e-3,
     method: str = "hann",
     max_hz: float | None = None,
+    floor_ratio: float | None = None,
+    floor_bins: int = 100,
 ) -> tuple[SpectralPeak, ...]:
     """The ``n`` strongest local maxima in ``[min_hz, max_hz]`` and above ``rel`` times the largest.
 
@@ -126,6 +141,12 @@ def find_peaks(
     isolated tone under the Hann window of :func:`amplitude_spectrum`; ``"parabolic"`` fits a
     parabola through the log-amplitudes of the bin and its two neighbours (exact for a
     Gaussian lobe, biased by up to a few percent of a bin for Hann).
+
+    ``floor_ratio``: keep only maxima that stand this many times above the local floor (the
+    median over ``floor_bins`` bins on either side, the main lobe left out). A line does;
+    the ripple of a broad low-frequency spectrum's leakage and the rounding noise of a
+    short run (local maxima a few times their surroundings, down to 1e-15 of the signal)
+    do not, so they are not reported as lines.
     """
     if method not in ("hann", "parabolic"):
         raise ValueError(f"method = {method!r}: must be 'hann' or 'parabolic'")
@@ -137,6 +158,8 @@ def find_peaks(
     if max_hz is not None:
         inside &= freqs[1:-1] <= max_hz
     idx = np.where((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & inside)[0] + 1
+    if idx.size and floor_ratio is not None:
+        idx = idx[a[idx] >= floor_ratio * _local_floor(a, idx, floor_bins)]
     if idx.size == 0:
         return ()
     top = a[idx].max()
@@ -189,28 +212,72 @@ def spectra(res: SimulationResult, *, n_peaks: int = 5, min_hz: float = 5.0) -> 
             amplitude=a,
             resolution_hz=fs / len(x),
             window_s=(float(t[0]), float(t[-1])),
-            peaks=find_peaks(f, a, n=n_peaks, min_hz=min_hz),
+            peaks=find_peaks(f, a, n=n_peaks, min_hz=min_hz, floor_ratio=LINE_FLOOR_RATIO),
         )
     return out
 
 
-def tracking_summary(res: SimulationResult, spec: dict[str, Spectrum] | None = None) -> dict:
-    """The summary ``pdav simulate --json`` prints (maxima over every integration step)."""
+@dataclass(frozen=True)
+class TrackingSummary:
+    """The paper's tracking metrics of one run (maxima over every integration step).
+
+    Psi% = 100 Psi / 2 (%), spin error |e_omega3| (rad/s), torque |u| and per-axis
+    maxima (N m), SO(3) drift max |R^T R - I|; step (s), duration (s), wall time (s),
+    sample rate (Hz); ``spectra``: the :data:`SIGNALS` (``None`` where a signal has too
+    few valid samples).
+    """
+
+    max_pointing_error_percent: float
+    max_spin_error: float
+    max_torque: float
+    max_torque_components: tuple[float, float, float]
+    orthogonality_error: float
+    steps: int
+    step: float
+    duration: float
+    wall_time: float
+    method: str
+    reference: str
+    sample_rate: float
+    spectra: Mapping[str, Spectrum | None]
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "spectra"}
+        d["max_torque_components"] = list(self.max_torque_components)
+        d["spectra"] = {n: None if s is None else s.to_dict() for n, s in self.spectra.items()}
+        return d
+
+    def to_xarray(self):
+        """The spectra (one variable per signal, each on its own frequency axis, Hz) with the
+        metrics as attributes."""
+        import xarray as xr
+
+        data = {
+            n: s.to_xarray().rename({"frequency": f"frequency_{n}"})
+            for n, s in self.spectra.items()
+            if s is not None
+        }
+        attrs = {k: v for k, v in self.to_dict().items() if k != "spectra"}
+        attrs["max_torque_components"] = list(self.max_torque_components)
+        return xr.Dataset(data, attrs=attrs)
+
+
+def tracking_summary(res: SimulationResult, spec: dict[str, Spectrum] | None = None) -> TrackingSummary:
+    """The summary ``pdav simulate`` reports (maxima over every integration step)."""
     m = res.step_max
     spec = spectra(res) if spec is None else spec
-    spectra_json = {name: spec[name].to_dict() if name in spec else None for name in SIGNALS}
-    return {
-        "max_pointing_error_percent": float(100.0 * m[:, 0].max() / 2.0),  # Psi% = 100 Psi / 2
-        "max_spin_error": float(m[:, 1].max()),
-        "max_torque": float(m[:, 5].max()),
-        "max_torque_components": [float(v) for v in m[:, 2:5].max(axis=0)],
-        "orthogonality_error": res.orthogonality_error,
-        "steps": res.steps,
-        "step": res.step,
-        "duration": res.duration,
-        "wall_time": res.wall_time,
-        "method": res.method,
-        "reference": res.scenario.reference.kind,
-        "sample_rate": res.scenario.integrator.sample_rate,
-        "spectra": spectra_json,
-    }
+    return TrackingSummary(
+        max_pointing_error_percent=float(100.0 * m[:, 0].max() / 2.0),  # Psi% = 100 Psi / 2
+        max_spin_error=float(m[:, 1].max()),
+        max_torque=float(m[:, 5].max()),
+        max_torque_components=tuple(float(v) for v in m[:, 2:5].max(axis=0)),
+        orthogonality_error=float(res.orthogonality_error),
+        steps=int(res.steps),
+        step=float(res.step),
+        duration=float(res.duration),
+        wall_time=float(res.wall_time),
+        method=res.method,
+        reference=res.scenario.reference.kind,
+        sample_rate=float(res.scenario.integrator.sample_rate),
+        spectra={name: spec.get(name) for name in SIGNALS},
+    )

@@ -38,7 +38,6 @@ __all__ = [
     "critical_spins",
     "refine_critical_spin",
     "SweepWindow",
-    "sweep_figure",
 ]
 
 
@@ -71,7 +70,7 @@ def measurement_window(eqs: list[Equilibrium]) -> SweepWindow:
     return SweepWindow(t0, t0 + length, 0.01 / fastest)
 
 
-def _batched_flow(R0, w0, ref_states, gains, h, n_samples, steps_per_sample):  # noqa: N803
+def _batched_flow(R0, w0, ref_states, gains, h, n_samples, steps_per_sample):
     def one(r, w, ref):
         _, R, _, _ = sample_flow(closed_loop_field, (ref, gains), 0.0, r, w, h, n_samples, steps_per_sample)
         return R
@@ -259,43 +258,3 @@ def sweep_table(ds: xr.Dataset) -> list[dict]:
             row["floquet_max_re"] = float(s["floquet_max_re"])
             rows.append(row)
     return rows
-
-
-def sweep_figure(ds: xr.Dataset, path) -> None:
-    """PNG: frozen vs true max real part (admissible modes) and the measured nonlinear rate.
-
-    One panel per equilibrium; the spins where the frozen analysis calls the desired
-    equilibrium unstable while the flow decays are shaded.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    w = ds["omega_d"].values
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    for ax, which in zip(axes, ds["equilibrium"].values, strict=True):
-        s = ds.sel(equilibrium=which)
-        ax.plot(w, s["frozen_max_re"], "o-", label="frozen eq:mat (paper)")
-        ax.plot(w, s["true_max_re"], "s-", label="true (body-frame autodiff)")
-        ax.plot(w, s["nonlinear_rate"], "x", ms=8, label="measured, nonlinear flow")
-        if np.any(np.isfinite(s["floquet_max_re"].values)):
-            ax.plot(w, s["floquet_max_re"], "+", ms=10, label="Floquet (monodromy)")
-        bad = s["frozen_false_instability"].values
-        if bad.any():
-            ax.fill_between(
-                w, 0, 1, where=bad, transform=ax.get_xaxis_transform(), color="tab:red",
-                alpha=0.12, label="frozen predicts instability the flow lacks",
-            )  # fmt: skip
-        ax.axhline(0.0, color="k", lw=0.6)
-        for c in critical_spins(ds, str(which)):
-            ax.axvline(c, color="tab:blue", ls="--", lw=0.8)
-            ax.annotate(f"frozen Re = 0 at {c:.0f} rad/s", (c, 0.0), textcoords="offset points",
-                        xytext=(4, 6), fontsize=8, color="tab:blue")  # fmt: skip
-        ax.set_xlabel("omega_d (rad/s)")
-        ax.set_ylabel("largest Re of admissible exponents (1/s)")
-        ax.set_title(f"{which} equilibrium")
-        ax.legend(fontsize=8)
-    fig.suptitle(f"Lambda={ds.attrs['Lambda']:g}, eta={ds.attrs['eta']:g}, gamma={ds.attrs['gamma']:g}")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -35,18 +35,26 @@ option or with ``analysis = "tracking"`` (the scenario's manoeuvre from its init
 Results: an :class:`xarray.Dataset` with one dimension per swept parameter (dots become
 underscores: ``gains_Lambda``), saved as ``sweep.nc`` (NetCDF, h5netcdf) or ``sweep.zarr``.
 Resumable: each finished chunk is written at once to ``OUT/chunks/chunk_NNNNN.nc``
-(atomically) with the digest of the resolved spec; a rerun with the same spec and output
-folder loads those chunks instead of recomputing them.
+(atomically) with the digest of the resolved spec and a SHA-256 of its values; a rerun
+with the same spec and output folder loads the chunks that verify instead of recomputing
+them, and recomputes (with one warning line) those that do not: truncated, empty, garbage,
+edited, or a link. A chunk of another spec is refused, never mixed in.
+
+Trajectories whose state stopped being finite are counted (``fraction_diverged``; the
+convergence analysis) and a warning suggests a smaller step.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.util
 import json
 import math
+import os
 import time
 import tomllib
+import warnings
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -57,8 +65,9 @@ import xarray as xr
 
 from pdav.analysis.basin import convergence_map, psi0_statistics
 from pdav.errors import ParameterError, PdavError, ScenarioError
+from pdav.errors import short_repr as _r
 from pdav.integrate.batch import FlowSettings, batch_flow
-from pdav.io.output import staged_output, write_netcdf
+from pdav.io.output import claim_output, staged_output, write_netcdf
 from pdav.io.scenario import load_scenario, scenario_digest
 from pdav.model.params import Gains, Plant, Scenario
 
@@ -116,12 +125,15 @@ PARAMETERS: dict[str, Callable[[Scenario, float], Scenario]] = {
 def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
     """A small convergence map per grid point, summarised (see :mod:`pdav.analysis.basin`)."""
     keep = bool(opts.get("keep_reference", False))
-    ds = convergence_map(sc, int(opts.get("points", 64)), opts.get("spins"), settings, keep_reference=keep)
+    ds = convergence_map(
+        sc, int(opts.get("points", 64)), opts.get("spins"), settings, keep_reference=keep, warn=False
+    )
     conv = ds["converged"].values
     ts = ds["t_settle"].values[conv]
     rows = psi0_statistics(ds, (0.0, 1.0, 2.0))
     out = {
         "fraction_converged": float(conv.mean()),
+        "fraction_diverged": float(ds["diverged"].values.mean()),
         "fraction_near_saddle": float(ds["near_saddle"].values.mean()),
         "t_settle_median": float(np.median(ts)) if ts.size else math.nan,
         "t_settle_max": float(ts.max()) if ts.size else math.nan,
@@ -219,15 +231,15 @@ ANALYSIS_OPTIONS: dict[str, dict[str, Callable[[object], str | None]]] = {
 def _check_options(name: str, opts: object, flow: FlowSettings) -> dict[str, Any]:
     """The [name] table of a spec, checked key by key (types, ranges, unknown keys)."""
     if not isinstance(opts, dict):
-        raise ScenarioError(f"sweep spec: {name} = {opts!r} must be a table [{name}] of options")
+        raise ScenarioError(f"sweep spec: {name} = {_r(opts)} must be a table [{name}] of options")
     checks = ANALYSIS_OPTIONS[name]
     for key, value in opts.items():
         if key not in checks:
             known = ", ".join(checks) or "none"
-            raise ScenarioError(f"sweep spec: [{name}] unknown option {key!r}; known options: {known}")
+            raise ScenarioError(f"sweep spec: [{name}] unknown option {_r(key)}; known options: {known}")
         rule = checks[key](value)
         if rule is not None:
-            raise ScenarioError(f"sweep spec: [{name}] {key} = {value!r} {rule}")
+            raise ScenarioError(f"sweep spec: [{name}] {key} = {_r(value)} {rule}")
     if name == "tracking" and "horizon" in opts:  # the run replaces the flow's horizon by it
         try:
             dataclasses.replace(flow, horizon=float(opts["horizon"]), chunk_size=1)
@@ -278,10 +290,10 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
     known = {"scenario", "analysis", "chunk_points", "format", "parameters", "flow", *ANALYSES}
     for key in data:
         if key not in known:
-            raise ScenarioError(f"sweep spec: unknown key {key!r}; known: {', '.join(sorted(known))}")
+            raise ScenarioError(f"sweep spec: unknown key {_r(key)}; known: {', '.join(sorted(known))}")
     path = data.get("scenario")
     if path is not None and not isinstance(path, str):
-        raise ScenarioError(f"sweep spec: scenario = {path!r} must be a path (a string)")
+        raise ScenarioError(f"sweep spec: scenario = {_r(path)} must be a path (a string)")
     if path is not None:
         p = Path(path)
         base = load_scenario(p if p.is_absolute() or base_dir is None else base_dir / p)
@@ -289,24 +301,25 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
         base = load_scenario(None)
     analysis = data.get("analysis", "convergence")
     if not isinstance(analysis, str) or analysis not in ANALYSES:
-        raise ScenarioError(f"sweep spec: analysis = {analysis!r}; known: {', '.join(ANALYSES)}")
+        raise ScenarioError(f"sweep spec: analysis = {_r(analysis)}; known: {', '.join(ANALYSES)}")
     params = data.get("parameters", {})
     if not isinstance(params, dict):
         raise ScenarioError("sweep spec: [parameters] must be a table of name = [values]")
     grid = []
     for name, values in params.items():
         if name not in PARAMETERS:
-            raise ScenarioError(f"sweep spec: unknown parameter {name!r}; sweepable: {', '.join(PARAMETERS)}")
+            known = ", ".join(PARAMETERS)
+            raise ScenarioError(f"sweep spec: unknown parameter {_r(name)}; sweepable: {known}")
         if not (
             isinstance(values, list)
             and values
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
         ):
-            raise ScenarioError(f"sweep spec: {name} = {values!r} must be a non-empty list of numbers")
+            raise ScenarioError(f"sweep spec: {name} = {_r(values)} must be a non-empty list of numbers")
         grid.append((name, tuple(float(v) for v in values)))
     flow_tab = data.get("flow", {})
     if not isinstance(flow_tab, dict):
-        raise ScenarioError(f"sweep spec: flow = {flow_tab!r} must be a table [flow] of FlowSettings keys")
+        raise ScenarioError(f"sweep spec: flow = {_r(flow_tab)} must be a table [flow] of FlowSettings keys")
     try:
         flow = FlowSettings(**flow_tab)
     except TypeError as e:
@@ -316,10 +329,14 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
         raise ScenarioError(f"sweep spec: [flow] {e}") from None
     cp = data.get("chunk_points", 1)
     if not (isinstance(cp, int) and not isinstance(cp, bool) and cp >= 1):
-        raise ScenarioError(f"sweep spec: chunk_points = {cp!r} must be a positive integer")
+        raise ScenarioError(f"sweep spec: chunk_points = {_r(cp)} must be a positive integer")
     fmt = data.get("format", "netcdf")
     if fmt not in ("netcdf", "zarr"):
-        raise ScenarioError(f"sweep spec: format = {fmt!r} must be 'netcdf' or 'zarr'")
+        raise ScenarioError(f"sweep spec: format = {str(fmt)[:40]!r} must be 'netcdf' or 'zarr'")
+    if fmt == "zarr" and importlib.util.find_spec("zarr") is None:  # before any chunk runs
+        raise ScenarioError(
+            "sweep spec: format = 'zarr' needs the zarr package (pip install zarr); or use 'netcdf'"
+        )
     for name in ANALYSES:  # every options table given, not only the one that runs
         if name in data:
             _check_options(name, data[name], flow)
@@ -333,16 +350,41 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
         chunk_points=cp,
         format=fmt,
     )
+    _check_size(spec)
     for i in range(spec.n_points):  # fail early on a bad value, not in the middle of a run
         apply_parameters(spec, i)
     return spec
+
+
+def _check_size(spec: SweepSpec) -> None:
+    """Refuse, before any work, a grid or per-point batch this machine cannot compute."""
+    from pdav.analysis.basin import check_batch_size
+    from pdav.model.params import MAX_STEPS
+
+    if spec.n_points > 10_000_000:
+        raise ScenarioError(f"sweep spec: {spec.n_points:.3g} grid points; the limit is 1e7")
+    opts = dict(spec.options)
+    try:
+        if spec.analysis == "convergence":
+            spins = [abs(float(w)) for w in opts.get("spins", ())]
+            spins += [abs(v) for n, vals in spec.parameters if n == "reference.spin" for v in vals]
+            check_batch_size(int(opts.get("points", 64)) * max(1, len(opts.get("spins", ()))),
+                             spec.flow, max([abs(spec.base.reference.spin), *spins]))  # fmt: skip
+        elif spec.analysis == "tracking":
+            horizon = float(opts.get("horizon", spec.base.reference.duration))
+            steps = horizon / spec.flow.step
+            if steps > MAX_STEPS:
+                rule = f"gives {steps:.3g} steps; the limit is {MAX_STEPS:.0e}"
+                raise ParameterError("[tracking] horizon", horizon, rule)
+    except ParameterError as e:
+        raise ScenarioError(f"sweep spec: {e}") from None
 
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     """Read a SPEC.toml (see the module docstring)."""
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_text(encoding="utf-8-sig"))  # a BOM is legal TOML input
     except FileNotFoundError:
         raise ScenarioError(f"sweep spec {p} does not exist") from None
     except IsADirectoryError:
@@ -404,17 +446,51 @@ def _chunk_path(out: Path, k: int) -> Path:
     return out / "chunks" / f"chunk_{k:05d}.nc"
 
 
+def chunk_checksum(ds: xr.Dataset) -> str:
+    """SHA-256 of a chunk's values (every variable and coordinate) and its digest and steps."""
+    h = hashlib.sha256()
+    for name in sorted(map(str, ds.variables)):
+        v = np.ascontiguousarray(ds[name].values)
+        h.update(f"{name}|{v.dtype.str}|{v.shape}|".encode())
+        h.update(v.tobytes())
+    h.update(f"{ds.attrs.get('digest')}|{int(ds.attrs.get('steps', -1))}".encode())
+    return h.hexdigest()
+
+
+class _BadChunkError(Exception):
+    """A stored chunk failed verification (the reason is the message): recompute it."""
+
+
 def _load_chunk(path: Path, digest: str) -> xr.Dataset | None:
+    """The verified chunk at ``path``; ``None`` if there is none; :class:`_BadChunkError` if it
+    fails verification; ScenarioError if it is a good chunk of another sweep."""
+    if path.is_symlink():
+        raise _BadChunkError("a symbolic link")
     if not path.exists():
         return None
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
-        ds = ds.load()
+    if path.is_dir():
+        raise ScenarioError(f"{str(path)[:100]} is a folder, not a chunk: remove it and rerun")
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            ds = ds.load()
+        stored = ds.attrs.get("checksum")
+        ok = stored is not None and chunk_checksum(ds) == stored
+    except Exception as e:  # truncated, empty or garbage files fail in HDF5 in many ways
+        raise _BadChunkError(f"unreadable ({type(e).__name__})") from None
+    if not ok:
+        raise _BadChunkError("checksum mismatch" if stored is not None else "no checksum")
     if ds.attrs.get("digest") != digest:
         raise ScenarioError(
-            f"{path} belongs to a different sweep (spec digest differs); "
+            f"{str(path)[:100]} belongs to a different sweep (spec digest differs); "
             "use another --out folder or delete its chunks/"
         )
     return ds
+
+
+def _estimate_bytes(spec: SweepSpec, n_chunks: int) -> int:
+    """Bytes the sweep writes, roughly: 16 results x 8 bytes per grid point, twice (chunks
+    and the assembled file), plus about 40 kB of NetCDF headers per file."""
+    return 2 * 16 * 8 * spec.n_points + 40_000 * (n_chunks + 2)
 
 
 def run_sweep(
@@ -438,11 +514,32 @@ def run_sweep(
         tuple(range(s, min(s + spec.chunk_points, spec.n_points)))
         for s in range(0, spec.n_points, spec.chunk_points)
     ]
+    claim_output(out, estimate_bytes=_estimate_bytes(spec, len(groups)))  # checks, then the lock
+    chunks_dir = out / "chunks"
+    if chunks_dir.is_symlink() or (chunks_dir.exists() and not chunks_dir.is_dir()):
+        raise PdavError(
+            f"{str(chunks_dir)[:100]} is a link or not a folder: the sweep keeps its chunks there"
+        )
     results: dict[int, xr.Dataset] = {}
+    bad: list[str] = []
     for k in range(len(groups)):
-        ds = _load_chunk(_chunk_path(out, k), digest)
+        path = _chunk_path(out, k)
+        try:
+            ds = _load_chunk(path, digest)
+        except _BadChunkError as e:
+            bad.append(f"{path.name}: {e}")
+            if path.is_symlink():  # pdav's own chunks folder: the link goes, not its target
+                os.unlink(path)
+            continue
         if ds is not None:
             results[k] = ds
+    if bad:
+        more = f" and {len(bad) - 2} more" if len(bad) > 2 else ""
+        warnings.warn(
+            f"sweep: {len(bad)} stored chunk(s) failed verification "
+            f"({'; '.join(bad[:2])}{more}); recomputing",
+            stacklevel=2,
+        )
     reused = len(results)
     pending = [k for k in range(len(groups)) if k not in results]
     if progress is not None:
@@ -454,10 +551,11 @@ def run_sweep(
     for j, (rows, steps) in run_tasks(client, tasks):
         k = pending[j]
         ds = xr.Dataset(
-            {name: (("index",), np.asarray(v)) for name, v in rows.items()},
-            coords={"index": np.asarray(groups[k])},
-            attrs={"digest": digest, "steps": steps},
+            {name: (("index",), np.asarray(v, dtype=float)) for name, v in rows.items()},
+            coords={"index": np.asarray(groups[k], dtype=np.int64)},
+            attrs={"digest": digest, "steps": int(steps)},
         )
+        ds.attrs["checksum"] = chunk_checksum(ds)
         write_netcdf(ds, _chunk_path(out, k))
         results[k] = ds
         computed_steps += steps
@@ -472,8 +570,16 @@ def run_sweep(
         steps=total_steps,
         base_scenario_digest=scenario_digest(spec.base),
     )
+    if "fraction_diverged" in ds and np.nanmax(ds["fraction_diverged"].values) > 0:
+        warnings.warn(
+            f"sweep: trajectories diverged (state not finite) at "
+            f"{int((ds['fraction_diverged'].values > 0).sum())} of {spec.n_points} grid points "
+            f"(largest fraction {float(np.nanmax(ds['fraction_diverged'].values)):.3g}); "
+            f"use a smaller [flow] step than {spec.flow.step:g} s",
+            stacklevel=2,
+        )
     name = "sweep.zarr" if spec.format == "zarr" else "sweep.nc"
-    with staged_output(out) as stage:
+    with staged_output(out, keep=("chunks",)) as stage:
         if spec.format == "zarr":
             try:
                 ds.to_zarr(stage / name, mode="w")

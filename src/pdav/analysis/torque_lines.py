@@ -12,7 +12,7 @@ In a scenario file: a ``[mismatch]`` section with these keys builds ``[controlle
 ``[plant]`` (the two sections cannot be combined).
 
 Torque lines (:func:`predict_torque`). If the body tracks the reference exactly, its motion
-is the dynamically consistent reference (DESIGN item 3): ``R_c(t) = R_p(t) Rz(psi(t))`` with
+is the dynamically consistent reference (docs/design.md item 3): ``R_c(t) = R_p(t) Rz(psi(t))`` with
 body rate ``omega_c`` whose spin component is ``omega_d``. The torque that motion needs is
 eq:eom_1 solved for ``u`` with the *true* plant,
 
@@ -118,13 +118,15 @@ _E3 = np.array([0.0, 0.0, 1.0])
 
 
 def _ext(p: Plant, R: np.ndarray) -> np.ndarray:
-    """``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` (eq:eom_1's external torque), body, N m."""
-    r = p.arm * _E3
-    return (
-        np.asarray(p.propeller_torque)
-        + np.cross(r, np.asarray(p.thrust))
-        - p.mass * p.gravity * np.cross(r, R[:, 2, :])
-    )
+    """``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` (eq:eom_1's external torque), body, N m, at
+    attitudes ``R`` (n, 3, 3): :func:`pdav.model.equations.external_torque` over NumPy."""
+    from pdav.model.arrays import pack_plant, plant_arrays
+    from pdav.model.backends import numpy_backend
+
+    R = np.asarray(R, dtype=float)
+    Rt = tuple(R[:, i, j] for i in range(3) for j in range(3))
+    ext = numpy_backend().external_torque(pack_plant(plant_arrays(p)), Rt)
+    return np.stack(np.broadcast_arrays(*ext), axis=-1)
 
 
 class MismatchResponse(NamedTuple):

@@ -16,7 +16,9 @@ from pdav.cli import basin as _basin  # noqa: F401
 from pdav.cli import frequency as _frequency  # noqa: F401
 from pdav.cli import linearize as _linearize  # noqa: F401
 from pdav.cli import manifold as _manifold  # noqa: F401
+from pdav.cli import margins as _margins  # noqa: F401
 from pdav.cli import reproduce as _reproduce  # noqa: F401
+from pdav.cli import sampling as _sampling  # noqa: F401
 from pdav.cli import simulate as _simulate  # noqa: F401
 from pdav.cli import sweep as _sweep  # noqa: F401
 from pdav.cli._app import app
@@ -39,9 +41,16 @@ def _say(kind: str | None, text: object) -> None:
         print(line, file=sys.stderr, flush=True)
 
 
+#: warnings of the running command, printed as one line each when it has succeeded (a
+#: failed command prints its one error line only)
+_WARNINGS: list[str] = []
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """Warnings as one line each (the default shows file, line and source text)."""
-    _say("warning", message)
+    """Keep a warning for the end of the command (the default shows file, line and source)."""
+    text = " ".join(str(message).split())
+    if text not in _WARNINGS:
+        _WARNINGS.append(text)
 
 
 def _quiet_stdout() -> None:
@@ -102,7 +111,9 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app; report errors in one line (exit 2: bad input, 1: a write
     or system failure, 130: interrupted).
 
-    The command runs in a worker thread while this (the main) thread waits: Python runs
+    Warnings are printed, one line each, after the command succeeded; a failed command
+    prints one error line only. The command runs in a worker thread while this (the
+    main) thread waits: Python runs
     signal handlers in the main thread only, between bytecodes, so a main thread inside
     a long XLA call would not see Ctrl-C until the call returned. Waiting here, it sees it
     within 0.1 s (as long as the computation releases the GIL, as XLA does).
@@ -120,6 +131,7 @@ def main(argv: list[str] | None = None) -> None:
     if hasattr(signal, "SIGXFSZ"):  # past `ulimit -f`: an EFBIG error, not a killed process
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     shown, warnings.showwarning = warnings.showwarning, _show_warning
+    _WARNINGS.clear()
     if argv is None and len(sys.argv) == 1:  # bare `pdav`: the help, not an error
         argv = ["--help"]
     result: list[int] = []
@@ -148,5 +160,9 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         warnings.showwarning = shown
     code = result[0] if result else 1
+    if code == 0:
+        for text in _WARNINGS:
+            _say("warning", text)
+    _WARNINGS.clear()
     if code:
         sys.exit(code)

@@ -73,13 +73,25 @@ app = _App(
     name="pdav",
     help="Simulate, linearize and analyse the geometric PDAV controller.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,  # --install-completion / --show-completion for bash, zsh, fish
     pretty_exceptions_enable=False,
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from pdav._version import __version__
+
+        typer.echo(f"pdav {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print pdav's version and exit."
+    ),
+) -> None:
     """Simulate, linearize and analyse the geometric PDAV controller."""
 
 

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
-from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
+from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
 
 __all__ = ["basin_command", "parse_spins", "SchedulerOption", "WorkersOption"]
@@ -68,10 +67,9 @@ def basin_command(
 ) -> None:
     """Map convergence to the desired equilibrium over all initial pointing directions."""
     check_out(out)
-    from pdav.analysis.basin import convergence_map, plot_map_html, plot_map_png, psi0_statistics
+    from pdav.analysis.summaries import basin_report
     from pdav.integrate.batch import FlowSettings
     from pdav.integrate.cluster import open_client
-    from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
 
     sc = get_scenario(scenario)
     if points < 1:
@@ -86,62 +84,51 @@ def basin_command(
         chunk_size=min(chunk, total),
     )
     console = Console(stderr=True)
-    t0 = time.perf_counter()
     with open_client(scheduler, n_workers=workers) as client, progress_bar(console) as bar:
         task = bar.add_task("integrating", total=total)
-        ds = convergence_map(
+        rep = basin_report(
             sc,
             points,
             spin_list,
             settings,
             keep_reference=keep_reference,
             client=client,
+            scheduler=scheduler,
             progress=lambda done, total: bar.update(task, completed=done),
         )
-    wall = time.perf_counter() - t0
-    stats = psi0_statistics(ds)
-    n = int(ds["converged"].size)
-    summary = {
-        "points": points,
-        "spins": ds["spin"].values.tolist(),
-        "trajectories": n,
-        "fraction_converged": float(ds["converged"].values.mean()),
-        "fraction_near_saddle": float(ds["near_saddle"].values.mean()),
-        "steps": int(ds.attrs["steps"]),
-        "steps_per_second": ds.attrs["steps"] / wall,
-        "wall_time": wall,
-        "horizon": ds.attrs["horizon_s"],
-        "step": settings.step,
-        "tol": tol,
-        "saddle_radius": saddle_radius,
-        "scheduler": scheduler,
-        "max_orthogonality_error": float(ds["orthogonality"].values.max()),
-        "psi0_statistics": stats,
-    }
-    if out is not None:
-        with staged_output(out) as stage:
-            write_netcdf(ds, stage / "basin.nc")
-            cols = list(stats[0])
-            lines = [",".join(cols)] + [",".join(f"{r[c]:.6g}" for c in cols) for r in stats]
-            atomic_write_text(stage / "psi0_statistics.csv", "\n".join(lines) + "\n")
-            atomic_write_text(stage / "summary.json", dumps_json(summary) + "\n")
-            plot_map_png(ds, stage / "basin.png", stats)
-            plot_map_html(ds, stage / "basin.html")
-        console.print(f"wrote {out}/basin.nc, psi0_statistics.csv, summary.json, basin.png, basin.html")
-    if json_:
-        emit(dumps_json(summary))
-        return
-    table = Table(title=f"pdav basin: {n} trajectories, {summary['steps_per_second']:.3g} steps/s")
-    for c in ("Psi(0) bin", "n", "converged", "near saddle", "Psi grew", "t_settle median (s)", "p90 (s)"):
-        table.add_column(c, justify="right")
-    for r in stats:
-        table.add_row(
-            f"[{r['psi0_lo']:g}, {r['psi0_hi']:g})",
-            str(r["trajectories"]),
-            f"{r['fraction_converged']:.3f}",
-            f"{r['fraction_near_saddle']:.3f}",
-            f"{r['fraction_overshoot']:.3f}",
-            f"{r['t_settle_median']:.4g}",
-            f"{r['t_settle_p90']:.4g}",
+
+    def write(stage: Path) -> list[str]:
+        from pdav.io.output import atomic_write_text, write_netcdf
+        from pdav.plots.basin import plot_map_html, plot_map_png
+
+        write_netcdf(rep.dataset, stage / "basin.nc")
+        atomic_write_text(stage / "psi0_statistics.csv", rep.statistics_csv())
+        plot_map_png(rep.dataset, stage / "basin.png", [dict(r) for r in rep.psi0_statistics])
+        plot_map_html(rep.dataset, stage / "basin.html")
+        return ["basin.nc", "psi0_statistics.csv", "basin.png", "basin.html"]
+
+    def render(con) -> None:
+        d = rep.to_dict()
+        rows = [
+            (
+                f"[{r['psi0_lo']:g}, {r['psi0_hi']:g})",
+                str(r["trajectories"]),
+                f"{r['fraction_converged']:.3f}",
+                f"{r['fraction_near_saddle']:.3f}",
+                f"{r['fraction_overshoot']:.3f}",
+                f"{r['t_settle_median']:.4g}",
+                f"{r['t_settle_p90']:.4g}",
+            )
+            for r in rep.psi0_statistics
+        ]
+        cols = ["Psi(0) bin", "n", "converged", "near saddle", "Psi grew", "t_settle median (s)", "p90 (s)"]
+        title = f"pdav basin: {d['trajectories']} trajectories, {d['steps_per_second']:.3g} steps/s"
+        con.print(table(title, [(c, "right") for c in cols], rows))
+        con.print(
+            "Psi(0): initial pointing error eq:psi (0 = on target, 2 = opposite); fractions of the "
+            f"bin's trajectories; converged: eq:dmet distance to the desired equilibrium below {tol:g}; near "
+            f"saddle: within {saddle_radius:g} of the antipodal saddle at some time; Psi grew: Psi "
+            "rose above Psi(0); t_settle: time to converge, over the converged trajectories",
         )
-    Console().print(table)
+
+    publish(rep, out, write=write, json_file="summary.json", json_=json_, render=render)

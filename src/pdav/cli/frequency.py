@@ -7,17 +7,13 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
-from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
+from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
-from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
-from pdav.model.params import Scenario
+from pdav.io.output import atomic_write_text, write_netcdf
 
-__all__ = ["frequency_command", "actuator_chart_command", "frequency_report"]
-
-#: the signals the issue asks for, in its order; the extra ones follow them in the JSON
-MAIN_SIGNALS = ("theta_dot", "phi_dot", "omega1", "omega2", "u1", "u2", "u3")
+__all__ = ["frequency_command", "actuator_chart_command"]
 
 
 def _positive(name: str, value: float | None) -> float | None:
@@ -26,70 +22,44 @@ def _positive(name: str, value: float | None) -> float | None:
     return value
 
 
-def frequency_report(sc: Scenario, progress=None, res=None) -> dict:
-    """Everything ``pdav frequency --json`` prints, for a resolved scenario.
+def _render_frequency(rep, con) -> None:
+    from pdav.analysis.frequency import EULER_CONVENTION, PAPER_ESTIMATE_HZ
 
-    ``res``: the scenario's :class:`~pdav.integrate.simulate.SimulationResult` if the caller already
-    has it (the report does), so the manoeuvre is not integrated twice.
-    """
-    from pdav.analysis.frequency import (
-        EULER_CONVENTION,
-        PAPER_ESTIMATE_HZ,
-        PAPER_FFT_HZ,
-        derivation_errors,
-        measure,
-        nutation_estimate,
-        paper_line_report,
+    est = rep.estimate
+    con.print(
+        f"eq:freqest: nutation {est.nutation_hz:.4f} Hz, precession {est.precession_hz:.4f} Hz "
+        f"at omega_d = {est.omega_d:g} rad/s (mu_1 = {est.mu_1:.4f} rad/s"
+        + (f"; the paper prints {PAPER_ESTIMATE_HZ} Hz)" if rep.paper_spin else ")"),
     )
-    from pdav.analysis.torque_lines import compare_with_simulation
-    from pdav.integrate.simulate import simulate
-
-    est = nutation_estimate(sc)
-    if res is None:
-        res = simulate(sc, progress=progress)
-    spec = measure(res)
-    names = [n for n in MAIN_SIGNALS if n in spec] + [n for n in spec if n not in MAIN_SIGNALS]
-    cmp = compare_with_simulation(res)
-    return {
-        "estimate_hz": {"nutation": est.nutation_hz, "precession": est.precession_hz},
-        "estimate": {
-            "formula": "eq:freqest f = (omega_d + mu_1)/(2 pi), frozen eq:mat at eq:des",
-            "omega_d": est.omega_d,
-            "lambda_1": est.lambda_1,
-            "lambda_2": est.lambda_2,
-            "mu_1": est.mu_1,
-            "difference_tone_hz": est.difference_hz,
-            "paper_estimate_hz": PAPER_ESTIMATE_HZ,
-        },
-        "derivation_vs_expm": derivation_errors(est),
-        "euler_convention": EULER_CONVENTION,
-        "measured": {n: spec[n].to_dict() for n in names},
-        "paper_fft_line": {"hz": PAPER_FFT_HZ, "by_signal": paper_line_report(spec)},
-        "comparison": {
-            n: None
-            if not spec[n].peaks
-            else {
-                "strongest_hz": spec[n].peaks[0].hz,
-                "minus_estimate_hz": spec[n].peaks[0].hz - est.nutation_hz,
-                "minus_paper_fft_hz": spec[n].peaks[0].hz - PAPER_FFT_HZ,
-                "resolution_hz": spec[n].resolution_hz,
-            }
-            for n in names
-        },
-        "actuator": {
-            "peak_torque": cmp["peak_torque"]["simulated"],
-            "peak_torque_components": cmp["peak_torque_components"]["simulated"],
-            "predicted_peak_torque": cmp["peak_torque"]["predicted"],
-            "predicted_peak_torque_components": cmp["peak_torque_components"]["predicted"],
-            "exact_tracking_peak_torque": cmp["exact_tracking"]["peak_torque"],
-            "exact_tracking_peak_torque_components": cmp["exact_tracking"]["peak_torque_components"],
-        },
-        "torque_lines": cmp["lines"],
-        "tracking": cmp["tracking"],
-        "controller_model": "the plant" if sc.controller_model is None else "mismatched (see scenario)",
-        "duration": res.duration,
-        "sample_rate": sc.integrator.sample_rate,
-    }
+    con.print(f"Euler convention: {EULER_CONVENTION}")
+    rows = []
+    for name, s in rep.spectra.items():
+        peaks = ", ".join(f"{p.hz:.2f} ({p.amplitude:.2g})" for p in s.peaks[:3]) or "none resolved"
+        near = rep.line_by_signal.get(name, {})
+        at = (
+            "none"
+            if near.get("nearest_hz") is None
+            else f"{near['nearest_hz']:.3f} ({near['amplitude']:.2g})"
+        )
+        rows.append((name, f"{s.resolution_hz:.3f}", peaks, at + (" LINE" if near.get("present") else "")))
+    con.print(
+        table(
+            "measured lines (Hann window, interpolated), strongest first",
+            ["signal", "bin (Hz)", "lines: Hz (amplitude)", f"near {rep.line_hz:.4g} Hz"],
+            rows,
+        )
+    )
+    con.print(
+        f"searched for {rep.line_hz:.4f} Hz: {rep.line_source}; LINE = a line within one bin of it; "
+        "amplitudes in the signal's units (rad/s, N m)",
+    )
+    t = rep.torque
+    comps = ", ".join(f"{c:.4g}" for c in t.peak_components_simulated)
+    pcomps = ", ".join(f"{c:.4g}" for c in t.peak_components_predicted)
+    con.print(
+        f"peak torque {t.peak_torque_simulated:.4g} N m ({comps}); "
+        f"predicted {t.peak_torque_predicted:.4g} N m ({pcomps})",
+    )
 
 
 @app.command("frequency")
@@ -102,41 +72,14 @@ def frequency_command(
 ) -> None:
     """Nutation/precession estimate (eq:freqest) against the measured spectral lines."""
     from pdav.analysis.actuator import with_spin_and_duration
+    from pdav.analysis.frequency_report import frequency_report
 
     sc = with_spin_and_duration(get_scenario(scenario), spin=_positive("--omega-d", omega_d))
     console = Console(stderr=True)
     with progress_bar(console, "s") as bar:
         task = bar.add_task("integrating", total=sc.reference.duration)
         rep = frequency_report(sc, progress=lambda done, total: bar.update(task, completed=done))
-    if json_:
-        emit(dumps_json(rep))
-        return
-    est = rep["estimate_hz"]
-    out = Console()
-    out.print(
-        f"eq:freqest: nutation {est['nutation']:.4f} Hz, precession {est['precession']:.4f} Hz "
-        f"(mu_1 = {rep['estimate']['mu_1']:.4f} rad/s; paper {rep['estimate']['paper_estimate_hz']} Hz)"
-    )
-    out.print(f"Euler convention: {rep['euler_convention']}")
-    table = Table(title="measured lines (Hann window, interpolated), strongest first")
-    for col in (
-        "signal",
-        "resolution (Hz)",
-        "lines: Hz (amplitude)",
-        f"near {rep['paper_fft_line']['hz']} Hz",
-    ):
-        table.add_column(col)
-    for name, m in rep["measured"].items():
-        peaks = ", ".join(f"{p['hz']:.3f} ({p['amplitude']:.3g})" for p in m["peaks"][:3])
-        near = rep["paper_fft_line"]["by_signal"][name]
-        at = "none" if near["nearest_hz"] is None else f"{near['nearest_hz']:.3f} ({near['amplitude']:.2g})"
-        table.add_row(name, f"{m['resolution_hz']:.4f}", peaks, at + (" LINE" if near["present"] else ""))
-    out.print(table)
-    act = rep["actuator"]
-    comps = ", ".join(f"{c:.4g}" for c in act["peak_torque_components"])
-    pcomps = ", ".join(f"{c:.4g}" for c in act["predicted_peak_torque_components"])
-    pk, pp = act["peak_torque"], act["predicted_peak_torque"]
-    out.print(f"peak torque {pk:.4g} N m ({comps}); predicted {pp:.4g} N m ({pcomps})")
+    publish(rep, json_=json_, render=lambda con: _render_frequency(rep, con))
 
 
 def _floats(name: str, text: str | None, default: tuple[float, ...]) -> tuple[float, ...]:
@@ -162,13 +105,8 @@ def actuator_chart_command(
     """Peak torque per axis and its frequency content over segment durations and spins."""
     check_out(out)
 
-    from pdav.analysis.actuator import (
-        DEFAULT_DURATIONS,
-        DEFAULT_SPINS,
-        actuator_demand,
-        demand_chart,
-        demand_table,
-    )
+    from pdav.analysis.actuator import DEFAULT_DURATIONS, DEFAULT_SPINS, demand_table
+    from pdav.analysis.summaries import actuator_demand_report
 
     d = _floats("--durations", durations, DEFAULT_DURATIONS)
     w = _floats("--spins", spins, DEFAULT_SPINS)
@@ -176,20 +114,52 @@ def actuator_chart_command(
     console = Console(stderr=True)
     with progress_bar(console) as bar:
         task = bar.add_task("simulating grid", total=len(d) * len(w))
-        ds = actuator_demand(sc, d, w, progress=lambda done, total: bar.update(task, completed=done))
-    with staged_output(out) as stage:
+        rep = actuator_demand_report(sc, d, w, progress=lambda done, total: bar.update(task, completed=done))
+    ds = rep.dataset
+
+    def write(stage: Path) -> list[str]:
+        from pdav.plots.actuator import demand_chart
+
         demand_chart(ds, stage / "actuator_demand.png")
         atomic_write_text(stage / "actuator_demand.csv", demand_table(ds))
         write_netcdf(ds, stage / "actuator_demand.nc")
-    files = [str(out / n) for n in ("actuator_demand.png", "actuator_demand.csv", "actuator_demand.nc")]
-    summary = {
-        "files": files,
-        "segment_duration": d,
-        "spin": w,
-        "peak_torque": ds.peak_torque.values,
-        "predicted_peak_torque": ds.predicted_peak_torque.values,
-    }
-    if json_:
-        emit(dumps_json(summary))
-    else:
-        Console().print("wrote " + ", ".join(files))
+        return ["actuator_demand.png", "actuator_demand.csv", "actuator_demand.nc"]
+
+    def render(con) -> None:
+        rows = []
+        for i, dur in enumerate(rep.durations):
+            for j, spin in enumerate(rep.spins):
+                sim = ds.peak_torque_components.values[i, j]
+                pred = ds.predicted_peak_torque_components.values[i, j]
+                rows.append(
+                    (
+                        f"{dur:g}",
+                        f"{spin:g}",
+                        f"{float(ds.peak_torque[i, j]):.3g}",
+                        f"{float(ds.predicted_peak_torque[i, j]):.3g}",
+                        " ".join(f"{v:.2g}" for v in sim),
+                        " ".join(f"{v:.2g}" for v in pred),
+                        " ".join(f"{v:.0f}" for v in ds.line_hz.values[i, j]),
+                    )
+                )
+        con.print(
+            table(
+                "pdav actuator-chart: peak torque (N m) and strongest lines (Hz)",
+                [
+                    "T (s)",
+                    "spin (rad/s)",
+                    "|u| sim",
+                    "|u| pred",
+                    "u1 u2 u3 sim",
+                    "u1 u2 u3 pred",
+                    "lines (Hz)",
+                ],
+                rows,
+            )
+        )
+        con.print(
+            "T: segment duration; sim: simulated max over every step; pred: analytic peak of exact "
+            "tracking; lines: strongest Hann-interpolated line of u1, u2, u3",
+        )
+
+    publish(rep, out, write=write, files="paths", json_=json_, render=render)

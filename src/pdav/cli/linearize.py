@@ -6,113 +6,25 @@ import csv
 import io
 import math
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import typer
 from rich.console import Console
-from rich.table import Table
 
-from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.analysis.linearize_report import MULTIPLIER_GUARD, multiplier_error
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
+from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
-from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
+from pdav.io.output import atomic_write_text, write_netcdf
 
 __all__ = [
     "linearize_command",
     "stability_sweep_command",
     "parse_range",
-    "linearize_report",
     "multiplier_error",
     "MULTIPLIER_GUARD",
 ]
-
-
-def _pairs(z) -> list[list[float]]:
-    return [[float(np.real(v)), float(np.imag(v))] for v in np.ravel(z)]
-
-
-#: Multipliers below this fraction of the largest are compared on this scale, not their own.
-MULTIPLIER_GUARD = math.sqrt(np.finfo(float).eps)
-
-
-def multiplier_error(multipliers, exponents_t) -> float:
-    """``max_k |mu_k - exp(lambda_k T)| / max(|exp(lambda_k T)|, g)``, ``g`` the guard.
-
-    A relative error per mode, with the guard ``g = MULTIPLIER_GUARD * max_k |exp(lambda_k
-    T)|``: a multiplier far below the largest one (``exp(lambda T)`` underflows at low
-    spins, where ``T = 2 pi / omega_d`` is long, and the monodromy resolves it only to
-    rounding) is compared on that scale instead of being divided by its own (zero) size.
-    Computed in logarithms shifted by the largest ``Re(lambda T)``, so that neither side
-    underflows nor overflows: no RuntimeWarning and no ``inf``.
-    """
-    lam_t = np.asarray(exponents_t, dtype=complex)
-    mu = np.asarray(multipliers, dtype=complex)
-    shift = float(np.max(lam_t.real))
-    with np.errstate(all="ignore"):  # log(0) = -inf and exp(-inf) = 0 are intended here
-        ref = np.exp(lam_t - shift)  # the largest has modulus 1
-        got = np.exp(np.log(mu) - shift)
-        err = float(np.max(np.abs(got - ref) / np.maximum(np.abs(ref), MULTIPLIER_GUARD)))
-    return err if math.isfinite(err) else math.nan
-
-
-def linearize_report(scenario, which: str, spin: float | None) -> dict:
-    """Everything ``pdav linearize --json`` prints, as a dict."""
-    from pdav.analysis.floquet import floquet, true_linearization
-    from pdav.analysis.linearize import frozen_eigen, jacobian_check
-    from pdav.model.equilibria import equilibrium
-
-    eq = equilibrium(scenario, which, spin=spin)
-    fe = frozen_eigen(eq)
-    body = true_linearization(eq, "body")
-    inertial = true_linearization(eq, "inertial")
-    jc = jacobian_check(eq.R, eq.omega, eq.ref_state, eq.gains)
-    with np.errstate(all="ignore"):  # a long period over- or underflows exp(lambda T) inside
-        fl = floquet(eq)
-    mult_err = multiplier_error(fl.multipliers, body.eigenvalues * fl.period)
-    return {
-        "equilibrium": {
-            "which": which,
-            "omega_d": eq.spin,
-            "q": np.asarray(eq.q),
-            "omega": np.asarray(eq.omega),
-            "R": np.asarray(eq.R),
-            "period": fl.period,
-            "gains": {
-                "Lambda": float(eq.gains.Lambda),
-                "eta": float(eq.gains.eta),
-                "gamma": float(eq.gains.gamma),
-            },
-        },
-        "frozen": {
-            "label": "paper (eq:mat frozen at t = 0)",
-            "eigenvalues": _pairs(fe.eigenvalues),
-            "eigenvectors": [_pairs(fe.eigenvectors[:, k]) for k in range(6)],
-            "admissible": fe.admissible.tolist(),
-            "classification": fe.classification,
-            "n_stable": fe.n_stable,
-            "n_unstable": fe.n_unstable,
-            "residual": fe.residual,
-        },
-        "floquet": {
-            "steps": fl.steps,
-            "multipliers": _pairs(fl.multipliers),
-            "exponents": _pairs(fl.exponents),
-            "fd_rel_error": fl.fd_rel_error,
-            "expm_rel_error": fl.expm_rel_error,
-            "multiplier_vs_body_rel_error": mult_err,
-        },
-        "body": {
-            "eigenvalues": _pairs(body.eigenvalues),
-            "eigenvectors": [_pairs(body.eigenvectors[:, k]) for k in range(6)],
-            "admissible": body.admissible.tolist(),
-            "trivial_mode": body.trivial,
-            "classification": body.classification,
-            "n_stable": body.n_stable,
-            "n_unstable": body.n_unstable,
-        },
-        "inertial": {"eigenvalues": _pairs(inertial.eigenvalues)},
-        "jacobian_check": {"max_abs_error": jc.max_abs_error, "max_rel_error": jc.max_rel_error},
-        "classification": body.classification,
-    }
 
 
 def _fmt(z: complex, scale: float) -> str:
@@ -125,51 +37,78 @@ def _fmt(z: complex, scale: float) -> str:
 @app.command("linearize")
 def linearize_command(
     scenario: Path | None = ScenarioOption,
-    which: str = typer.Option(
-        "desired", "--equilibrium", help="Which equilibrium of eq:cle: desired or antipodal."
+    which: Literal["desired", "antipodal"] = typer.Option(
+        "desired", "--equilibrium", help="Which equilibrium of eq:cle (eq:des or eq:anti)."
     ),
     omega_d: float | None = typer.Option(
         None, "--omega-d", help="Spin omega_d in rad/s (default: the scenario's)."
+    ),
+    with_floquet: bool = typer.Option(
+        False,
+        "--floquet",
+        help="Also compute the Floquet exponents (monodromy of the nonlinear flow over one spin "
+        "period, autodiff through the integrator: seconds). Without it the true exponents are "
+        "checked against their closed form.",
     ),
     json_: bool = JsonOption,
 ) -> None:
     """Eigen-structure of an equilibrium: the paper's frozen A beside the true exponents."""
     if omega_d is not None and (not math.isfinite(omega_d) or omega_d == 0.0):
         raise ParameterError("--omega-d", omega_d, "must be a finite, nonzero spin in rad/s")
-    rep = linearize_report(get_scenario(scenario), which, omega_d)
-    if json_:
-        emit(dumps_json(rep))
-        return
-    con = Console()
-    eq = rep["equilibrium"]
-    t = Table(title=f"pdav linearize: {which} equilibrium, omega_d = {eq['omega_d']:g} rad/s")
-    t.add_column("k")
-    t.add_column("frozen lambda_k (paper), 1/s")
-    t.add_column("adm.")
-    t.add_column("true exponent (body chart), 1/s")
-    t.add_column("Floquet exponent, 1/s")
-    fro = [complex(*p) for p in rep["frozen"]["eigenvalues"]]
-    tru = [complex(*p) for p in rep["body"]["eigenvalues"]]
-    flq = [complex(*p) for p in rep["floquet"]["exponents"]]
-    scale = max(abs(z) for z in fro + tru)
-    for k in range(6):
-        adm = "yes" if rep["frozen"]["admissible"][k] else "no"
-        mark = "" if rep["body"]["admissible"][k] else " (trivial)"
-        t.add_row(str(k + 1), _fmt(fro[k], scale), adm, _fmt(tru[k], scale) + mark, _fmt(flq[k], scale))
-    con.print(t)
-    con.print("(the two lists are each in their own order; row k of one is not mode k of the other)")
-    s = Table(show_header=False)
-    s.add_row("frozen classification (paper)", rep["frozen"]["classification"])
-    s.add_row("true classification", rep["classification"])
-    jc = rep["jacobian_check"]
-    s.add_row("paper A vs autodiff", f"max abs {jc['max_abs_error']:.3g}, rel {jc['max_rel_error']:.3g}")
-    f = rep["floquet"]
-    s.add_row(
-        "monodromy checks",
-        f"FD {f['fd_rel_error']:.2g}, expm(A T) {f['expm_rel_error']:.2g}, "
-        f"multipliers vs exp(lambda T) {f['multiplier_vs_body_rel_error']:.2g}",
-    )
-    con.print(s)
+    from pdav.analysis.linearize_report import linearize_report
+
+    rep = linearize_report(get_scenario(scenario), which, omega_d, with_floquet=with_floquet)
+
+    def render(con) -> None:
+        fro = [complex(z) for z in rep.frozen.eigenvalues]
+        tru = [complex(z) for z in rep.body.eigenvalues]
+        # third column: the Floquet exponents if computed, else the closed form
+        flq = [complex(z) for z in (rep.closed_form if rep.floquet is None else rep.floquet.exponents)]
+        scale = max(abs(z) for z in fro + tru)
+        rows = []
+        for k in range(6):
+            adm = "yes" if rep.frozen.admissible[k] else "no"
+            mark = "" if rep.body.admissible[k] else " (trivial)"
+            rows.append((k + 1, _fmt(fro[k], scale), adm, _fmt(tru[k], scale) + mark, _fmt(flq[k], scale)))
+        con.print(
+            table(
+                f"pdav linearize: {which} equilibrium, omega_d = {rep.spin:g} rad/s; rates in 1/s",
+                [
+                    "k",
+                    "frozen lambda_k (paper)",
+                    "adm.",
+                    "true exponent (body chart)",
+                    "closed form" if rep.floquet is None else "Floquet exponent",
+                ],
+                rows,
+            )
+        )
+        con.print(
+            "adm.: admissible, i.e. the eigenvector satisfies the constraint eq:constr (motion on "
+            "S^2 x R^3); (trivial): the mode along the family of equilibria. The lists are each in "
+            "their own order; row k of one is not mode k of the other.",
+        )
+        jc, fl = rep.jacobian, rep.floquet
+        checks = [
+            ("frozen classification (paper)", rep.frozen.classification),
+            ("true classification", rep.classification),
+            ("paper A vs autodiff", f"max abs {jc.max_abs_error:.3g}, rel {jc.max_rel_error:.3g}"),
+            ("body chart vs closed form", f"max abs {rep.closed_form_error:.3g}"),
+            (
+                "monodromy checks",
+                "not computed (pass --floquet)"
+                if fl is None
+                else f"FD {fl.fd_rel_error:.2g}, expm(A T) {fl.expm_rel_error:.2g}, "
+                f"multipliers vs exp(lambda T) {rep.multiplier_vs_body_rel_error:.2g}",
+            ),
+        ]
+        con.print(table(None, ["check", "result"], checks, show_header=False))
+
+    publish(rep, json_=json_, render=render)
+
+
+#: most spins one stability sweep takes
+MAX_RANGE_POINTS = 10_000
 
 
 def parse_range(text: str) -> np.ndarray:
@@ -185,6 +124,8 @@ def parse_range(text: str) -> np.ndarray:
         ) from None
     if n < 1 or not (math.isfinite(start) and math.isfinite(stop)):
         raise ParameterError("--omega-d", text, "needs finite START, STOP and N >= 1")
+    if n > MAX_RANGE_POINTS:  # refused before allocating (issue 11)
+        raise ParameterError("--omega-d", text, f"N = {n} spins; the limit is {MAX_RANGE_POINTS}")
     vals = np.linspace(start, stop, n)
     if np.any(vals == 0.0):
         raise ParameterError("--omega-d", text, "the range must not contain omega_d = 0")
@@ -212,55 +153,52 @@ def stability_sweep_command(
 ) -> None:
     """Frozen (paper) against true exponents over omega_d, checked by the nonlinear flow."""
     check_out(out)
-    from pdav.analysis.stability import critical_spins, refine_critical_spin, stability_sweep, sweep_table
+    from pdav.analysis.summaries import stability_sweep_report
 
     spins = parse_range(omega_d)
     sc = get_scenario(scenario)
     console = Console(stderr=True)
     with progress_bar(console) as bar:
         task = bar.add_task("spins", total=spins.size)
-        ds = stability_sweep(
+        rep = stability_sweep_report(
             sc, spins, with_floquet=with_floquet, progress=lambda k, n: bar.update(task, completed=k)
         )
-    rows = sweep_table(ds)
-    crit = []
-    w = ds["omega_d"].values
-    for c in critical_spins(ds):
-        k = int(np.searchsorted(w, c))
-        crit.append(refine_critical_spin(sc, float(w[max(k - 1, 0)]), float(w[min(k, w.size - 1)])))
-    false_spins = [float(x) for x in w[ds["frozen_false_instability"].sel(equilibrium="desired").values]]
-    summary = {
-        "omega_d": w,
-        "gains": {k: ds.attrs[k] for k in ("Lambda", "eta", "gamma")},
-        "frozen_critical_spins": crit,
-        "frozen_false_instability_spins": false_spins,
-        "rows": rows,
-    }
-    if out is not None:
-        from pdav.analysis.stability import sweep_figure
 
-        with staged_output(out) as stage:
-            atomic_write_text(stage / "stability_sweep.csv", _csv(rows))
-            write_netcdf(ds, stage / "stability_sweep.nc")
-            sweep_figure(ds, stage / "stability_sweep.png")
-        console.print(f"wrote {out}/stability_sweep.csv, stability_sweep.nc, stability_sweep.png")
-    if json_:
-        emit(dumps_json(summary))
-        return
-    t = Table(title="pdav stability-sweep (rates in 1/s)")
-    for col in ("omega_d", "equilibrium", "frozen max Re", "frozen class", "true max Re",
-                "true class", "nonlinear rate", "frozen wrong"):  # fmt: skip
-        t.add_column(col)
-    for r in rows:
-        t.add_row(
-            f"{r['omega_d']:g}", r["equilibrium"], f"{r['frozen_max_re']:.4g}",
-            r["frozen_classification"], f"{r['true_max_re']:.4g}", r["true_classification"],
-            f"{r['nonlinear_rate']:.4g}", "yes" if r["frozen_false_instability"] else "",
-        )  # fmt: skip
-    Console().print(t)
-    if crit:
-        Console().print(
-            "frozen analysis of the desired equilibrium turns unstable at omega_d = "
-            + ", ".join(f"{c:.4f}" for c in crit)
-            + " rad/s; the true exponents do not depend on omega_d"
+    def write(stage: Path) -> list[str]:
+        from pdav.plots.stability import sweep_figure
+
+        atomic_write_text(stage / "stability_sweep.csv", _csv(list(rep.rows)))
+        write_netcdf(rep.dataset, stage / "stability_sweep.nc")
+        sweep_figure(rep.dataset, stage / "stability_sweep.png")
+        return ["stability_sweep.csv", "stability_sweep.nc", "stability_sweep.png"]
+
+    def render(con) -> None:
+        rows = [
+            (
+                f"{r['omega_d']:g}",
+                "des" if r["equilibrium"] == "desired" else "anti",
+                f"{r['frozen_max_re']:.4g}",
+                r["frozen_classification"],
+                f"{r['true_max_re']:.4g}",
+                r["true_classification"],
+                f"{r['nonlinear_rate']:.4g}",
+                "yes" if r["frozen_false_instability"] else "",
+            )
+            for r in rep.rows
+        ]
+        cols = ["omega_d (rad/s)", "eq.", "frozen max Re (1/s)", "frozen class", "true max Re (1/s)"]
+        cols += ["true class", "nonlinear rate (1/s)", "frozen wrong"]
+        con.print(table("pdav stability-sweep", cols, rows))
+        con.print(
+            "eq.: des = desired (eq:des), anti = antipodal (eq:anti); frozen: eq:mat at t = 0 (the "
+            "paper's); true: exponents of the spinning equilibrium; nonlinear rate: decay fitted to "
+            "the full flow; frozen wrong: the frozen analysis calls a stable equilibrium unstable",
         )
+        if rep.critical_spins:
+            con.print(
+                "frozen analysis of the desired equilibrium turns unstable at omega_d = "
+                + ", ".join(f"{c:.4f}" for c in rep.critical_spins)
+                + " rad/s; the true exponents do not depend on omega_d",
+            )
+
+    publish(rep, out, write=write, json_=json_, render=render)

@@ -21,21 +21,34 @@ def reproduce_command(
     """Run every study of the paper and write OUT/report.html, summary.json, figures and data."""
     check_out(out)
     from pdav.report import reproduce
-    from pdav.report.studies import STUDIES
+    from pdav.report.studies import STUDIES, study_weights
 
     sc = get_scenario(scenario)
     console = Console(stderr=True)
-    progress = progress_bar(console, transient=False)
+    # one bar for the whole reproduction, in percent of the expected work: each study
+    # weighs what it costs (measured, pdav.report.studies.STUDY_COST), so the ETA holds
+    w = study_weights(sc)
+    w = {name: w.get(name, 1.0) for name in STUDIES}
+    scale = 100.0 / sum(w.values())
+    start_at, at = {}, 0.0
+    for name in STUDIES:
+        start_at[name] = at
+        at += w[name] * scale
+    progress = progress_bar(console, "%", transient=False)
     with progress:
-        task = progress.add_task("reproducing", total=len(STUDIES))
+        task = progress.add_task("reproducing", total=100.0)
 
         def start(name: str) -> None:
-            progress.update(task, description=f"{name}")
+            progress.update(task, description=name, completed=start_at[name])
+
+        def step(name: str, done: int, total: int) -> None:
+            frac = min(max(done / total, 0.0), 1.0) if total else 0.0
+            progress.update(task, completed=start_at[name] + frac * w[name] * scale)
 
         def done(name: str, cached: bool, seconds: float) -> None:
             how = "reused from cache" if cached else f"computed in {seconds:.1f} s"
             progress.console.print(f"{name}: {how}")
-            progress.advance(task)
+            progress.update(task, completed=start_at[name] + w[name] * scale)
 
-        res = reproduce(sc, out, on_start=start, on_done=done, use_cache=not no_cache)
+        res = reproduce(sc, out, on_start=start, on_step=step, on_done=done, use_cache=not no_cache)
     console.print(f"wrote {res.out / 'report.html'} and {res.out / 'summary.json'}")

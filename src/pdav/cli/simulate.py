@@ -8,11 +8,11 @@ from typing import Literal
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
-from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, emit, get_scenario, progress_bar
+from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
+from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
-from pdav.io.output import atomic_write_text, dumps_json, staged_output, write_netcdf
+from pdav.io.output import write_netcdf
 from pdav.model.params import Integrator, Scenario
 
 __all__ = ["simulate_command", "apply_overrides"]
@@ -61,7 +61,6 @@ def simulate_command(
     check_out(out)
     from pdav.analysis.metrics import spectra, tracking_summary
     from pdav.integrate.simulate import simulate
-    from pdav.io.dataset import simulation_dataset
 
     sc = apply_overrides(get_scenario(scenario), reference, segment_duration, step)
     console = Console(stderr=True)
@@ -70,28 +69,30 @@ def simulate_command(
         res = simulate(sc, progress=lambda done, total: bar.update(task, completed=done))
     spec = spectra(res)
     summary = tracking_summary(res, spec)
-    if out is not None:
+
+    def write(stage: Path) -> list[str]:
+        from pdav.io.dataset import simulation_dataset
         from pdav.plots.tracking import fig2_panels
 
-        with staged_output(out) as stage:
-            write_netcdf(simulation_dataset(res), stage / "simulation.nc")
-            atomic_write_text(stage / "summary.json", dumps_json(summary) + "\n")
-            fig2_panels(res, spec, stage)
-        console.print(f"wrote {out}/simulation.nc, summary.json, fig2a-d PNGs")
-    if json_:
-        emit(dumps_json(summary))
-        return
-    table = Table(title="pdav simulate")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for key in ("max_pointing_error_percent", "max_spin_error", "max_torque", "orthogonality_error",
-                "steps", "step", "duration", "wall_time"):  # fmt: skip
-        v = summary[key]
-        table.add_row(key, f"{v:.6g}" if isinstance(v, float) else str(v))
-    comps = ", ".join(f"{c:.4g}" for c in summary["max_torque_components"])
-    table.add_row("max_torque_components", comps)
-    for name, s in summary["spectra"].items():
-        if s is not None:
-            peaks = ", ".join(f"{p:.2f}" for p in s["peaks_hz"][:3])
-            table.add_row(f"peaks {name} (Hz)", f"{peaks}  (df {s['resolution_hz']:.3f})")
-    Console().print(table)
+        write_netcdf(simulation_dataset(res), stage / "simulation.nc")
+        return ["simulation.nc", *(p.name for p in fig2_panels(res, spec, stage))]
+
+    def render(con) -> None:
+        rows = [
+            ("max pointing error Psi% (%)", f"{summary.max_pointing_error_percent:.6g}"),
+            ("max spin error |e_omega3| (rad/s)", f"{summary.max_spin_error:.6g}"),
+            ("max torque |u| (N m)", f"{summary.max_torque:.6g}"),
+            ("max |u1|, |u2|, |u3| (N m)", ", ".join(f"{c:.4g}" for c in summary.max_torque_components)),
+            ("SO(3) drift max |R^T R - I|", f"{summary.orthogonality_error:.3g}"),
+            ("steps", str(summary.steps)),
+            ("step (s)", f"{summary.step:g}"),
+            ("duration (s)", f"{summary.duration:g}"),
+            ("wall time (s)", f"{summary.wall_time:.3g}"),
+        ]
+        for name, s in summary.spectra.items():
+            if s is not None:
+                peaks = ", ".join(f"{p.hz:.2f}" for p in s.peaks[:3]) or "none above the floor"
+                rows.append((f"strongest lines of {name} (Hz)", f"{peaks} (bin {s.resolution_hz:.3f})"))
+        con.print(table("pdav simulate", ["metric", ("value", "right")], rows))
+
+    publish(summary, out, write=write, json_file="summary.json", json_=json_, render=render)

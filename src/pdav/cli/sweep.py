@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-import numpy as np
 import typer
 from rich.console import Console
-from rich.table import Table
 
-from pdav.cli._app import JsonOption, app, check_out, emit, progress_bar
+from pdav.cli._app import JsonOption, app, check_out, progress_bar
+from pdav.cli._output import publish, table
 from pdav.cli.basin import SchedulerOption, WorkersOption
 from pdav.errors import PdavError
 
@@ -30,7 +28,8 @@ def sweep_command(
     chunks = Path(out) / "chunks"
     if chunks.exists() and not chunks.is_dir():
         raise PdavError(f"{chunks} is not a folder: the sweep keeps its chunks there; use another --out")
-    from pdav.analysis.sweep import load_sweep_spec, run_sweep
+    from pdav.analysis.summaries import sweep_report
+    from pdav.analysis.sweep import load_sweep_spec
     from pdav.integrate.cluster import open_client
     from pdav.io.output import atomic_write_text, dumps_json
 
@@ -42,40 +41,18 @@ def sweep_command(
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        run = run_sweep(spec, out, client=client, progress=progress)
-    ds = run.dataset
-    summary = {
-        "points": spec.n_points,
-        "parameters": {name: list(vals) for name, vals in spec.parameters},
-        "analysis": spec.analysis,
-        "chunks": run.chunks,
-        "computed_chunks": run.computed_chunks,
-        "reused_chunks": run.reused_chunks,
-        "steps": run.steps,
-        "steps_per_second": run.steps / run.wall_time if run.wall_time > 0 else math.nan,
-        "wall_time": run.wall_time,
-        "path": str(run.path),
-        "scheduler": scheduler,
-    }
-    if "fraction_converged" in ds:
-        summary["fraction_converged"] = float(np.nanmean(ds["fraction_converged"].values))
-    elif "converged" in ds:
-        summary["fraction_converged"] = float(np.nanmean(ds["converged"].values))
-    summary["results"] = {
-        name: {"min": float(np.nanmin(ds[name].values)), "max": float(np.nanmax(ds[name].values))}
-        for name in ds.data_vars
-        if np.isfinite(ds[name].values).any()
-    }
-    atomic_write_text(Path(out) / "summary.json", dumps_json(summary) + "\n")
-    if json_:
-        emit(dumps_json(summary))
-        return
-    table = Table(title=f"pdav sweep: {spec.n_points} points, {run.computed_chunks} chunks computed, "
-                  f"{run.reused_chunks} reused")  # fmt: skip
-    table.add_column("result")
-    table.add_column("min", justify="right")
-    table.add_column("max", justify="right")
-    for name, r in summary["results"].items():
-        table.add_row(name, f"{r['min']:.4g}", f"{r['max']:.4g}")
-    Console().print(table)
-    console.print(f"wrote {run.path} and {out}/summary.json")
+        rep = sweep_report(spec, out, client=client, scheduler=scheduler, progress=progress)
+    d = rep.to_dict()
+    atomic_write_text(Path(out) / "summary.json", dumps_json(d) + "\n")
+
+    def render(con) -> None:
+        title = (
+            f"pdav sweep: {rep.spec.n_points} points, {rep.run.computed_chunks} chunks computed, "
+            f"{rep.run.reused_chunks} reused"
+        )
+        rows = [(name, f"{r['min']:.4g}", f"{r['max']:.4g}") for name, r in d["results"].items()]
+        con.print(table(title, ["result", ("min", "right"), ("max", "right")], rows))
+
+    publish(rep, json_=json_, render=render)
+    if not json_:
+        console.print(f"wrote {rep.run.path} and {out}/summary.json")

@@ -26,7 +26,7 @@ def adaptive_flow(
     field: Callable,
     args: object,
     t0: float,
-    R0: Array,  # noqa: N803
+    R0: Array,
     w0: Array,
     ts: Array,
     *,
@@ -38,7 +38,7 @@ def adaptive_flow(
     ts = jnp.asarray(ts)
 
     def vf(t, y, a):
-        R = y[:9].reshape(3, 3)  # noqa: N806
+        R = y[:9].reshape(3, 3)
         w = y[9:]
         wdot, _ = field(a, t, R, w)
         return jnp.concatenate([so3.matmul(R, so3.hat(w)).reshape(9), wdot])

@@ -42,9 +42,10 @@ from jax import Array
 from pdav import so3
 from pdav.errors import ParameterError
 from pdav.integrate import STEPPERS
-from pdav.model.closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
+from pdav.model.backends import jax_backend
+from pdav.model.closed_loop import LoopArrays, loop_arrays
+from pdav.model.jax_tuples import flat_gains, flat_plant, flat_reference, from_vec, mat, vec
 from pdav.model.params import Scenario
-from pdav.model.reference import reference_state
 
 __all__ = [
     "FlowSettings",
@@ -60,6 +61,9 @@ __all__ = [
 ]
 
 
+ENGINES = ("auto", "numba", "jax")
+
+
 @dataclasses.dataclass(frozen=True)
 class FlowSettings:
     """How a batch is integrated and reduced.
@@ -73,8 +77,11 @@ class FlowSettings:
             near the saddle".
         chunk_size: trajectories integrated together; bounds the memory.
         method: stepper name in :data:`pdav.integrate.STEPPERS`.
-        unroll: ``lax.scan`` unroll factor of the step loop.
+        unroll: ``lax.scan`` unroll factor of the step loop (JAX engine).
         t0: start time (s).
+        engine: ``"numba"`` (the compiled CPU kernel of :mod:`pdav.integrate.compiled`: one
+            loop per trajectory, state in registers), ``"jax"`` (vmapped ``lax.scan``: autodiff,
+            GPUs) or ``"auto"`` (Numba for ``rkmk4``, JAX otherwise). Same numbers to rounding.
     """
 
     horizon: float = 0.1
@@ -85,6 +92,7 @@ class FlowSettings:
     method: str = "rkmk4"
     unroll: int = 1
     t0: float = 0.0
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
         for name in ("horizon", "step", "tol", "saddle_radius"):
@@ -103,6 +111,17 @@ class FlowSettings:
             )
         if self.n_steps < 1:
             raise ParameterError("horizon", self.horizon, f"must be at least one step ({self.step} s)")
+        if self.engine not in ENGINES:
+            raise ParameterError("engine", self.engine, f"must be one of {list(ENGINES)}")
+        if self.engine == "numba" and self.method != "rkmk4":
+            raise ParameterError("engine", self.engine, "the Numba engine runs rkmk4 only; use engine='jax'")
+
+    @property
+    def resolved_engine(self) -> str:
+        """The engine that runs: ``auto`` is Numba for ``rkmk4`` and JAX otherwise."""
+        if self.engine != "auto":
+            return self.engine
+        return "numba" if self.method == "rkmk4" else "jax"
 
     @property
     def n_steps(self) -> int:
@@ -143,27 +162,38 @@ def dmet(q1: Array, w1: Array, q2: Array, w2: Array) -> Array:
     """The paper's distance on ``S^2 x R^3``: ``Psi(q1, q2) + |w1 - w2|`` (eq:dmet).
 
     ``q`` unit vectors, ``w`` body rates (rad/s); the sum mixes units as the paper does.
+    :func:`pdav.model.equations.dmet` over JAX arrays (trailing axis 3).
     """
-    dw = w1 - w2
-    return (1.0 - so3.dot(q1, q2)) + jnp.sqrt(so3.dot(dw, dw))  # eq:dmet with eq:psi
+    return jax_backend().dmet(vec(q1), vec(w1), vec(q2), vec(w2))
 
 
 def flow_field(la: LoopArrays, t: Array, R: Array, omega: Array) -> tuple[Array, Array]:
     """Closed-loop ``omega_dot`` and ``aux = [d_desired, d_saddle, Psi]`` at one state.
 
     ``d_desired``, ``d_saddle``: eq:dmet distances to ``(q_d, omega_d)`` and to the
-    antipodal saddle ``(-q_d, -omega_d)``; ``Psi``: the pointing error eq:psi.
+    antipodal saddle ``(-q_d, -omega_d)``; ``Psi``: the pointing error eq:psi
+    (:func:`pdav.model.equations.flow_distances`, the Numba engine's aux too).
 
     The signature is the one :func:`pdav.integrate.sample_flow` takes, so the batched
     engine and the single-trajectory path integrate exactly the same vector field.
     """
-    w_dot = closed_loop_rhs(la, t, R, omega)
-    ref = reference_state(la.ref, t)
-    q = R[:, 2]
-    d_des = dmet(q, omega, ref.q_d, ref.omega_d)
-    d_anti = dmet(q, omega, -ref.q_d, -ref.omega_d)  # eq:anti: (-q_d, -omega_d)
-    psi = 1.0 - so3.dot(q, ref.q_d)  # eq:psi
-    return w_dot, jnp.stack([d_des, d_anti, psi])
+    jb = jax_backend()
+    table, r_start = flat_reference(la.ref)
+    Rt, wt = mat(R), vec(omega)
+    r_d, q_d, q_d_dot, om_d, om_d_dot = jb.reference(t, table, r_start)
+    wdot, psi, _, _ = jb.closed_loop_at(
+        Rt,
+        wt,
+        flat_plant(la.plant),
+        flat_plant(la.model),
+        flat_gains(la.gains),
+        r_d,
+        q_d,
+        q_d_dot,
+        om_d,
+        om_d_dot,
+    )
+    return from_vec(wdot), jnp.stack(jnp.broadcast_arrays(*jb.flow_distances(Rt, wt, q_d, om_d, psi)), -1)
 
 
 def rotation_from_e3(q: np.ndarray) -> np.ndarray:
@@ -263,6 +293,12 @@ def _check_states(R0: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def _chunk_task(model, R0: np.ndarray, w0: np.ndarray, settings: FlowSettings) -> list[np.ndarray]:
     """One chunk, as a picklable task (runs here or on a Dask worker)."""
     la = _as_loop(model)
+    if settings.resolved_engine == "numba":
+        from pdav.integrate.compiled import batch_run, pack
+
+        s = settings
+        out = batch_run(np.asarray(R0), np.asarray(w0), s.t0, s.step, s.tol, s.n_steps, pack(la))
+        return [np.asarray(x) for x in out]
     out = batch_flow_chunk(
         la,
         jnp.asarray(R0),

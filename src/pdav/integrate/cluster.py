@@ -8,21 +8,28 @@ it arrives (that is what makes sweeps resumable) and never depend on the finishi
 Schedulers (the ``--scheduler`` option of ``pdav basin`` / ``pdav sweep``):
 
 - ``"local"`` (the default): start a :class:`distributed.LocalCluster` for the duration of
-  the run, one single-threaded worker process per core unless told otherwise;
+  the run, one single-threaded worker process per core unless told otherwise. It is
+  private: scheduler and workers listen on 127.0.0.1 only, speak TLS with credentials
+  made for this run (``distributed.security.Security.temporary()``: a fresh CA and
+  certificate in memory, required of every peer), so another process of any user cannot
+  connect and run code; no dashboard is served and the HTTP servers distributed starts
+  anyway have no routes and listen on a random port (not 8787);
 - ``"none"``: run in this process, without Dask (the reference path in tests);
-- anything else: the address of an existing scheduler (``tcp://host:8786``).
+- anything else: the address of an existing scheduler (``tcp://host:8786``); the user's
+  own security settings (dask config ``distributed.comm.tls.*``) apply to it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from pdav.errors import ParameterError, PdavError
 
-__all__ = ["ClusterError", "open_client", "run_tasks"]
+__all__ = ["ClusterError", "open_client", "run_tasks", "check_scheduler_address", "CONNECT_TIMEOUT"]
 
 
 class ClusterError(PdavError, RuntimeError):
@@ -50,39 +57,112 @@ def open_client(
         yield None
         return
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError as e:  # pragma: no cover - dask is a dependency
         raise ClusterError(
             f"dask.distributed is not installed ({e}); pip install 'dask[distributed]'"
         ) from None
     if scheduler == "local":
         workers = max(1, os.cpu_count() or 1) if n_workers is None else n_workers
-        try:
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=processes,
-                dashboard_address=None,
-            )
-        except Exception as e:
-            raise ClusterError(f"could not start a local Dask cluster: {e}") from None
-        try:
-            with Client(cluster) as client:
+        with _private_cluster(workers, processes) as (cluster, security):
+            with Client(cluster, security=security) as client:
                 yield client
-        finally:
-            cluster.close()
         return
+    addr = check_scheduler_address(scheduler)
     try:
-        client = Client(scheduler, timeout=10)
-    except Exception as e:
+        client = Client(addr, timeout=CONNECT_TIMEOUT)
+    except Exception as e:  # its text can be anything (one said "Unable to allocate 3 EiB")
         raise ClusterError(
-            f"cannot reach the Dask scheduler at {scheduler!r}: {e}; "
-            "give an address such as tcp://host:8786, 'local' or 'none'"
+            f"cannot reach the Dask scheduler at {addr[:80]!r} within {CONNECT_TIMEOUT:g} s "
+            f"({type(e).__name__}): check the address and that `dask scheduler` runs there, "
+            "or use --scheduler local or none"
         ) from None
     try:
         yield client
     finally:
         client.close()
+
+
+#: seconds to wait for a user-given scheduler
+CONNECT_TIMEOUT = 10.0
+_ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})$")
+
+
+def check_scheduler_address(scheduler: str) -> str:
+    """``scheduler`` if it reads as ``protocol://host:port``; else a one-line ClusterError."""
+    m = _ADDRESS.match(scheduler.strip())
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ClusterError(
+            f"--scheduler {scheduler[:60]!r} is not 'local', 'none' or an address such as "
+            "tcp://host:8786 (protocol tcp, tls, ucx, ws or wss; a port 1-65535)"
+        )
+    return scheduler.strip()
+
+
+def _quiet_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker with its stderr on /dev/null.
+
+    When Ctrl-C ends pdav from its signal handler (an immediate exit: see pdav.cli.main),
+    the tracker still removes the worker processes' semaphores, but it also prints a
+    multi-line "leaked semaphore objects" warning after pdav's one line; started here
+    (once, before the cluster's processes), it does the cleaning without the noise.
+    """
+    from multiprocessing import resource_tracker
+
+    try:
+        saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    except OSError:  # pragma: no cover - no stderr to protect
+        return
+    try:
+        os.dup2(devnull, 2)
+        resource_tracker.ensure_running()
+    except Exception:  # pragma: no cover - the tracker then starts as usual later
+        pass
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
+@contextlib.contextmanager
+def _private_cluster(workers: int, processes: bool) -> Iterator[tuple[Any, Any]]:
+    """A LocalCluster only this process can use (see the module docstring)."""
+    import dask
+    from distributed import LocalCluster
+
+    security = None
+    if processes:
+        _quiet_resource_tracker()
+    if processes:  # worker processes talk over sockets: TLS with this run's credentials
+        try:
+            from distributed.security import Security
+
+            security = Security.temporary()
+        except ImportError as e:
+            raise ClusterError(
+                f"the private local cluster needs the cryptography package ({e}): "
+                "pip install cryptography, or use --scheduler none"
+            ) from None
+    secure = {"host": "127.0.0.1", "protocol": "tls", "security": security} if processes else {}
+    no_http = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    try:
+        with dask.config.set(no_http):
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=processes,
+                dashboard_address=None,
+                # the scheduler's HTTP server starts even without a dashboard: no routes,
+                # a random port on loopback
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                **secure,
+            )
+    except Exception as e:
+        raise ClusterError(f"could not start a local Dask cluster: {str(e)[:120]}") from None
+    try:
+        yield cluster, security
+    finally:
+        cluster.close()
 
 
 def run_tasks(

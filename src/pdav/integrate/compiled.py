@@ -1,305 +1,180 @@
-"""The closed loop and RKMK4 compiled to machine code with Numba: the fast single path.
+"""Numba kernels built from the one model source: the fast single and batched CPU paths.
 
-Why a second implementation beside the JAX one: a single trajectory is a long chain of
-tiny dependent operations. XLA on the CPU dispatches each fused kernel separately, which
-costs about 8 us per RKMK4 step of this closed loop (some 280 kernels a step); the same
-arithmetic compiled by Numba into one loop costs well under 1 us. JAX stays the engine for
-everything that needs autodiff, vmap over many states, or a GPU; this module exists only
-so that one simulation of the paper scenario takes about a second. The two are checked
-against each other to rounding in the tests, which also makes each an independent check
-of the other.
+Why Numba beside JAX: a single trajectory is a long chain of tiny dependent operations.
+XLA on the CPU dispatches each fused kernel separately, about 8 us per RKMK4 step of this
+loop (some 280 kernels a step); the same arithmetic compiled into one loop costs well under
+1 us, and a batched loop keeps each trajectory's state in registers. JAX stays the engine
+for autodiff, vmap over states and GPUs.
 
-Vectors are 3-tuples and matrices row-major 9-tuples, so nothing is allocated per step.
-Every formula mirrors :mod:`pdav.model.control`, :mod:`pdav.model.plant` and :mod:`pdav.model.reference`
-and cites the same equations.
+Nothing here is an equation: the closed loop comes from :mod:`pdav.model.equations`
+(compiled by :func:`pdav.model.backends.numba_backend`), the RKMK4 loops from
+:mod:`pdav.integrate.kernel_source`, built once per vector field below. Parameters travel
+as the flat arrays of :func:`pdav.model.arrays.pack_loop` (layout: :mod:`pdav.model.layout`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
+import types
 
 import numba as nb
 import numpy as np
 
-from pdav.model.closed_loop import LoopArrays
+from pdav import so3_scalar
+from pdav._rebind import build_backend, source_digest
+from pdav.integrate import kernel_source
+from pdav.model import equations
+from pdav.model.arrays import pack_loop
+from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 
-__all__ = ["pack", "run_chunk"]
+__all__ = ["pack", "run_chunk", "tracking_kernels", "flow_kernels", "batch_run", "diagnostics"]
 
-_JIT = {"cache": True, "fastmath": False, "nogil": True}
-
-
-@nb.njit(**_JIT)
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-@nb.njit(**_JIT)
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-@nb.njit(**_JIT)
-def _axpy(s, a, b):  # s a + b
-    return (s * a[0] + b[0], s * a[1] + b[1], s * a[2] + b[2])
+_NB = numba_backend()
+_jit = nb.njit(**NUMBA_OPTIONS)
+_closed_loop = _NB.closed_loop
+_closed_loop_at = _NB.closed_loop_at
+_reference = _NB.reference
+_dot = _NB.dot
 
 
-@nb.njit(**_JIT)
-def _scale(s, a):
-    return (s * a[0], s * a[1], s * a[2])
+@_jit
+def _tracking_field(t, R, w, args):
+    """eq:cld through eq:u and eq:eom; aux: ``(Psi, e_omega3, u1, u2, u3, |u|)``."""
+    plant, model, gains, ref, r_start = args
+    wdot, psi, ew3, u = _closed_loop(t, R, w, plant, model, gains, ref, r_start)
+    return wdot, (psi, ew3, u[0], u[1], u[2], math.sqrt(_dot(u, u)))
 
 
-@nb.njit(**_JIT)
-def _sub(a, b):
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+@_jit
+def _zero6():
+    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@nb.njit(**_JIT)
-def _mv(m, v):
+@_jit
+def _max6(a, x):
     return (
-        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
-        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
-        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
-    )
-
-
-@nb.njit(**_JIT)
-def _mtv(m, v):
-    return (
-        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
-        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
-        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
-    )
-
-
-@nb.njit(**_JIT)
-def _mm(a, b):
-    return (
-        a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
-        a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
-        a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
-        a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
-        a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
-        a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
-        a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
-        a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
-        a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
-    )
-
-
-@nb.njit(**_JIT)
-def _expm_minus_eye(u):
-    """``exp(S(u)) - I`` by Rodrigues (eq:expm), formed apart from the identity.
-
-    Same series switch as :func:`pdav.so3.expm_so3`; ``1 - cos t = 2 sin^2(t/2)`` avoids
-    the cancellation whose one-signed error would otherwise accumulate in ``R``.
-    """
-    t2 = _dot(u, u)
-    if t2 < 1e-8:
-        a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
-        b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
-    else:
-        t = math.sqrt(t2)
-        a = math.sin(t) / t
-        sh = math.sin(0.5 * t) / t
-        b = 2.0 * sh * sh
-    x, y, z = u
-    return (
-        -b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z,
-        a * z + b * x * y, -b * (x * x + z * z), -a * x + b * y * z,
-        -a * y + b * x * z, a * x + b * y * z, -b * (x * x + y * y),
+        max(a[0], abs(x[0])), max(a[1], abs(x[1])), max(a[2], abs(x[2])),
+        max(a[3], abs(x[3])), max(a[4], abs(x[4])), max(a[5], abs(x[5])),
     )  # fmt: skip
 
 
-@nb.njit(**_JIT)
-def _expm(u):
-    d = _expm_minus_eye(u)
-    return (d[0] + 1.0, d[1], d[2], d[3], d[4] + 1.0, d[5], d[6], d[7], d[8] + 1.0)
+def _build(field, n_diag: int, prefix: str) -> types.SimpleNamespace:
+    prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(kernel_source)}
+    # threads run chunks side by side (the kernels release the GIL), so the rows of one call
+    # stay on one core: no nested parallelism inside Dask workers or the local thread pool
+    prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=n_diag, prange=range)
+    compile_fn = _jit
+    digest = source_digest(so3_scalar, equations, kernel_source, sys.modules[__name__])
+    return build_backend(kernel_source, prims, compile_fn, prefix=f"{prefix}{digest}_")
 
 
-@nb.njit(**_JIT)
-def _times_expm(R, u):
-    """``R exp(S(u))`` as ``R + R (exp(S(u)) - I)``: the small increment is formed apart
-    from the identity, so the rounding of each step is that of one addition to ``R``."""
-    rd = _mm(R, _expm_minus_eye(u))
-    return (R[0] + rd[0], R[1] + rd[1], R[2] + rd[2], R[3] + rd[3], R[4] + rd[4],
-            R[5] + rd[5], R[6] + rd[6], R[7] + rd[7], R[8] + rd[8])  # fmt: skip
+@functools.cache
+def tracking_kernels() -> types.SimpleNamespace:
+    """Kernels of the tracking loop (:func:`run_chunk` with per-step torque maxima)."""
+    return _build(_tracking_field, 6, "trk_")
 
 
-@nb.njit(**_JIT)
-def _dexpinv(u, v):
-    uv = _cross(u, v)
-    return _axpy(1.0 / 12.0, _cross(u, uv), _axpy(0.5, uv, v))
+_flow_distances = _NB.flow_distances
 
 
-@nb.njit(**_JIT)
-def _reference(t, ref, r_start):
-    """Mirror of :func:`pdav.model.reference.reference_state`; ``ref`` packs the segment table."""
-    nk = r_start.shape[0]
-    spin, consistent = ref[0], ref[1]
-    k = 0
-    for j in range(nk):
-        if t >= ref[2 + 9 * j + 3]:
-            k = j
-    base = 2 + 9 * k
-    axis = (ref[base], ref[base + 1], ref[base + 2])
-    t0, dur, angle = ref[base + 3], ref[base + 4], ref[base + 5]
-    ck, psi_before = ref[base + 6], ref[base + 7]
-    tau = min(max((t - t0) / dur, 0.0), 1.0)
-    w = 1.0 - tau
-    s = tau**4 * (35.0 - 84.0 * tau + 70.0 * tau * tau - 20.0 * tau**3)
-    ds = 140.0 * tau**3 * w**3
-    dds = 420.0 * tau * tau * w * w * (1.0 - 2.0 * tau)
-    theta = angle * s
-    theta_dot = angle * ds / dur
-    theta_ddot = angle * dds / (dur * dur)
-    rs = r_start[k]
-    r_p = _mm(_expm(_scale(theta, axis)), (rs[0], rs[1], rs[2], rs[3], rs[4], rs[5], rs[6], rs[7], rs[8]))
-    q_d = (r_p[2], r_p[5], r_p[8])
-    w_in = _scale(theta_dot, axis)
-    a_in = _scale(theta_ddot, axis)
-    q_d_dot = _cross(w_in, q_d)
-    if consistent > 0.5:
-        psi = spin * t - psi_before - ck * theta
-        psi_dot = spin - ck * theta_dot
-        psi_ddot = -ck * theta_ddot
-        c, sn = math.cos(psi), math.sin(psi)
-        r_d = _mm(r_p, (c, -sn, 0.0, sn, c, 0.0, 0.0, 0.0, 1.0))
-        w_tot = _axpy(psi_dot, q_d, w_in)
-        w_tot_dot = _axpy(psi_dot, q_d_dot, _axpy(psi_ddot, q_d, a_in))
-        return r_d, q_d, q_d_dot, _mtv(r_d, w_tot), _mtv(r_d, w_tot_dot)
-    return r_p, q_d, q_d_dot, (0.0, 0.0, spin), (0.0, 0.0, 0.0)
-
-
-@nb.njit(**_JIT)
-def _known_torque(p, R, w):
-    """``f`` of eq:u (plus thrust torque) for the packed plant ``p``."""
-    jw = (p[0] * w[0] + p[1] * w[1] + p[2] * w[2],
-          p[3] * w[0] + p[4] * w[1] + p[5] * w[2],
-          p[6] * w[0] + p[7] * w[1] + p[8] * w[2])  # fmt: skip
-    m, d, g = p[18], p[19], p[20]
-    r = (0.0, 0.0, d)
-    grav = (m * g * R[6], m * g * R[7], m * g * R[8])  # m g R^T E3
-    ext = _sub(_axpy(1.0, (p[21], p[22], p[23]), _cross(r, (p[24], p[25], p[26]))), _cross(r, grav))
-    return _sub(ext, _cross(w, jw))
-
-
-@nb.njit(**_JIT)
-def _rhs(t, R, w, plant, model, gains, ref, r_start):
-    """Closed-loop body acceleration and diagnostics ``(Psi, e_omega3, u)``."""
-    lam0, eta, gamma = gains[0], gains[1], gains[2]
+@_jit
+def _flow_field(t, R, w, args):
+    """The closed loop with aux ``(d_desired, d_saddle, Psi)`` (eq:dmet, eq:psi)."""
+    plant, model, gains, ref, r_start = args
     r_d, q_d, q_d_dot, om_d, om_d_dot = _reference(t, ref, r_start)
-    q = (R[2], R[5], R[8])
-    psi = 1.0 - _dot(q, q_d)  # eq:psi
-    e_q = _mtv(R, _cross(q_d, q))  # eq:eq
-    w_db = _mtv(R, _mv(r_d, om_d))
-    e_w = _sub(w, w_db)  # eq:eo
-    q_dot = _mv(R, (w[1], -w[0], 0.0))  # eq:dq, R S(w) e3
-    e_q_dot = _sub(_mtv(R, _axpy(1.0, _cross(q_d_dot, q), _cross(q_d, q_dot))), _cross(w, e_q))  # eq:deq
-    psi_dot = _dot(e_q, e_w)  # eq:dpsi
-    alpha = _sub(_cross(w, w_db), _mtv(R, _mv(r_d, om_d_dot)))
-    lam = lam0 + psi
-    s = _axpy(lam, e_q, _scale(eta, e_w))  # eq:S
-    wd_cmd = _sub(
-        _scale(-1.0 / eta, _axpy(lam, e_q_dot, _axpy(psi_dot, e_q, _scale(gamma, s)))), alpha
-    )  # eq:cld_1
-    u = _sub(_mv(model, wd_cmd), _known_torque(model, R, w))  # eq:u_1
-    tau = _axpy(1.0, u, _known_torque(plant, R, w))
-    wdot = _mv((plant[9], plant[10], plant[11], plant[12], plant[13], plant[14],
-                plant[15], plant[16], plant[17]), tau)  # fmt: skip  # eq:eom_1
-    return wdot, psi, e_w[2], u
+    wdot, psi, _, _ = _closed_loop_at(R, w, plant, model, gains, r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return wdot, _flow_distances(R, w, q_d, om_d, psi)
 
 
-@nb.njit(**_JIT)
+@functools.cache
+def flow_kernels() -> types.SimpleNamespace:
+    """Kernels of flows reduced on the fly (basin maps, sweeps): aux ``(d_des, d_saddle, Psi)``."""
+    return _build(_flow_field, 6, "flow_")
+
+
 def run_chunk(t0, i0, R0, w0, h, n_samples, sps, plant, model, gains, ref, r_start):
-    """RKMK4 from ``(R0, w0)`` at step index ``i0`` (time ``t0 + i h``).
+    """RKMK4 of the tracking loop from ``(R0, w0)`` at step index ``i0`` (time ``t0 + i h``).
 
-    Returns ``(R (n, 9), w (n, 3), amax (n, 6))`` at the ends of the ``n_samples``
-    sample intervals; ``amax`` holds the per-step maxima of ``Psi``, ``|e_omega3|``,
-    ``|u_1..3|`` and ``|u|`` over each interval. Mirrors :func:`pdav.integrate.rkmk4_step`.
+    Returns ``(R (n, 9), w (n, 3), amax (n, 6))`` at the ends of the ``n_samples`` sample
+    intervals; ``amax`` holds the per-step maxima of ``Psi``, ``|e_omega3|``, ``|u_1..3|``
+    and ``|u|`` over each interval.
     """
-    R_out = np.empty((n_samples, 9))
-    w_out = np.empty((n_samples, 3))
-    a_out = np.zeros((n_samples, 6))
-    R = (R0[0], R0[1], R0[2], R0[3], R0[4], R0[5], R0[6], R0[7], R0[8])
-    w = (w0[0], w0[1], w0[2])
-    i = i0
-    for k in range(n_samples):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        a3 = 0.0
-        a4 = 0.0
-        a5 = 0.0  # noqa: E702
-        for _ in range(sps):
-            t = t0 + i * h
-            k1w, psi, ew3, u = _rhs(t, R, w, plant, model, gains, ref, r_start)
-            a0 = max(a0, abs(psi))
-            a1 = max(a1, abs(ew3))  # noqa: E702
-            a2 = max(a2, abs(u[0]))
-            a3 = max(a3, abs(u[1]))
-            a4 = max(a4, abs(u[2]))  # noqa: E702
-            a5 = max(a5, math.sqrt(_dot(u, u)))
-            k1u = w
-            u2 = _scale(0.5 * h, k1u)
-            w2 = _axpy(0.5 * h, k1w, w)
-            k2w = _rhs(t + 0.5 * h, _mm(R, _expm(u2)), w2, plant, model, gains, ref, r_start)[0]
-            k2u = _dexpinv(u2, w2)
-            u3 = _scale(0.5 * h, k2u)
-            w3 = _axpy(0.5 * h, k2w, w)
-            k3w = _rhs(t + 0.5 * h, _mm(R, _expm(u3)), w3, plant, model, gains, ref, r_start)[0]
-            k3u = _dexpinv(u3, w3)
-            u4 = _scale(h, k3u)
-            w4 = _axpy(h, k3w, w)
-            k4w = _rhs(t + h, _mm(R, _expm(u4)), w4, plant, model, gains, ref, r_start)[0]
-            k4u = _dexpinv(u4, w4)
-            s6 = h / 6.0
-            du = _scale(s6, _axpy(2.0, k2u, _axpy(2.0, k3u, _axpy(1.0, k1u, k4u))))
-            w = _axpy(s6, _axpy(2.0, k2w, _axpy(2.0, k3w, _axpy(1.0, k1w, k4w))), w)
-            R = _times_expm(R, du)
-            i += 1
-        for j in range(9):
-            R_out[k, j] = R[j]
-        w_out[k, 0] = w[0]
-        w_out[k, 1] = w[1]
-        w_out[k, 2] = w[2]  # noqa: E702
-        a_out[k, 0] = a0
-        a_out[k, 1] = a1
-        a_out[k, 2] = a2  # noqa: E702
-        a_out[k, 3] = a3
-        a_out[k, 4] = a4
-        a_out[k, 5] = a5  # noqa: E702
-        if not (math.isfinite(w[0]) and math.isfinite(w[1]) and math.isfinite(w[2])):
-            return R_out[: k + 1], w_out[: k + 1], a_out[: k + 1]
-    return R_out, w_out, a_out
+    return tracking_kernels().run_chunk(
+        float(t0), int(i0), R0, w0, float(h), int(n_samples), int(sps), (plant, model, gains, ref, r_start)
+    )
 
 
-def _pack_plant(p) -> np.ndarray:
-    return np.concatenate(
-        [
-            np.asarray(p.J).reshape(9),
-            np.asarray(p.J_inv).reshape(9),
-            [float(p.m), float(p.d), float(p.g)],
-            np.asarray(p.M_p),
-            np.asarray(p.F_p),
-        ]
-    ).astype(np.float64)
+#: Steps of one trajectory per kernel call of :func:`batch_run` times rows: calls are
+#: sliced to about this many steps (~0.1-0.3 s) so that an interrupt is seen between them.
+SLICE_STEPS = 200_000
 
 
-def pack(la: LoopArrays) -> tuple[np.ndarray, ...]:
-    """Flatten :class:`LoopArrays` into the float64 arrays :func:`run_chunk` takes."""
-    ra = la.ref
-    nk = np.asarray(ra.t0).shape[0]
-    table = np.zeros(2 + 9 * nk)
-    table[0], table[1] = float(ra.spin), float(ra.consistent)
-    for k in range(nk):
-        b = 2 + 9 * k
-        table[b : b + 3] = np.asarray(ra.axes[k])
-        table[b + 3] = float(ra.t0[k])
-        table[b + 4] = float(ra.durations[k])
-        table[b + 5] = float(ra.angles[k])
-        table[b + 6] = float(ra.c[k])
-        table[b + 7] = float(ra.psi_before[k])
-    g = la.gains
-    gains = np.array([float(g.Lambda), float(g.eta), float(g.gamma)])
-    r_start = np.asarray(ra.r_start).reshape(nk, 9).copy()
-    return _pack_plant(la.plant), _pack_plant(la.model), gains, table, r_start
+def batch_run(
+    R0: np.ndarray, w0: np.ndarray, t0: float, h: float, tol: float, n_steps: int, packed, *, stop=None
+):
+    """Batched flows of the closed loop, reduced on the fly (one core; callers thread chunks).
+
+    ``R0`` (B, 3, 3), ``w0`` (B, 3); ``packed`` from :func:`pack`. Returns ``(R, w, first,
+    last_out, d_min, i_min, psi_max, d_final)`` with step indices as integers (``-1`` for
+    never), as the JAX engine does. The kernel releases the GIL; the horizon is advanced in
+    slices of about :data:`SLICE_STEPS` trajectory-steps, and ``stop()`` (if given) is asked
+    between slices: when it returns true a :class:`KeyboardInterrupt` is raised.
+    """
+    k = flow_kernels()
+    b = R0.shape[0]
+    R = np.ascontiguousarray(np.asarray(R0, dtype=np.float64).reshape(b, 9)).copy()
+    w = np.ascontiguousarray(np.asarray(w0, dtype=np.float64)).copy()
+    ired = np.full((b, 3), -1, dtype=np.int64)
+    fred = np.empty((b, 3))
+    fred[:, 0], fred[:, 1], fred[:, 2] = np.inf, -np.inf, np.nan
+    args = tuple(packed)
+    per_call = max(1, SLICE_STEPS // max(b, 1))
+    i = 0
+    while i < n_steps:
+        n = min(per_call, n_steps - i)
+        k.batch_chunk(R, w, float(t0), int(i), int(n), float(h), float(tol), args, ired, fred)
+        i += n
+        if stop is not None and stop():
+            raise KeyboardInterrupt
+    k.batch_final(R, w, float(t0), int(n_steps), float(h), float(tol), args, ired, fred)
+    return R.reshape(b, 3, 3), w, ired[:, 0], ired[:, 1], fred[:, 0], ired[:, 2], fred[:, 1], fred[:, 2]
+
+
+_control_torque = _NB.control_torque
+
+
+@_jit
+def _diagnostics_kernel(t, R, w, model, gains, ref, r_start, u_out, psi_out, ew_out, qd_out):
+    for i in range(t.shape[0]):
+        Ri = (R[i, 0], R[i, 1], R[i, 2], R[i, 3], R[i, 4], R[i, 5], R[i, 6], R[i, 7], R[i, 8])
+        wi = (w[i, 0], w[i, 1], w[i, 2])
+        r_d, q_d, q_d_dot, om_d, om_d_dot = _reference(t[i], ref, r_start)
+        u, err = _control_torque(model, gains, Ri, wi, r_d, q_d, q_d_dot, om_d, om_d_dot)
+        psi_out[i] = err[0]
+        for j in range(3):
+            u_out[i, j] = u[j]
+            ew_out[i, j] = err[4][j]
+            qd_out[i, j] = q_d[j]
+
+
+def diagnostics(t: np.ndarray, R: np.ndarray, w: np.ndarray, packed) -> tuple[np.ndarray, ...]:
+    """Control torque (N m), ``Psi``, ``e_omega`` (rad/s) and ``q_d`` at sampled states
+    ``t`` (n,), ``R`` (n, 3, 3), ``w`` (n, 3): eq:u, eq:psi, eq:eo from the model source."""
+    n = len(t)
+    u, psi, ew, qd = np.empty((n, 3)), np.empty(n), np.empty((n, 3)), np.empty((n, 3))
+    plant, model, gains, ref, r_start = packed
+    _diagnostics_kernel(
+        np.ascontiguousarray(t, dtype=np.float64),
+        np.ascontiguousarray(np.asarray(R, dtype=np.float64).reshape(n, 9)),
+        np.ascontiguousarray(w, dtype=np.float64),
+        model, gains, ref, r_start, u, psi, ew, qd,
+    )  # fmt: skip
+    return u, psi, ew, qd
+
+
+def pack(la) -> tuple[np.ndarray, ...]:
+    """Flatten :class:`~pdav.model.closed_loop.LoopArrays` into the kernels' float64 arrays:
+    ``(plant, model, gains, ref, r_start)`` (see :func:`pdav.model.arrays.pack_loop`)."""
+    return pack_loop(la)

@@ -30,7 +30,7 @@ def sample_flow(
     field: Callable,
     args: object,
     t0: Array,
-    R0: Array,  # noqa: N803
+    R0: Array,
     w0: Array,
     h: Array,
     n_samples: int,
@@ -50,17 +50,15 @@ def sample_flow(
     _, aux0 = f(t0, R0, w0)
 
     def inner(carry, _):
-        i, R, w, amax = carry  # noqa: N806
+        i, R, w, amax = carry
         t = t0 + i * h
-        R1, w1, aux = stepper(f, t, R, w, h)  # noqa: N806
+        R1, w1, aux = stepper(f, t, R, w, h)
         return (i + 1, R1, w1, jnp.maximum(amax, jnp.abs(aux))), None
 
     def outer(carry, _):
-        i, R, w, _ = carry  # noqa: N806
+        i, R, w, _ = carry
         start = (i, R, w, jnp.zeros_like(aux0))
-        (i, R, w, amax), _ = jax.lax.scan(  # noqa: N806
-            inner, start, None, length=steps_per_sample, unroll=unroll
-        )
+        (i, R, w, amax), _ = jax.lax.scan(inner, start, None, length=steps_per_sample, unroll=unroll)
         return (i, R, w, amax), (t0 + i * h, R, w, amax)
 
     init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, jnp.zeros_like(aux0))

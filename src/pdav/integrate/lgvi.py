@@ -147,10 +147,10 @@ def solve_discrete_rotation(J: Array, g: Array, iterations: int = F_ITERATIONS) 
 
 
 def lgvi_step_torque(
-    J: Array,  # noqa: N803
+    J: Array,
     torque: TorqueField,
     t: Array,
-    R: Array,  # noqa: N803
+    R: Array,
     w: Array,
     h: Array,
     *,
@@ -199,9 +199,9 @@ def inertia_of(f: Callable) -> Array:
 
     Raises :class:`pdav.ParameterError` when ``f`` carries no inertia.
     """
-    J = getattr(f, "inertia", None)  # noqa: N806
+    J = getattr(f, "inertia", None)
     if J is None and isinstance(f, functools.partial) and f.args:
-        J = getattr(getattr(f.args[0], "plant", None), "J", None)  # noqa: N806
+        J = getattr(getattr(f.args[0], "plant", None), "J", None)
     if J is None:
         raise ParameterError(
             "integrator method",
@@ -213,23 +213,23 @@ def inertia_of(f: Callable) -> Array:
     return jnp.asarray(J)
 
 
-def lgvi_step(f: Callable, t: Array, R: Array, w: Array, h: Array):  # noqa: N803
+def lgvi_step(f: Callable, t: Array, R: Array, w: Array, h: Array):
     """The LGVI behind the ``(f, t, R, w, h) -> (R1, w1, aux)`` stepper interface.
 
     ``f(t, R, w) -> (omega_dot, aux)``; the torque is ``M = J omega_dot + w x J w``
     (eq:eom_1 solved back for the applied torque), ``J`` from :func:`inertia_of`.
     """
-    J = inertia_of(f)  # noqa: N806
+    J = inertia_of(f)
 
-    def torque(t, R, w):  # noqa: N803
+    def torque(t, R, w):
         wd, aux = f(t, R, w)
         return so3.matvec(J, wd) + so3.cross(w, so3.matvec(J, w)), aux
 
-    R1, w1, aux, _ = lgvi_step_torque(J, torque, t, R, w, h)  # noqa: N806
+    R1, w1, aux, _ = lgvi_step_torque(J, torque, t, R, w, h)
     return R1, w1, aux
 
 
-def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:  # noqa: N803
+def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:
     """Applied torque on the true plant under PDAV: ``u + M_p + S(d e3)(F_p - m g R^T E3)``.
 
     ``u`` is eq:u_1 from the controller's model (:func:`pdav.control_torque`), the rest the
@@ -248,9 +248,9 @@ def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:
 def lgvi_flow(
     torque_field: Callable,
     args: object,
-    J: Array,  # noqa: N803
+    J: Array,
     t0: Array,
-    R0: Array,  # noqa: N803
+    R0: Array,
     w0: Array,
     h: Array,
     n_samples: int,
@@ -270,8 +270,8 @@ def lgvi_flow(
     zero_res = LgviResidual(jnp.zeros(()), jnp.zeros(()))
 
     def inner(carry, _):
-        i, R, w, amax, rmax = carry  # noqa: N806
-        R1, w1, aux, res = lgvi_step_torque(  # noqa: N806
+        i, R, w, amax, rmax = carry
+        R1, w1, aux, res = lgvi_step_torque(
             J, tq, t0 + i * h, R, w, h, f_iterations=f_iterations, w_iterations=w_iterations
         )
         amax = jax.tree_util.tree_map(lambda m, a: jnp.maximum(m, jnp.abs(a)), amax, aux)
@@ -279,12 +279,12 @@ def lgvi_flow(
         return (i + 1, R1, w1, amax, rmax), None
 
     def outer(carry, _):
-        i, R, w, _, _ = carry  # noqa: N806
-        (i, R, w, amax, rmax), _ = jax.lax.scan(  # noqa: N806
+        i, R, w, _, _ = carry
+        (i, R, w, amax, rmax), _ = jax.lax.scan(
             inner, (i, R, w, zero_aux, zero_res), None, length=steps_per_sample
         )
         return (i, R, w, amax, rmax), (t0 + i * h, R, w, amax, rmax)
 
     init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, zero_aux, zero_res)
-    _, (t, R, w, amax, rmax) = jax.lax.scan(outer, init, None, length=n_samples)  # noqa: N806
+    _, (t, R, w, amax, rmax) = jax.lax.scan(outer, init, None, length=n_samples)
     return LgviFlow(t, R, w, amax, rmax)

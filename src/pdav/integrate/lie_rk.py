@@ -27,7 +27,7 @@ __all__ = ["rkmk4_step"]
 VectorField = Callable[[Array, Array, Array], tuple[Array, object]]
 
 
-def rkmk4_step(f: VectorField, t: Array, R: Array, w: Array, h: Array):  # noqa: N803
+def rkmk4_step(f: VectorField, t: Array, R: Array, w: Array, h: Array):
     """One RKMK4 step of ``R_dot = R S(w)``, ``w_dot = f``; returns ``(R1, w1, aux)``."""
     k1w, aux = f(t, R, w)
     k1u = w

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from functools import partial
+from functools import lru_cache, partial
 from typing import NamedTuple
 
 import jax
@@ -354,7 +354,7 @@ def simulate_sampled(
     R0, w0 = initial_state(sc)
     args = (loop_arrays(sc), actuator_arrays(sc.actuator), sens_arr, jnp.asarray(R0), jnp.asarray(w0), noise,
             jnp.asarray(impl.period), jnp.asarray(impl.delay_periods[1]))  # fmt: skip
-    compiled = _run.lower(*args, lay=lay, n_samples=n).compile()
+    compiled = _compiled(lay, n, _shapes(args))
     tic = time.perf_counter()
     out, last = compiled(*args)
     jax.block_until_ready(last)
@@ -374,6 +374,21 @@ def simulate_sampled(
         steps_per_sample=m,
         wall_time=wall,
     )
+
+
+def _shapes(args):
+    """The abstract signature of ``args`` (hashable): what a compilation depends on."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    return tree, tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves)
+
+
+@lru_cache(maxsize=16)
+def _compiled(lay: HoldLayout, n: int, shapes):
+    """:func:`_run` compiled ahead of time for one layout, length and signature (cached, so
+    that wall times exclude compilation and repeated runs do not compile again)."""
+    tree, leaves = shapes
+    abstract = jax.tree_util.tree_unflatten(tree, [jax.ShapeDtypeStruct(s, d) for s, d in leaves])
+    return _run.lower(*abstract, lay=lay, n_samples=n).compile()
 
 
 def _with_implementation(sc: Scenario, impl: Implementation) -> Scenario:

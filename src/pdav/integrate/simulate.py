@@ -18,13 +18,12 @@ from dataclasses import dataclass
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from pdav import so3
 from pdav.errors import IntegrationError
-from pdav.model.closed_loop import closed_loop_rhs, loop_arrays, torque_and_errors
+from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
 from pdav.model.params import Scenario
 
 __all__ = ["SimulationResult", "simulate", "initial_state", "sample_diagnostics"]
@@ -93,19 +92,14 @@ def initial_state(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return R0, np.asarray(w0, dtype=float)
 
 
-@jax.jit
-def _diagnostics(la, t, R, w):  # noqa: N803
-    def one(t, R, w):  # noqa: N803
-        u, err, ref = torque_and_errors(la, t, R, w)
-        return u, err.Psi, err.e_omega, ref.q_d
-
-    return jax.vmap(one)(t, R, w)
-
-
 def sample_diagnostics(sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray):
-    """Control torque, ``Psi``, ``e_omega`` and ``q_d`` at sampled states (vmapped JAX)."""
-    u, psi, e_w, q_d = _diagnostics(loop_arrays(sc), jnp.asarray(t), jnp.asarray(R), jnp.asarray(omega))
-    return np.asarray(u), np.asarray(psi), np.asarray(e_w), np.asarray(q_d)
+    """Control torque (N m), ``Psi``, ``e_omega`` (rad/s) and ``q_d`` at sampled states.
+
+    Evaluated by the Numba build of the model source (no JAX compilation per call).
+    """
+    from pdav.integrate.compiled import diagnostics, pack
+
+    return diagnostics(np.asarray(t), np.asarray(R), np.asarray(omega), pack(loop_arrays(sc)))
 
 
 def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
@@ -142,7 +136,7 @@ def _run_rkmk4(sc: Scenario, R0, w0, n_samples: int, progress: Progress | None):
 def _run_adaptive(sc: Scenario, R0, w0, ts: np.ndarray, progress: Progress | None):
     from pdav.integrate.adaptive import adaptive_flow
 
-    def field(la, t, R, w):  # noqa: N803
+    def field(la, t, R, w):
         return closed_loop_rhs(la, t, R, w), None
 
     tic = time.perf_counter()

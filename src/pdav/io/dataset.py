@@ -15,7 +15,7 @@ __all__ = ["simulation_dataset"]
 
 def simulation_dataset(res: SimulationResult) -> xr.Dataset:
     """Time series of a run: states, references, errors, torque, Euler angles and rates."""
-    from pdav import __version__
+    from pdav._version import __version__
 
     with np.errstate(divide="ignore", invalid="ignore"):
         rates = res.euler_rates

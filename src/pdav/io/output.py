@@ -116,7 +116,7 @@ def check_plain_name(name: object, where: str) -> str:
         and name == os.path.basename(name)
     )
     if not ok:
-        raise PdavError(f"{where}: {str(name)[:60]!r} is not a plain file name")
+        raise PdavError(f"{where}: {_p(name)[:40]!r} is not a plain file name")
     return name
 
 
@@ -250,8 +250,8 @@ def _release(key: Path, success: bool) -> None:
         return
     if claim.created and not success:  # the folder this run made holds nothing of use
         with contextlib.suppress(OSError):
-            names = set(os.listdir(key))
-            if names <= {MARKER}:
+            files = [f for _, _, fs in os.walk(key) for f in fs]
+            if set(files) <= {MARKER}:  # no results (a sweep's finished chunks stay)
                 shutil.rmtree(key, ignore_errors=True)
     with contextlib.suppress(OSError):
         os.close(claim.fd)
@@ -482,9 +482,14 @@ def netcdf_bytes(ds) -> bytes:
     """An xarray Dataset as NetCDF-4 bytes (h5netcdf engine), built in memory.
 
     Building in memory keeps HDF5 away from the file system: a full disk then fails one
-    plain ``write`` (one clean error) instead of failing inside the HDF5 library.
+    plain ``write`` (one clean error) instead of failing inside the HDF5 library. Dask's
+    synchronous scheduler: with a ``distributed.Client`` open, xarray would otherwise take
+    a cluster-wide lock named after the in-memory buffer, which the scheduler rejects.
     """
-    return bytes(ds.to_netcdf(engine="h5netcdf"))
+    import dask
+
+    with dask.config.set(scheduler="synchronous"):
+        return bytes(ds.to_netcdf(engine="h5netcdf"))
 
 
 def write_netcdf(ds, path: str | Path) -> None:
@@ -492,10 +497,14 @@ def write_netcdf(ds, path: str | Path) -> None:
     it back, then written to a temporary file and renamed into place."""
     import io
 
+    import dask
     import xarray as xr
 
     data = netcdf_bytes(ds)
-    with xr.open_dataset(io.BytesIO(data), engine="h5netcdf") as back:  # the check
+    with (
+        dask.config.set(scheduler="synchronous"),
+        xr.open_dataset(io.BytesIO(data), engine="h5netcdf") as back,  # the check
+    ):
         if set(back.variables) != set(ds.variables):
             raise OutputError(f"cannot write {str(path)[:120]}: NetCDF round trip lost variables")
     atomic_write_bytes(path, data)

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from pdav.errors import ParameterError, ScenarioError
+from pdav.errors import short_repr as _r
 from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
 from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
 
@@ -56,7 +57,7 @@ _STRING_KEYS = {("reference", "kind"), ("integrator", "method")}
 def _check_type(where: str, key: str, value: Any, *, string: bool) -> None:
     if string:
         if not isinstance(value, str):
-            raise ScenarioError(f"{where} {key} = {value!r}: must be a string")
+            raise ScenarioError(f"{where} {key} = {_r(value)}: must be a string")
         return
 
     def numeric(v: Any) -> bool:
@@ -69,7 +70,7 @@ def _check_type(where: str, key: str, value: Any, *, string: bool) -> None:
         return False
 
     if not numeric(value):
-        raise ScenarioError(f"{where} {key} = {value!r}: must be a number or a list of numbers")
+        raise ScenarioError(f"{where} {key} = {_r(value)}: must be a number or a list of numbers")
 
 
 def _build(section: str, cls: type, table: dict[str, Any], base: dict[str, Any] | None = None):
@@ -80,7 +81,7 @@ def _build(section: str, cls: type, table: dict[str, Any], base: dict[str, Any] 
     kwargs = dict(base or {})
     for key, value in table.items():
         if key not in known:
-            raise ScenarioError(f"{where} unknown key {key!r}; known keys: {', '.join(sorted(known))}")
+            raise ScenarioError(f"{where} unknown key {_r(key)}; known keys: {', '.join(sorted(known))}")
         if section == "reference" and key == "segments":
             kwargs[key] = _segments(value)
             continue
@@ -103,7 +104,7 @@ def _segments(value: Any) -> tuple[Segment, ...]:
         for key, v in seg.items():
             if key not in _SEGMENT_KEYS:
                 raise ScenarioError(
-                    f"{where} unknown key {key!r}; known keys: {', '.join(sorted(_SEGMENT_KEYS))}"
+                    f"{where} unknown key {_r(key)}; known keys: {', '.join(sorted(_SEGMENT_KEYS))}"
                 )
             _check_type(where, key, v, string=False)
         try:
@@ -166,7 +167,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         p = Path(path)
         name = str(p)
         try:
-            text = p.read_text()
+            text = p.read_text(encoding="utf-8-sig")  # a UTF-8 BOM is legal TOML input
         except FileNotFoundError:
             raise ScenarioError(f"scenario file {name} does not exist") from None
         except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:

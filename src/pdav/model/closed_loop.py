@@ -12,9 +12,10 @@ from typing import NamedTuple
 
 from jax import Array
 
-from pdav.model import plant as plant_mod
 from pdav.model.arrays import GainArrays, PlantArrays, gain_arrays, plant_arrays
+from pdav.model.backends import jax_backend
 from pdav.model.control import commanded_omega_dot, control_torque, errors
+from pdav.model.jax_tuples import flat_gains, flat_plant, flat_reference, from_vec, mat, vec
 from pdav.model.params import Scenario
 from pdav.model.reference import ReferenceArrays, reference_arrays, reference_state
 
@@ -39,14 +40,24 @@ def loop_arrays(sc: Scenario) -> LoopArrays:
     )
 
 
-def closed_loop_rhs(la: LoopArrays, t: Array, R: Array, omega: Array) -> Array:  # noqa: N803
+def closed_loop_rhs(la: LoopArrays, t: Array, R: Array, omega: Array) -> Array:
     """Body acceleration ``omega_dot`` (rad/s^2) of the true plant under eq:u.
 
-    The attitude obeys ``R_dot = R S(omega)`` (eq:eom_2); the integrators handle that part.
+    :func:`pdav.model.equations.closed_loop` (the one model source). The attitude obeys
+    ``R_dot = R S(omega)`` (eq:eom_2); the integrators handle that part.
     """
-    ref = reference_state(la.ref, t)
-    u, _ = control_torque(la.model, la.gains, R, omega, ref)
-    return plant_mod.omega_dot(la.plant, R, omega, u)
+    table, r_start = flat_reference(la.ref)
+    wdot = jax_backend().closed_loop(
+        t,
+        mat(R),
+        vec(omega),
+        flat_plant(la.plant),
+        flat_plant(la.model),
+        flat_gains(la.gains),
+        table,
+        r_start,
+    )[0]
+    return from_vec(wdot)
 
 
 def cld_rhs(gains: GainArrays, ref_arrays: ReferenceArrays, t: Array, R: Array, omega: Array) -> Array:  # noqa: N803

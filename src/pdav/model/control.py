@@ -1,20 +1,23 @@
-"""The PDAV control law: error function, error vectors, sliding variable, torque (eq:u)."""
+"""The PDAV control law for JAX arrays: error function, error vectors, sliding variable,
+torque (eq:u).
+
+The equations are :func:`pdav.model.equations.errors`, ``commanded_omega_dot`` and
+``control_torque`` (the one model source); these wrappers take arrays and the pytrees of
+:mod:`pdav.model.arrays`.
+"""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax.numpy as jnp
 from jax import Array
 
-from pdav import so3
 from pdav.model.arrays import GainArrays, PlantArrays
-from pdav.model.plant import known_torque
+from pdav.model.backends import jax_backend
+from pdav.model.jax_tuples import flat_gains, flat_plant, from_vec, mat, vec
 from pdav.model.reference import ReferenceState
 
 __all__ = ["Errors", "errors", "commanded_omega_dot", "control_torque"]
-
-_E3 = jnp.array([0.0, 0.0, 1.0])
 
 
 class Errors(NamedTuple):
@@ -29,34 +32,39 @@ class Errors(NamedTuple):
     alpha: Array  # eq:u, rad/s^2
 
 
-def errors(R: Array, omega: Array, ref: ReferenceState, gains: GainArrays) -> Errors:  # noqa: N803
+def _ref_tuples(ref: ReferenceState) -> tuple:
+    return mat(ref.R_d), vec(ref.q_d), vec(ref.q_d_dot), vec(ref.omega_d), vec(ref.omega_d_dot)
+
+
+def _as_errors(err: tuple) -> Errors:
+    psi, psi_dot, e_q, e_q_dot, e_w, s, alpha = err
+    return Errors(psi, psi_dot, from_vec(e_q), from_vec(e_q_dot), from_vec(e_w), from_vec(s), from_vec(alpha))
+
+
+def errors(R: Array, omega: Array, ref: ReferenceState, gains: GainArrays) -> Errors:
     """Evaluate eq:psi, eq:eq, eq:eo, eq:dpsi, eq:deq and ``s`` (eq:S) at ``(R, omega)``."""
-    q = R[:, 2]
-    psi = 1.0 - so3.dot(q, ref.q_d)  # eq:psi
-    e_q = so3.matTvec(R, so3.cross(ref.q_d, q))  # eq:eq
-    w_d_body = so3.matTvec(R, so3.matvec(ref.R_d, ref.omega_d))  # R^T R_d omega_d
-    e_omega = omega - w_d_body  # eq:eo
-    q_dot = so3.matvec(R, so3.cross(omega, _E3))  # eq:dq
-    e_q_dot = so3.matTvec(R, so3.cross(ref.q_d_dot, q) + so3.cross(ref.q_d, q_dot)) - so3.cross(
-        omega, e_q
-    )  # eq:deq
-    # eq:dpsi is R e_q . R e_omega; R is orthogonal, so this is e_q . e_omega
-    psi_dot = so3.dot(e_q, e_omega)
-    alpha = so3.cross(omega, w_d_body) - so3.matTvec(R, so3.matvec(ref.R_d, ref.omega_d_dot))
-    s = (gains.Lambda + psi) * e_q + gains.eta * e_omega  # eq:S
-    return Errors(psi, psi_dot, e_q, e_q_dot, e_omega, s, alpha)
+    return _as_errors(jax_backend().errors(mat(R), vec(omega), *_ref_tuples(ref), flat_gains(gains)))
 
 
 def commanded_omega_dot(err: Errors, gains: GainArrays) -> Array:
     """The closed-loop body acceleration eq:cld_1 that the control law imposes (rad/s^2)."""
-    lam = gains.Lambda + err.Psi
-    return (-lam * err.e_q_dot - err.Psi_dot * err.e_q - gains.gamma * err.s) / gains.eta - err.alpha
+    return from_vec(
+        jax_backend().commanded_omega_dot(
+            err.Psi,
+            err.Psi_dot,
+            vec(err.e_q),
+            vec(err.e_q_dot),
+            vec(err.s),
+            vec(err.alpha),
+            flat_gains(gains),
+        )
+    )
 
 
 def control_torque(
     model: PlantArrays,
     gains: GainArrays,
-    R: Array,  # noqa: N803
+    R: Array,
     omega: Array,
     ref: ReferenceState,
 ) -> tuple[Array, Errors]:
@@ -65,6 +73,7 @@ def control_torque(
     ``u = eta^-1 J (-eta alpha - (Lambda + Psi) e_q_dot - Psi_dot e_q - gamma s) - f``, which
     is ``J * (eq:cld_1) - f``: with a perfect model the plant then follows eq:cld exactly.
     """
-    err = errors(R, omega, ref, gains)
-    u = so3.matvec(model.J, commanded_omega_dot(err, gains)) - known_torque(model, R, omega)
-    return u, err
+    u, err = jax_backend().control_torque(
+        flat_plant(model), flat_gains(gains), mat(R), vec(omega), *_ref_tuples(ref)
+    )
+    return from_vec(u), _as_errors(err)

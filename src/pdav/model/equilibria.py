@@ -10,7 +10,7 @@ is autonomous and has two families of solutions along which the errors vanish:
 Neither is a fixed point on SO(3) x R^3: the body keeps spinning, ``R(t) = R(0) exp(t
 S(omega))``, which is ``Rz(spin t) R(0)`` in both cases (the antipodal body spins about
 ``-e3`` while its ``e3`` points down, so the inertial spin is ``+spin`` about ``E3``). They are
-relative equilibria of the symmetry ``R -> Rz(a) R`` (DESIGN item 2); eq:cle lists them as
+relative equilibria of the symmetry ``R -> Rz(a) R`` (docs/design.md item 2); eq:cle lists them as
 points ``(q_e, omega_e)`` because ``q`` and the body rate are constant along them.
 
 Where the antipodal ``-omega_d e3`` comes from (eq:cle writes ``-omega_d``): ``e_omega = omega -
@@ -25,7 +25,9 @@ from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from pdav import so3
@@ -59,12 +61,12 @@ class Equilibrium(NamedTuple):
     @property
     def spin(self) -> float:
         """The reference spin ``omega_d`` (rad/s)."""
-        return float(self.ref_state.omega_d[2])
+        return float(np.asarray(self.ref_state.omega_d)[2])  # NumPy: no JAX dispatch
 
     @property
     def which(self) -> str:
         """``"desired"`` if ``q = q_d``, ``"antipodal"`` if ``q = -q_d``."""
-        return "desired" if float(so3.dot(self.q, self.ref_state.q_d)) > 0.0 else "antipodal"
+        return "desired" if float(np.dot(self.q, self.ref_state.q_d)) > 0.0 else "antipodal"
 
     @property
     def inertial_rate(self) -> float:
@@ -107,20 +109,28 @@ def equilibrium(
     w = float(scenario.reference.spin if spin is None else spin)
     if not math.isfinite(w):
         raise ParameterError("spin", spin, "must be a finite number of rad/s")
+    from pdav.model.params import MAX_SPIN, MIN_SPIN  # what float64 can compute (issue 11)
+
+    if abs(w) > MAX_SPIN or 0.0 < abs(w) < MIN_SPIN:
+        raise ParameterError("spin", w, f"must be 0 or of magnitude {MIN_SPIN:g} to {MAX_SPIN:g} rad/s")
     z = float(zeta)
     if not math.isfinite(z):
         raise ParameterError("zeta", zeta, "must be a finite angle in rad")
+    R, omega, q, ref_state = _state(w, z, which == "antipodal")
+    return Equilibrium(R=R, omega=omega, q=q, ref_state=ref_state, gains=gain_arrays(scenario.gains))
+
+
+@jax.jit
+def _state(w: Array, z: Array, antipodal: Array) -> tuple[Array, Array, Array, ReferenceState]:
+    """``(R(0), omega, q, reference)`` of :func:`equilibrium`, as one compiled call.
+
+    Why compiled: op by op, these few arrays cost a JAX dispatch (and a first-use
+    compilation) each, 0.3-0.6 s per process, more than ``pdav linearize`` computes. The
+    values are bitwise those of the op-by-op arithmetic (checked for both branches).
+    """
     rz = so3.expm_so3(z * _E3)
-    if which == "desired":
-        R = rz  # eq:cle, second element
-        omega = w * _E3
-    else:
-        R = so3.matmul(so3.expm_so3(math.pi * _E1), rz)  # eq:cle, first element
-        omega = -w * _E3
-    return Equilibrium(
-        R=R,
-        omega=omega,
-        q=R[:, 2],
-        ref_state=constant_reference(w),
-        gains=gain_arrays(scenario.gains),
-    )
+    # eq:cle: the desired element R = exp(zeta S(e3)), omega = spin e3; the antipodal one
+    # R = exp(pi S(e1)) exp(zeta S(e3)), omega = -spin e3
+    R = jnp.where(antipodal, so3.matmul(so3.expm_so3(math.pi * _E1), rz), rz)
+    omega = jnp.where(antipodal, -w, w) * _E3
+    return R, omega, R[:, 2], constant_reference(w)

@@ -28,6 +28,11 @@ __all__ = [
     "Initial",
     "Scenario",
     "PAPER_INERTIA",
+    "IntegratorName",
+    "INTEGRATOR_NAMES",
+    "integrator_name",
+    "check_run_size",
+    "check_spin_step",
 ]
 
 #: eq:Ji, the CAD inertia of the out-runner shell and propeller (kg m^2).
@@ -38,7 +43,67 @@ PAPER_INERTIA: tuple[tuple[float, ...], ...] = (
 )
 
 ReferenceKind = Literal["paper", "consistent"]
+
+#: pdav's one integrator vocabulary: ``rkmk4`` the fixed-step Lie-group Runge-Kutta-Munthe-
+#: Kaas method of order 4, ``lgvi`` the forced Lie group variational integrator, ``adaptive``
+#: the Dopri8 reference (diffrax). Each analysis accepts the subset it implements.
+IntegratorName = Literal["rkmk4", "lgvi", "adaptive"]
+INTEGRATOR_NAMES: tuple[str, ...] = ("rkmk4", "lgvi", "adaptive")
+#: older spellings still accepted (``rk4`` was the manifold command's name for RKMK4)
+INTEGRATOR_ALIASES: dict[str, str] = {"rk4": "rkmk4"}
+#: what a scenario's [integrator] method may be (whole runs need the Lie-group RKMK4 or the reference)
 IntegratorMethod = Literal["rkmk4", "adaptive"]
+
+
+def integrator_name(name: str, allowed: tuple[str, ...] = INTEGRATOR_NAMES, what: str = "integrator") -> str:
+    """The canonical :data:`IntegratorName` of ``name`` (old spellings mapped), checked
+    against ``allowed``; raises :class:`ParameterError` naming the choices otherwise."""
+    canon = INTEGRATOR_ALIASES.get(name, name) if isinstance(name, str) else name
+    if canon not in allowed:
+        raise ParameterError(what, name, "must be one of " + ", ".join(repr(a) for a in allowed))
+    return canon
+
+
+# -- what double precision and this machine can compute (issue 11) ----------------------
+#: Largest magnitude of a force, torque, mass, length or acceleration (SI). The closed
+#: loop multiplies such values by the inverse inertia and by gains up to ~1e7; past 1e12
+#: those products leave the range where float64 keeps the model's small terms.
+MAX_MAGNITUDE = 1e12
+#: Range of the principal moments of inertia (kg m^2): 1/J times torques of the paper's
+#: gains must stay finite and above underflow (1e-300 gives 1e300 before any torque).
+INERTIA_RANGE = (1e-12, 1e12)
+#: Largest segment angle (deg; 100 turns): sin/cos of larger angles lose digits and no
+#: step resolves such a segment.
+MAX_ANGLE_DEG = 36_000.0
+#: Largest spin (rad/s) and the smallest non-zero one: below it squares underflow and
+#: the spin cannot be told from 0.
+MAX_SPIN, MIN_SPIN = 1e7, 1e-9
+#: Longest duration of a segment or hold (s; about four months).
+MAX_DURATION = 1e7
+#: Most fixed steps of one run, and the fewest over a manoeuvre: fewer than 10 steps do
+#: not resolve it (a 1 s step over a 0.05 s manoeuvre is one step with zero torque).
+MAX_STEPS, MIN_STEPS = 1e10, 10
+#: Bytes a simulation keeps per output sample (measured: simulation_dataset, 304 B).
+BYTES_PER_SAMPLE = 320
+#: A fixed step that turns the body more than this per step (rad) does not resolve the spin.
+MAX_TURN_PER_STEP = 0.1
+
+
+def memory_limit_bytes() -> int:
+    """A quarter of this machine's physical memory (what one run may keep)."""
+    import os
+
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 4 * 2**30
+
+
+def _bounded(name: str, value: float, limit: float, unit: str = "") -> float:
+    if abs(value) > limit:
+        rule = f"magnitude above the limit {limit:g}{unit} (not computable in float64)"
+        raise ParameterError(name, value, rule)
+    return value
 
 
 def _finite(name: str, value: float) -> float:
@@ -115,6 +180,13 @@ class Plant:
         if not moments[0] > 0.0:
             raise ParameterError("inertia", self.inertia, "must be positive definite")
         a, b, c = moments
+        lo, hi = INERTIA_RANGE
+        if a < lo or c > hi:
+            raise ParameterError(
+                "inertia",
+                f"principal moments {a:.3g} to {c:.3g}",
+                f"must lie within [{lo:g}, {hi:g}] kg m^2 (computable in float64)",
+            )
         if c > a + b + 1e-12 * c:
             raise ParameterError(
                 "inertia",
@@ -123,14 +195,18 @@ class Plant:
                 "(each must not exceed the sum of the other two)",
             )
         object.__setattr__(self, "inertia", tuple(tuple(float(x) for x in row) for row in j))
-        object.__setattr__(self, "mass", _nonnegative("mass", self.mass))
-        object.__setattr__(self, "arm", _finite("arm", self.arm))
-        object.__setattr__(self, "gravity", _finite("gravity", self.gravity))
-        object.__setattr__(self, "propeller_torque", _vector("propeller_torque", self.propeller_torque))
-        object.__setattr__(self, "thrust", _vector("thrust", self.thrust))
+        mass = _bounded("mass", _nonnegative("mass", self.mass), MAX_MAGNITUDE)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "arm", _bounded("arm", _finite("arm", self.arm), MAX_MAGNITUDE))
+        gravity = _bounded("gravity", _finite("gravity", self.gravity), MAX_MAGNITUDE)
+        object.__setattr__(self, "gravity", gravity)
+        for name in ("propeller_torque", "thrust"):
+            v = _vector(name, getattr(self, name))
+            _bounded(name, float(np.max(np.abs(v))), MAX_MAGNITUDE)
+            object.__setattr__(self, name, v)
 
     @property
-    def J(self) -> np.ndarray:  # noqa: N802 - the paper's symbol
+    def J(self) -> np.ndarray:  # the paper's symbol
         return np.asarray(self.inertia)
 
 
@@ -138,7 +214,7 @@ class Plant:
 class Gains:
     """PDAV gains of eq:u, the paper's values by default (eq:gains)."""
 
-    Lambda: float = 25e6  # noqa: N815 - the paper's symbol
+    Lambda: float = 25e6  # the paper's symbol
     eta: float = 12e3
     gamma: float = 500.0
 
@@ -157,8 +233,11 @@ class Segment:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "axis", _vector("segment axis", self.axis, nonzero=True))
-        object.__setattr__(self, "angle_deg", _finite("segment angle_deg", self.angle_deg))
-        object.__setattr__(self, "duration", _positive("segment duration", self.duration))
+        angle = _finite("segment angle_deg", self.angle_deg)
+        angle = _bounded("segment angle_deg", angle, MAX_ANGLE_DEG, " deg")
+        object.__setattr__(self, "angle_deg", angle)
+        duration = _positive("segment duration", self.duration)
+        object.__setattr__(self, "duration", _bounded("segment duration", duration, MAX_DURATION, " s"))
 
     @property
     def unit_axis(self) -> np.ndarray:
@@ -178,7 +257,7 @@ class Reference:
 
     ``kind = "paper"``: ``R_d`` is the pointing rotation alone, ``omega_d = spin e3`` and
     ``omega_d_dot = 0`` (the paper's literal text). ``kind = "consistent"``: ``R_d`` also
-    spins about its own ``e3`` so that ``omega_d`` is its true body rate (DESIGN item 3).
+    spins about its own ``e3`` so that ``omega_d`` is its true body rate (docs/design.md item 3).
     Units: spin in rad/s, hold in s.
     """
 
@@ -190,8 +269,12 @@ class Reference:
     def __post_init__(self) -> None:
         if self.kind not in ("paper", "consistent"):
             raise ParameterError("reference kind", self.kind, "must be 'paper' or 'consistent'")
-        object.__setattr__(self, "spin", _finite("spin", self.spin))
-        object.__setattr__(self, "hold", _nonnegative("hold", self.hold))
+        spin = _bounded("spin", _finite("spin", self.spin), MAX_SPIN, " rad/s")
+        if 0.0 < abs(spin) < MIN_SPIN:
+            raise ParameterError("spin", spin, f"non-zero but below {MIN_SPIN:g} rad/s: give 0 for no spin")
+        object.__setattr__(self, "spin", spin)
+        hold = _bounded("hold", _nonnegative("hold", self.hold), MAX_DURATION, " s")
+        object.__setattr__(self, "hold", hold)
         segs = tuple(self.segments)
         for s in segs:
             if not isinstance(s, Segment):
@@ -280,7 +363,62 @@ class Scenario:
     actuator: Actuator | None = None
     sensors: Sensors | None = None
 
+    def __post_init__(self) -> None:
+        check_run_size(self.reference.duration, self.integrator.step, self.integrator.sample_rate)
+        check_spin_step(self.reference.spin, self.integrator.step, "integrator step")
+
     @property
     def controller_plant(self) -> Plant:
         """The plant the controller believes in."""
         return self.plant if self.controller_model is None else self.controller_model
+
+
+def check_run_size(
+    duration: float, step: float, sample_rate: float | None = None, what: str = "manoeuvre"
+) -> None:
+    """Refuse a run that cannot be computed: too many steps or kept samples for this
+    machine, or too few steps to resolve the ``duration`` (s). Nothing is allocated."""
+    if duration <= 0.0:
+        return
+    steps = duration / step
+    if steps > MAX_STEPS:
+        raise ParameterError(
+            "integrator step",
+            step,
+            f"gives {steps:.3g} steps over the {duration:g} s {what}; the limit is {MAX_STEPS:.0e}",
+        )
+    if steps < MIN_STEPS:
+        raise ParameterError(
+            "integrator step",
+            step,
+            f"gives {steps:.3g} steps over the {duration:g} s {what}; at least {MIN_STEPS} are needed "
+            f"(step <= {duration / MIN_STEPS:g} s)",
+        )
+    if sample_rate is None:
+        return
+    samples = duration * sample_rate
+    if samples < 1.0:
+        raise ParameterError("sample_rate", sample_rate, f"gives no sample over the {duration:g} s {what}")
+    limit = memory_limit_bytes() // BYTES_PER_SAMPLE
+    if samples > limit:
+        raise ParameterError(
+            "sample_rate",
+            sample_rate,
+            f"keeps {samples:.3g} samples ({samples * BYTES_PER_SAMPLE / 2**30:.3g} GiB) over the "
+            f"{duration:g} s {what}; the limit on this machine is {limit:.3g} (a quarter of its memory)",
+        )
+
+
+def check_spin_step(spin: float, step: float, what: str = "step") -> None:
+    """Warn when a fixed ``step`` (s) turns the body by more than
+    :data:`MAX_TURN_PER_STEP` rad at ``spin`` (rad/s): the spin is not resolved."""
+    import warnings
+
+    turn = abs(spin) * step
+    if turn > MAX_TURN_PER_STEP:
+        warnings.warn(
+            f"{what} {step:g} s turns the body {turn:.3g} rad per step at spin {spin:g} rad/s "
+            f"(more than {MAX_TURN_PER_STEP} rad): results will be inaccurate; use a step below "
+            f"{MAX_TURN_PER_STEP / abs(spin):.3g} s",
+            stacklevel=3,
+        )

@@ -1,33 +1,34 @@
-"""The rigid body on a pivot: external torques and the attitude dynamics (eq:eom)."""
+"""The rigid body on a pivot: external torques and the attitude dynamics (eq:eom), for JAX arrays.
+
+The equations are :func:`pdav.model.equations.external_torque`, ``known_torque`` and
+``plant_omega_dot`` (the one model source); these wrappers take :class:`PlantArrays` and
+arrays (leading batch axes broadcast).
+"""
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 from jax import Array
 
-from pdav import so3
 from pdav.model.arrays import PlantArrays
+from pdav.model.backends import jax_backend
+from pdav.model.jax_tuples import flat_plant, from_vec, mat, vec
 
 __all__ = ["external_torque", "omega_dot", "known_torque"]
 
-_E3 = jnp.array([0.0, 0.0, 1.0])
 
-
-def external_torque(p: PlantArrays, R: Array) -> Array:  # noqa: N803 - paper's symbol
+def external_torque(p: PlantArrays, R: Array) -> Array:
     """Torque about the pivot from propeller drag, thrust and gravity, body axes (N m).
 
     ``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` (eq:eom_1; the thrust acts at ``d e3``).
     """
-    r = p.d * _E3
-    gravity_body = p.m * p.g * R[2, :]  # m g R^T E3
-    return p.M_p + so3.cross(r, p.F_p) - so3.cross(r, gravity_body)
+    return from_vec(jax_backend().external_torque(flat_plant(p), mat(R)))
 
 
-def known_torque(p: PlantArrays, R: Array, omega: Array) -> Array:  # noqa: N803
-    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust."""
-    return external_torque(p, R) - so3.cross(omega, so3.matvec(p.J, omega))
+def known_torque(p: PlantArrays, R: Array, omega: Array) -> Array:
+    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust (N m)."""
+    return from_vec(jax_backend().known_torque(flat_plant(p), mat(R), vec(omega)))
 
 
-def omega_dot(p: PlantArrays, R: Array, omega: Array, u: Array) -> Array:  # noqa: N803
-    """``J omega_dot + S(omega) J omega = u + M_p - S(d e3) m g R^T E3`` (eq:eom_1), solved."""
-    return so3.matvec(p.J_inv, u + known_torque(p, R, omega))
+def omega_dot(p: PlantArrays, R: Array, omega: Array, u: Array) -> Array:
+    """``J omega_dot + S(omega) J omega = u + M_p - S(d e3) m g R^T E3`` (eq:eom_1), solved (rad/s^2)."""
+    return from_vec(jax_backend().plant_omega_dot(flat_plant(p), mat(R), vec(omega), vec(u)))

@@ -55,13 +55,11 @@ class ReferenceState(NamedTuple):
 
 
 def min_snap(tau: Array) -> tuple[Array, Array, Array]:
-    """Minimum-snap profile and its first two derivatives in ``tau``, ``tau`` clipped to [0, 1]."""
-    t = jnp.clip(tau, 0.0, 1.0)
-    u = 1.0 - t
-    s = t**4 * (35.0 - 84.0 * t + 70.0 * t**2 - 20.0 * t**3)
-    ds = 140.0 * t**3 * u**3
-    dds = 420.0 * t**2 * u**2 * (1.0 - 2.0 * t)
-    return s, ds, dds
+    """Minimum-snap profile and its first two derivatives in ``tau``, ``tau`` clipped to [0, 1]
+    (:func:`pdav.model.equations.min_snap`)."""
+    from pdav.model.backends import jax_backend
+
+    return jax_backend().min_snap(jnp.asarray(tau, dtype=float))
 
 
 def reference_arrays(ref: Reference) -> ReferenceArrays:
@@ -100,30 +98,13 @@ def reference_arrays(ref: Reference) -> ReferenceArrays:
 
 
 def reference_state(ra: ReferenceArrays, t: Array) -> ReferenceState:
-    """Evaluate the reference at time ``t`` (s); works for negative ``t`` and past the end."""
-    k = jnp.clip(jnp.sum(t >= ra.t0) - 1, 0, ra.t0.shape[0] - 1)
-    axis, angle, dur = ra.axes[k], ra.angles[k], ra.durations[k]
-    s, ds, dds = min_snap((t - ra.t0[k]) / dur)
-    theta = angle * s
-    theta_dot = angle * ds / dur
-    theta_ddot = angle * dds / (dur * dur)
-    r_p = so3.matmul(so3.expm_so3(axis * theta), ra.r_start[k])
-    q_d = r_p[:, 2]
-    w_in = theta_dot * axis  # inertial rate of the pointing frame
-    a_in = theta_ddot * axis
-    q_d_dot = so3.cross(w_in, q_d)
+    """Evaluate the reference at time ``t`` (s); works for negative ``t`` and past the end.
 
-    # consistent kind: R_d = R_p Rz(psi), psi_dot = spin - c_k theta_dot
-    psi = ra.consistent * (ra.spin * t - ra.psi_before[k] - ra.c[k] * theta)
-    psi_dot = ra.spin - ra.c[k] * theta_dot
-    psi_ddot = -ra.c[k] * theta_ddot
-    r_d = so3.matmul(r_p, so3.rot_z(psi))
-    w_total = w_in + psi_dot * q_d
-    w_total_dot = a_in + psi_ddot * q_d + psi_dot * q_d_dot
-    e3 = jnp.array([0.0, 0.0, 1.0])
-    omega_c = so3.matTvec(r_d, w_total)
-    omega_dot_c = so3.matTvec(r_d, w_total_dot)  # d/dt(R_d^T w) = R_d^T w_dot here
-    cons = ra.consistent
-    omega_d = cons * omega_c + (1.0 - cons) * ra.spin * e3
-    omega_d_dot = cons * omega_dot_c
-    return ReferenceState(r_d, q_d, q_d_dot, omega_d, omega_d_dot)
+    The equations are :func:`pdav.model.equations.reference` (the one model source).
+    """
+    from pdav.model.backends import jax_backend
+    from pdav.model.jax_tuples import flat_reference, from_mat, from_vec
+
+    table, r_start = flat_reference(ra)
+    r_d, q_d, q_d_dot, om_d, om_d_dot = jax_backend().reference(jnp.asarray(t, dtype=float), table, r_start)
+    return ReferenceState(from_mat(r_d), from_vec(q_d), from_vec(q_d_dot), from_vec(om_d), from_vec(om_d_dot))

@@ -23,10 +23,26 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
-__all__ = ["view_basis", "project", "sphere_png", "sphere_html", "distance_png", "spin_norm"]
+from pdav.io.output import atomic_write_text  # noqa: E402
+from pdav.plots._common import save_png, set_caption  # noqa: E402
+
+__all__ = [
+    "view_basis",
+    "project",
+    "sphere_panels",
+    "sphere_png",
+    "sphere_figure",
+    "sphere_html",
+    "distance_figure",
+    "distance_png",
+    "spin_norm",
+    "DMET_UNITS",
+]
 
 #: (elevation, azimuth) in degrees of the two sides the paper shows.
 FRONT = (25.0, -60.0)
@@ -117,6 +133,88 @@ def _marks(ax, elev: float, azim: float) -> None:
         )
 
 
+def _auto_caption(t: np.ndarray, spin: np.ndarray) -> str:
+    return (
+        f"{spin.shape[0]} paths of the pointing axis over |t| <= {t[-1]:.4g} s, coloured by the spin "
+        f"omega . e3 from {np.nanmin(spin):.4g} to {np.nanmax(spin):.4g} rad/s; far-side parts are faded."
+    )
+
+
+def sphere_panels(
+    t: np.ndarray,
+    q: np.ndarray,
+    spin: np.ndarray,
+    snapshots: Sequence[float] = (),
+    *,
+    views: Sequence[tuple[float, float]] = (FRONT, BACK),
+    title: str = "",
+    detail: tuple[Sequence[float], float] | None = None,
+    caption: str = "",
+) -> Figure:
+    """The figure of :func:`sphere_png` (same arguments), with its caption attached."""
+    t = np.abs(np.asarray(t, dtype=float))
+    q = np.asarray(q, dtype=float)
+    spin = np.asarray(spin, dtype=float)
+    views = [tuple(v) for v in views]
+    n_end = len(t)
+    snaps = [(float(s), views[0], None) for s in snapshots]
+    ends = [_n_upto(t, float(s)) for s in snapshots]
+    # the whole horizon from each view, unless a snapshot already shows it from that view
+    full = [(float(t[-1]), v, None) for v in views if not (v == views[0] and n_end in ends)]
+    panels = snaps + full
+    if detail is not None:
+        centre = np.asarray(detail[0], dtype=float)
+        centre = centre / np.linalg.norm(centre)
+        el = float(np.degrees(np.arcsin(np.clip(centre[2], -1.0, 1.0))))
+        az = float(np.degrees(np.arctan2(centre[1], centre[0])))
+        panels.append((float(t[-1]), (el, az), float(detail[1])))
+    ncol = 2
+    nrow = int(np.ceil(len(panels) / ncol))
+    fig = Figure(figsize=(4.2 * ncol + 1.0, 4.2 * nrow))
+    axes = np.atleast_2d(fig.subplots(nrow, ncol, squeeze=False))
+    norm = spin_norm(spin)
+    for ax, (ts, (el, az), half) in zip(axes.flat, panels, strict=False):
+        n = _n_upto(t, ts)
+        _draw_sphere(ax, el, az)
+        _draw_paths(ax, q[:, :n], spin[:, :n], el, az, norm, CMAP)
+        _marks(ax, el, az)
+        if half is None:
+            ax.set_title(f"t = {t[n - 1]:.4f} s (elev {el:g}, azim {az:g} deg)", fontsize=9)
+            lim = 1.08
+        else:
+            ax.set_title(
+                f"detail near {_vec(detail[0])}: +-{half:g}\n(seen from there), t = {t[n - 1]:.4f} s",
+                fontsize=9,
+            )
+            lim = half
+            for side in ax.spines.values():
+                side.set_visible(True)
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        if half is None:
+            ax.axis("off")
+        else:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.remove()
+    sm = ScalarMappable(norm=norm, cmap=CMAP)
+    fig.colorbar(sm, ax=list(axes.flat[: len(panels)]), shrink=0.8, label=r"$\omega \cdot e_3$ (rad/s)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return set_caption(fig, caption or _auto_caption(t, spin))
+
+
+def _n_upto(t: np.ndarray, ts: float) -> int:
+    """Samples with ``|t| <= ts`` (at least two)."""
+    return max(2, int(np.searchsorted(t, ts + 1e-12, side="right")))
+
+
+def _vec(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{float(x):g}" for x in p) + ")"
+
+
 def sphere_png(
     path: str | Path,
     t: np.ndarray,
@@ -126,43 +224,22 @@ def sphere_png(
     *,
     views: Sequence[tuple[float, float]] = (FRONT, BACK),
     title: str = "",
+    detail: tuple[Sequence[float], float] | None = None,
+    caption: str = "",
 ) -> Path:
-    """Write a PNG: one panel per snapshot time (first of ``views``, the paths up to
-    ``|t| <=`` that time), then the whole horizon from each of ``views`` ((elevation,
-    azimuth) in degrees; the defaults are two opposite sides).
+    """Write a PNG (folders created, caption embedded): one panel per snapshot time (first of
+    ``views``, the paths up to ``|t| <=`` that time), then the whole horizon from each of
+    ``views`` ((elevation, azimuth) in degrees; the defaults are two opposite sides) except a
+    view a snapshot already shows whole, then optionally a ``detail``: ``(point, half_width)``,
+    the whole horizon looked at straight along the unit vector ``point`` and zoomed to
+    ``+- half_width`` (units of the sphere's radius) around it.
 
     ``t`` (n,) s (sign ignored: backward flows have negative times), ``q`` (N, n, 3) unit
-    pointing axes, ``spin`` (N, n) ``omega . e3`` in rad/s.
+    pointing axes, ``spin`` (N, n) ``omega . e3`` in rad/s. ``caption``: the one-sentence
+    caption (a generic one from the data when empty).
     """
-    t = np.abs(np.asarray(t, dtype=float))
-    q = np.asarray(q, dtype=float)
-    spin = np.asarray(spin, dtype=float)
-    views = [tuple(v) for v in views]
-    panels = [(float(s), views[0]) for s in snapshots] + [(float(t[-1]), v) for v in views]
-    ncol = 2
-    nrow = int(np.ceil(len(panels) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol + 1.0, 4.2 * nrow), squeeze=False)
-    norm = spin_norm(spin)
-    for ax, (ts, (el, az)) in zip(axes.flat, panels, strict=False):
-        n = max(2, int(np.searchsorted(t, ts + 1e-12, side="right")))
-        _draw_sphere(ax, el, az)
-        _draw_paths(ax, q[:, :n], spin[:, :n], el, az, norm, CMAP)
-        _marks(ax, el, az)
-        ax.set_title(f"t = {t[n - 1]:.4f} s (elev {el:g}, azim {az:g} deg)", fontsize=9)
-        ax.set_xlim(-1.08, 1.08)
-        ax.set_ylim(-1.08, 1.08)
-        ax.set_aspect("equal")
-        ax.axis("off")
-    for ax in list(axes.flat)[len(panels) :]:
-        ax.axis("off")
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=CMAP)
-    fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label=r"$\omega \cdot e_3$ (rad/s)")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    path = Path(path)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    fig = sphere_panels(t, q, spin, snapshots, views=views, title=title, detail=detail, caption=caption)
+    return save_png(fig, path, dpi=130)
 
 
 def sphere_figure(q: np.ndarray, spin: np.ndarray, *, title: str = ""):
@@ -232,8 +309,68 @@ def sphere_figure(q: np.ndarray, spin: np.ndarray, *, title: str = ""):
 def sphere_html(path: str | Path, q: np.ndarray, spin: np.ndarray, *, title: str = "") -> Path:
     """Write a self-contained interactive 3-D HTML of the paths (plotly, library embedded)."""
     path = Path(path)
-    sphere_figure(q, spin, title=title).write_html(path, include_plotlyjs=True, full_html=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    html = sphere_figure(q, spin, title=title).to_html(include_plotlyjs=True, full_html=True)
+    atomic_write_text(path, html)
     return path
+
+
+#: what eq:dmet adds up, for axis labels: Psi is dimensionless, the rate difference is in rad/s
+DMET_UNITS = "Psi (dimensionless) + |omega - omega_e| (rad/s), eq:dmet"
+
+
+def distance_figure(
+    t: np.ndarray,
+    d: np.ndarray,
+    *,
+    label: str,
+    threshold: float | None = None,
+    title: str = "",
+    values: np.ndarray | None = None,
+    values_label: str = "point index",
+    caption: str = "",
+) -> Figure:
+    """The figure of :func:`distance_png` (same arguments), with its caption attached."""
+    fig = Figure(figsize=(7.5, 4.0))
+    ax = fig.subplots()
+    t = np.asarray(t, dtype=float)
+    d = np.asarray(d, dtype=float)
+    n = d.shape[0]
+    vals = np.arange(n, dtype=float) if values is None else np.asarray(values, dtype=float)
+    if values is None:
+        norm, cmap = Normalize(-0.5, n - 0.5), plt.get_cmap("viridis", max(n, 1))
+    else:  # a sampling angle: a cyclic map, so 0 and 2 pi look alike
+        norm, cmap = Normalize(0.0, 2.0 * np.pi), plt.get_cmap("hsv")
+    for k in range(n):
+        ax.semilogy(t, np.maximum(d[k], 1e-300), lw=1.0, alpha=0.85, color=cmap(norm(vals[k])))
+    if threshold is not None:
+        ax.axhline(threshold, color="k", ls="--", lw=0.8, label=f"d = {threshold:g} (leaving)")
+        ax.legend(fontsize=8, loc="lower right")
+    if n > 1:
+        # traces drawn on top of each other hide the rest: say so where that happens
+        with np.errstate(divide="ignore", invalid="ignore"):
+            spread = np.nanmax(np.nanmax(d, axis=0) / np.nanmin(d, axis=0) - 1.0)
+        if np.isfinite(spread) and spread < 0.05:
+            ax.text(0.99, 0.97, f"the {n} traces coincide (largest relative spread {spread:.1g})",
+                    transform=ax.transAxes, ha="right", va="top", fontsize=8,
+                    bbox={"fc": "white", "ec": "0.7", "alpha": 0.9})  # fmt: skip
+    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, pad=0.02)
+    cb.set_label(f"trace: {values_label}", fontsize=8)
+    if values is None and n <= 12:
+        cb.set_ticks(np.arange(n))
+    ax.set_xlabel("|t| (s)" if np.any(t < 0) else "t (s)")
+    ax.set_ylabel(f"{label}\n[{DMET_UNITS}]", fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fin = d[:, -1]
+    default = (
+        f"eq:dmet {label} along {n} trajectories, from {np.nanmedian(d[:, 0]):.2g} at the start to "
+        f"{np.nanmedian(fin):.3g} (median) at t = {t[-1]:.3g} s; d adds the dimensionless Psi to a rate "
+        "in rad/s, so above about 2 it is dominated by the rate difference."
+    )
+    fig.tight_layout()
+    return set_caption(fig, caption or default)
 
 
 def distance_png(
@@ -244,23 +381,18 @@ def distance_png(
     label: str,
     threshold: float | None = None,
     title: str = "",
+    values: np.ndarray | None = None,
+    values_label: str = "point index",
+    caption: str = "",
 ) -> Path:
-    """Write a PNG of the distance metric eq:dmet ``d`` (N, n) against ``t`` (n,) s, log scale."""
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    t = np.asarray(t, dtype=float)
-    d = np.asarray(d, dtype=float)
-    for k in range(d.shape[0]):
-        ax.semilogy(t, np.maximum(d[k], 1e-300), lw=1.0)
-    if threshold is not None:
-        ax.axhline(threshold, color="k", ls="--", lw=0.8, label=f"d = {threshold:g}")
-        ax.legend(fontsize=8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(label)
-    ax.grid(True, which="both", alpha=0.3)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    """Write a PNG (folders created, caption embedded) of the distance metric eq:dmet ``d``
+    (N, n) against ``t`` (n,) s on a log scale, one trace per row of ``d``, coloured by
+    ``values`` (N,) (a sampling angle in rad, cyclic colours) or by the row index, with a
+    colour bar naming the traces. eq:dmet adds the dimensionless ``Psi`` to a rate difference
+    in rad/s; the axis label says so.
+    """
+    fig = distance_figure(
+        t, d, label=label, threshold=threshold, title=title, values=values, values_label=values_label,
+        caption=caption,
+    )  # fmt: skip
+    return save_png(fig, path, dpi=130)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-__all__ = ["Figure", "Row", "Finding", "Section", "section_from_dict", "difference"]
+__all__ = ["Figure", "Row", "Finding", "Section", "section_from_dict", "difference", "bound"]
 
 
 @dataclass(frozen=True)
@@ -23,7 +23,12 @@ class Figure:
 
 @dataclass(frozen=True)
 class Row:
-    """One line of a "paper | pdav | difference" table."""
+    """One line of a "paper | pdav | difference" table.
+
+    ``paper`` empty: the paper gives nothing comparable for this scenario (a section whose
+    rows all have it empty is shown as "quantity | pdav | note"). Quantities carry their
+    unit in the text.
+    """
 
     quantity: str
     paper: str
@@ -51,6 +56,7 @@ class Section:
     figures: list[Figure] = field(default_factory=list)
     findings: list[Finding] = field(default_factory=list)
     files: list[str] = field(default_factory=list)  # data files written (relative paths)
+    banner: str = ""  # which paper comparisons do not apply to this scenario, and why
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -66,11 +72,19 @@ def section_from_dict(d: dict[str, Any]) -> Section:
         figures=[Figure(**f) for f in d["figures"]],
         findings=[Finding(**f) for f in d["findings"]],
         files=list(d["files"]),
+        banner=str(d.get("banner", "")),
     )
 
 
-def difference(paper: float, pdav: float) -> str:
-    """``pdav - paper`` and the relative difference, as text."""
+def difference(paper: float, pdav: float, unit: str = "") -> str:
+    """``pdav - paper`` (in ``unit``) and the relative difference, as text."""
     d = pdav - paper
     rel = abs(d) / abs(paper) if paper else float("inf")
-    return f"{d:+.4g} ({100 * rel:.3g} %)"
+    u = f" {unit}" if unit else ""
+    return f"{d:+.4g}{u} ({100 * rel:.3g} %)"
+
+
+def bound(limit: float, value: float) -> str:
+    """A bound compared as such: "meets the bound" (``value <= limit``) or "exceeds the bound"."""
+    ratio = value / limit if limit else float("inf")
+    return ("meets the bound" if value <= limit else "exceeds the bound") + f" ({ratio:.2g} of it)"

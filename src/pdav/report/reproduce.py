@@ -4,20 +4,37 @@ A study's result is cached under ``OUT/.pdav-cache/<key>/`` with ``key`` a hash 
 resolved scenario, pdav's version, a hash of its source code and of the versions of the
 numerical libraries, and the study's name; a second run with the same inputs
 copies the cached files instead of recomputing them. Everything is first written into a
-staging folder and moved into ``OUT`` only when the whole report succeeded.
+staging folder and moved into ``OUT`` only when the whole report succeeded; the report
+folder is then replaced whole, so entries of other inputs or code vanish with it.
+
+A cache entry is data pdav reads back, so it is checked before use: ``manifest.json``
+lists every file of the entry with its SHA-256; names must be plain file names inside
+the entry, files must be regular files (no links) whose hash matches, and the
+``section.json`` the report is rebuilt from is one of them. An entry that fails any check
+is recomputed, with one warning line saying why. A cache folder that is a symbolic link
+is refused (pdav never prunes or writes through a link).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
+import stat
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pdav.io.output import atomic_write_text, dumps_json, staged_output
+from pdav.errors import PdavError
+from pdav.io.output import (
+    atomic_write_text,
+    check_plain_name,
+    dumps_json,
+    staged_output,
+)
 from pdav.io.scenario import scenario_digest, scenario_to_dict
 from pdav.model.params import Scenario
 from pdav.report.html import render_report
@@ -26,6 +43,7 @@ from pdav.report.model import Section, section_from_dict
 __all__ = ["ReproduceResult", "reproduce", "study_key"]
 
 CACHE = ".pdav-cache"
+MANIFEST = "manifest.json"
 
 
 @dataclass(frozen=True)
@@ -60,7 +78,7 @@ def code_digest() -> str:
 
 def study_key(sc: Scenario, name: str, code: str | None = None) -> str:
     """Cache key of one study: the resolved scenario, pdav's version and code, the study."""
-    from pdav import __version__
+    from pdav._version import __version__
 
     code = code_digest() if code is None else code
     blob = f"{scenario_digest(sc)}|{__version__}|{code}|{name}".encode()
@@ -68,33 +86,148 @@ def study_key(sc: Scenario, name: str, code: str | None = None) -> str:
 
 
 def _files(folder: Path) -> set[str]:
-    return {p.name for p in folder.iterdir() if p.is_file()}
+    return {p.name for p in folder.iterdir() if p.is_file() and not p.is_symlink()}
 
 
-def _load_cached(cache_dir: Path, stage: Path) -> Section | None:
-    meta = cache_dir / "section.json"
-    if not meta.is_file():
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class CacheEntryError(Exception):
+    """A cache entry failed a check (the reason is the message); it is recomputed."""
+
+
+def _regular_file(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _verified_entry(cache_dir: Path) -> tuple[Section, list[str]]:
+    """The section and file names of a cache entry that passes every check, or raise
+    :class:`CacheEntryError`."""
+    if cache_dir.is_symlink() or not cache_dir.is_dir():
+        raise CacheEntryError("not a plain folder")
+    if not _regular_file(cache_dir / MANIFEST):
+        raise CacheEntryError(f"no {MANIFEST}")
+    try:
+        manifest = json.loads((cache_dir / MANIFEST).read_text())
+        hashes = dict(manifest["sha256"])
+        for n in hashes:
+            check_plain_name(n, "cache manifest")
+    except PdavError as e:
+        raise CacheEntryError(str(e)) from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise CacheEntryError(f"unreadable {MANIFEST} ({str(e)[:60]})") from None
+    if "section.json" not in hashes:
+        raise CacheEntryError("section.json is not in the manifest")
+    for n, digest in hashes.items():
+        if not _regular_file(cache_dir / n):
+            raise CacheEntryError(f"{n} is missing or not a regular file")
+        if _sha256(cache_dir / n) != digest:
+            raise CacheEntryError(f"{n} does not match its checksum")
+    try:
+        entry = json.loads((cache_dir / "section.json").read_text())
+        sec = section_from_dict(entry["section"])
+        names = [check_plain_name(n, "cached section") for n in entry["written"]]
+        for f in sec.figures:
+            check_plain_name(f.path, "cached figure")
+    except PdavError as e:
+        raise CacheEntryError(str(e)) from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise CacheEntryError(f"unreadable section.json ({str(e)[:60]})") from None
+    if set(names) != set(hashes) - {"section.json"}:
+        raise CacheEntryError("section.json and the manifest list different files")
+    if not {f.path for f in sec.figures} <= set(names):
+        raise CacheEntryError("a figure is not among the entry's files")
+    return sec, names
+
+
+def _load_cached(cache_dir: Path, stage: Path, name: str) -> Section | None:
+    """Copy a verified entry's files (and the entry itself) into ``stage``; ``None`` if
+    there is no entry or it fails a check (then a warning says so)."""
+    if not (cache_dir.exists() or cache_dir.is_symlink()):
         return None
     try:
-        entry = json.loads(meta.read_text())
-        sec = section_from_dict(entry["section"])
-        names = list(entry["written"])
-    except (ValueError, KeyError, TypeError):
+        sec, names = _verified_entry(cache_dir)
+    except CacheEntryError as e:
+        warnings.warn(f"{name}: cache entry failed verification ({e}); recomputing", stacklevel=2)
         return None
-    if not all((cache_dir / n).is_file() for n in names):
-        return None
+    keep = stage / CACHE / cache_dir.name
+    keep.mkdir(parents=True, exist_ok=True)
     for n in names:
-        shutil.copy2(cache_dir / n, stage / n)
+        shutil.copy2(cache_dir / n, stage / n, follow_symlinks=False)
+    for n in (*names, "section.json", MANIFEST):
+        shutil.copy2(cache_dir / n, keep / n, follow_symlinks=False)
     return sec
 
 
 def _store_cache(cache_dir: Path, stage: Path, sec: Section, written: set[str]) -> None:
-    """Keep every file the study wrote (``written``) and the section beside them."""
+    """Keep every file the study wrote (``written``), the section and their checksums."""
     cache_dir.mkdir(parents=True, exist_ok=True)
     for n in written:
-        shutil.copy2(stage / n, cache_dir / n)
+        shutil.copy2(stage / n, cache_dir / n, follow_symlinks=False)
     entry = {"section": sec.to_dict(), "written": sorted(written)}
     atomic_write_text(cache_dir / "section.json", dumps_json(entry))
+    hashes = {n: _sha256(cache_dir / n) for n in (*sorted(written), "section.json")}
+    atomic_write_text(cache_dir / MANIFEST, dumps_json({"sha256": hashes}) + "\n")
+
+
+def _check_cache_folder(out: Path) -> None:
+    cache = out / CACHE
+    if cache.is_symlink() or (cache.exists() and not cache.is_dir()):
+        raise PdavError(
+            f"{str(cache)[:100]} is a symbolic link or not a folder: pdav keeps its cache there "
+            "and will not follow it; remove it"
+        )
+
+
+def _prune(out: Path, keys: set[str]) -> None:
+    """Remove entries of other inputs or code (left where the folder was written into
+    rather than replaced whole); never through a link."""
+    cache = out / CACHE
+    if cache.is_symlink() or not cache.is_dir():
+        return
+    with os.scandir(cache) as it:
+        stale = [e for e in it if e.name not in keys]
+    for e in stale:
+        if e.is_dir(follow_symlinks=False):
+            shutil.rmtree(e.path, ignore_errors=True)  # rmtree does not follow inner links
+        else:
+            os.unlink(e.path)
+
+
+def _run_study(study, name: str, sc: Scenario, stage: Path, on_step) -> Section:
+    """Call ``study``, handing it a sub-step callback if it takes one."""
+    import inspect
+
+    try:
+        takes = "progress" in inspect.signature(study).parameters
+    except (TypeError, ValueError):
+        takes = False
+    if takes and on_step is not None:
+        return study(sc, stage, progress=lambda done, total: on_step(name, done, total))
+    return study(sc, stage)
+
+
+def _show_every_png(sec: Section, stage: Path, written: set[str]) -> Section:
+    """``sec`` with every PNG the study wrote among its figures (caption from the PNG)."""
+    import dataclasses
+
+    shown = {f.path for f in sec.figures}
+    extra = sorted(n for n in written if n.endswith(".png") and n not in shown)
+    if not extra:
+        return sec
+    from pdav.plots._common import caption
+    from pdav.report.model import Figure
+
+    figs = [Figure(n, "(no counterpart)", caption(stage / n) or n) for n in extra]
+    return dataclasses.replace(sec, figures=[*sec.figures, *figs])
 
 
 def reproduce(
@@ -104,10 +237,17 @@ def reproduce(
     *,
     on_start: Callable[[str], None] | None = None,
     on_done: Callable[[str, bool, float], None] | None = None,
+    on_step: Callable[[str, int, int], None] | None = None,
     use_cache: bool = True,
 ) -> ReproduceResult:
-    """Run ``studies`` (default: all of :data:`pdav.report.studies.STUDIES`) into ``out``."""
-    from pdav import __version__
+    """Run ``studies`` (default: all of :data:`pdav.report.studies.STUDIES`) into ``out``.
+
+    ``on_step(name, done, total)``: a study's sub-steps, for studies that report them
+    (those taking a ``progress`` argument). The resolved scenario is written beside the
+    report as ``scenario.toml`` (the "Shown by" commands read it); every PNG a study
+    writes is shown in the report, with the caption it carries.
+    """
+    from pdav._version import __version__
     from pdav.report.studies import STUDIES
 
     studies = STUDIES if studies is None else studies
@@ -117,20 +257,20 @@ def reproduce(
     seconds: dict[str, float] = {}
     code = code_digest()
     keys = {study_key(sc, name, code) for name in studies}
+    _check_cache_folder(out)
     with staged_output(out) as stage:
         for name, study in studies.items():
             if on_start:
                 on_start(name)
             tic = time.perf_counter()
             key = study_key(sc, name, code)
-            sec = _load_cached(out / CACHE / key, stage) if use_cache else None
+            sec = _load_cached(out / CACHE / key, stage, name) if use_cache else None
             cached[name] = sec is not None
             if sec is None:
                 before = _files(stage)
-                sec = study(sc, stage)
+                sec = _run_study(study, name, sc, stage, on_step)
+                sec = _show_every_png(sec, stage, _files(stage) - before)
                 _store_cache(stage / CACHE / key, stage, sec, _files(stage) - before)
-            else:  # keep the cache entry with the report
-                shutil.copytree(out / CACHE / key, stage / CACHE / key, dirs_exist_ok=True)
             seconds[name] = time.perf_counter() - tic
             sections.append(sec)
             if on_done:
@@ -140,19 +280,36 @@ def reproduce(
         summary["scenario"] = scenario_to_dict(sc)
         summary["cached"] = cached
         atomic_write_text(stage / "summary.json", dumps_json(summary) + "\n")
+        from pdav.report.scenario_text import differences, parameter_rows, scenario_toml
+        from pdav.report.studies import SCENARIO_FILE
+
+        atomic_write_text(stage / SCENARIO_FILE, scenario_toml(sc))
+        diff = differences(sc)
         meta = {
             "title": "pdav reproduction of Ramp & Papadopoulos, "
             "Global analysis of a geometric PDAV controller",
-            "subtitle": "Every figure of the paper beside pdav's, every printed number in a "
-            "'paper | pdav | difference' table, and a plain statement wherever pdav finds otherwise.",
+            "subtitle": (
+                "Every figure of the paper beside pdav's, the paper's printed numbers beside pdav's "
+                "where they apply to this scenario, and a plain statement wherever pdav finds otherwise."
+                if not diff
+                else "This report's scenario differs from the paper's in its "
+                + ", ".join(diff)
+                + ": the paper's printed numbers are shown only where they do not depend on that; "
+                "each section says which comparisons it leaves out."
+            ),
+            "parameters": parameter_rows(sc),
+            "commands": (
+                "The 'Shown by' commands print the numbers shown; run them in this report's folder, "
+                f"whose {SCENARIO_FILE} holds this report's scenario"
+                + (" (the paper's, embedded in pdav, so they need no --scenario)." if not diff else ".")
+            ),
             "facts": {
+                "scenario": "the paper's (Sec. IV)" if not diff else "differs in: " + ", ".join(diff),
                 "pdav version": __version__,
                 "scenario digest": scenario_digest(sc)[:16],
                 "studies reused from cache": ", ".join(k for k, v in cached.items() if v) or "none",
             },
         }
         atomic_write_text(stage / "report.html", render_report(stage, sections, meta))
-    for entry in (out / CACHE).iterdir():  # entries of other inputs or code are stale
-        if entry.name not in keys:
-            shutil.rmtree(entry, ignore_errors=True)
+        _prune(out, keys)  # under the folder's lock; a no-op where it is replaced whole
     return ReproduceResult(out=out, sections=sections, cached=cached, seconds=seconds)

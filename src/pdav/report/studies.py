@@ -1,257 +1,394 @@
 """The studies of ``pdav reproduce``, one function per paper section.
 
 Each study takes the scenario and a folder to write into, and returns a :class:`Section`:
-its ``--json`` summary, a "paper | pdav | difference" table, its figures beside the
-paper's captions, and a plain statement wherever pdav finds something other than the paper.
+its summary (the command's ``--json`` object, for ``summary.json``), a table of pdav's
+numbers (beside the paper's where the paper's apply to this scenario, see
+:mod:`pdav.report.scenario_text`), its figures with what to see in each, and a plain
+statement wherever pdav finds something other than the paper. Every sentence is built
+from the scenario and the result objects the analyses return; the "Shown by" commands
+are the ones that print the numbers shown (run in the report folder, whose
+``scenario.toml`` holds this report's scenario).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
-from pdav.io.output import dumps_json
+from pdav.io.output import atomic_write_text, dumps_json
 from pdav.model.params import Scenario
-from pdav.report.model import Figure, Finding, Row, Section, difference
+from pdav.report.model import Figure, Finding, Row, Section, bound, difference
+from pdav.report.scenario_text import Commands, banner, describe_manoeuvre, eq, paper_applies
 
-__all__ = ["simulate_study", "STUDIES"]
+__all__ = [
+    "simulate_study",
+    "linearize_study",
+    "frequency_study",
+    "manifold_study",
+    "STUDIES",
+    "STUDY_COST",
+    "SCENARIO_FILE",
+    "Progress",
+]
+
+#: the resolved scenario, written beside the report; the "Shown by" commands read it
+SCENARIO_FILE = "scenario.toml"
+
+#: a study's sub-step callback: ``progress(done, total)``, in the study's own steps
+Progress = Callable[[int, int], None]
+
+#: what each study costs, ``(fixed s, s per simulated s at h = 5 us)``, measured with
+#: `pdav reproduce` on 2 shared cores (16 Dec 2026): simulate 6.9 s at 1.1 s of manoeuvre
+#: and 28.4 s at 4.5 s; frequency 5.0 s and 18.3 s; linearize 17-19 s; manifold 35-47 s.
+#: The one progress bar weighs the studies by these, so its ETA holds.
+STUDY_COST = {
+    "simulate": (1.5, 6.0),
+    "linearize": (18.0, 0.0),
+    "frequency": (1.0, 3.8),
+    "manifold": (42.0, 0.0),
+}
 
 
-def _bound_row(quantity: str, paper_text: str, bound: float, value: float, unit: str) -> Row:
-    ok = value < bound
-    return Row(
-        quantity,
-        paper_text,
-        f"{value:.4g} {unit}",
-        difference(bound, value),
-        "within the paper's bound" if ok else "ABOVE the paper's bound",
-    )
+def study_weights(sc: Scenario) -> dict[str, float]:
+    """Expected seconds of each study for ``sc`` (the tracking studies grow with the manoeuvre)."""
+    seconds = sc.reference.duration * (5e-6 / sc.integrator.step)
+    return {name: fixed + per_s * seconds for name, (fixed, per_s) in STUDY_COST.items()}
 
 
-def simulate_study(sc: Scenario, out: Path) -> Section:
-    """Sec. IV, Fig. 2: the tracking case with the literal and the consistent reference."""
+def _cmd(sc: Scenario) -> Commands:
+    return Commands.for_scenario(sc, SCENARIO_FILE)
+
+
+def _captioned(out: Path, name: str, paper: str, fallback: str) -> Figure:
+    """A figure whose pdav caption is the one its PNG carries (what to see in it)."""
+    text = ""
+    if name.endswith(".png") and (out / name).is_file():
+        from pdav.plots._common import caption
+
+        text = caption(out / name)
+    return Figure(name, paper, text or fallback)
+
+
+def _tick(progress: Progress | None, done: int, total: int) -> None:
+    if progress is not None:
+        progress(done, total)
+
+
+def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
+    """Sec. IV, Fig. 2: the tracking case, with the other reference kind beside it."""
     from pdav.analysis.metrics import spectra, tracking_summary
     from pdav.integrate.simulate import simulate
     from pdav.io.dataset import simulation_dataset
     from pdav.io.output import write_netcdf
     from pdav.plots.tracking import fig2_panels
 
-    res = simulate(sc)
+    cmd = _cmd(sc)
+    total = 2 * sc.reference.duration
+    res = simulate(sc, progress=lambda t, _: _tick(progress, int(1000 * t), int(1000 * total)))
     spec = spectra(res)
     summary = tracking_summary(res, spec)
     write_netcdf(simulation_dataset(res), out / "simulation.nc")
-    (out / "simulate.json").write_text(dumps_json(summary))
+    atomic_write_text(out / "simulate.json", dumps_json(summary.to_dict()))
     paths = fig2_panels(res, spec, out)
-    cons_sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, kind="consistent"))
-    cons = tracking_summary(simulate(cons_sc))
+    other_kind = "consistent" if sc.reference.kind == "paper" else "paper"
+    other_sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, kind=other_kind))
+    d = sc.reference.duration
+    other = tracking_summary(
+        simulate(other_sc, progress=lambda t, _: _tick(progress, int(1000 * (d + t)), int(1000 * total)))
+    )
     summary_all = {
-        **summary,
-        "consistent_reference": {
-            k: cons[k] for k in ("max_pointing_error_percent", "max_spin_error", "max_torque")
+        **summary.to_dict(),
+        f"{other_kind}_reference": {
+            "max_pointing_error_percent": other.max_pointing_error_percent,
+            "max_spin_error": other.max_spin_error,
+            "max_torque": other.max_torque,
         },
     }
+    paper = paper_applies(sc, "tracking")
+    comps = ", ".join(f"{c:.3g}" for c in summary.max_torque_components)
+    psi, ew, umax = summary.max_pointing_error_percent, summary.max_spin_error, summary.max_torque
     rows = [
-        _bound_row(
-            "max pointing error Psi%", "below 8e-5 %", 8e-5, summary["max_pointing_error_percent"], "%"
-        ),
-        _bound_row("max spin error e_omega3", "below 6e-3 rad/s", 6e-3, summary["max_spin_error"], "rad/s"),
         Row(
-            "max control torque |u|",
-            "up to about 0.2 N m",
-            f"{summary['max_torque']:.4g} N m",
-            difference(0.2, summary["max_torque"]),
-            "components " + ", ".join(f"{c:.3g}" for c in summary["max_torque_components"]),
+            "max pointing error Psi% = 100 Psi/2 (eq:psi) over every step",
+            "below 8e-5 %" if paper else "",
+            f"{psi:.4g} %",
+            bound(8e-5, psi) if paper else "",
         ),
-        Row("SO(3) drift max |R^T R - I|", "not reported", f"{summary['orthogonality_error']:.2g}"),
         Row(
-            "max Psi% with the consistent reference",
-            "not reported",
-            f"{cons['max_pointing_error_percent']:.3g} %",
+            "max spin error |e_omega3| (eq:eo)",
+            "below 6e-3 rad/s" if paper else "",
+            f"{ew:.4g} rad/s",
+            bound(6e-3, ew) if paper else "",
+        ),
+        Row(
+            "max control torque |u| (eq:u)",
+            "up to about 0.2 N m (read off Fig. 2d)" if paper else "",
+            f"{umax:.4g} N m",
+            difference(0.2, umax, "N m") if paper else "",
+            f"per axis max |u1|, |u2|, |u3| = {comps} N m",
+        ),
+        Row(
+            "SO(3) drift max |R^T R - I| (dimensionless)",
+            "not reported" if paper else "",
+            f"{summary.orthogonality_error:.2g}",
             "",
-            "DESIGN item 3",
+            "how far the integrated R is from a rotation",
+        ),
+        Row(
+            f"max Psi% with the {other_kind} reference",
+            "not reported" if paper else "",
+            f"{other.max_pointing_error_percent:.3g} %",
+            "",
+            "docs/design.md item 3: the dynamically consistent reference",
         ),
     ]
-    captions = [
-        ("Fig. 2a: attitude manoeuvre with projections (green)", "pointing path q(t) on S^2, q_d dashed"),
-        ("Fig. 2b: top, percentage pointing error; bottom, propeller spin error", "Psi% and e_omega3"),
-        (
-            "Fig. 2c: precession rate (top), nutation rate (middle), their FFTs (bottom)",
-            "Euler 3-1-3 rates by eq:omegaeuler and Hann amplitude spectra",
-        ),
-        ("Fig. 2d: control effort", "u1, u2, u3 and |u| in body axes"),
+    paper_captions = {
+        "fig2a_pointing.png": "Fig. 2a: attitude manoeuvre with projections (green)",
+        "fig2b_errors.png": "Fig. 2b: top, percentage pointing error; bottom, propeller spin error",
+        "fig2c_rates.png": "Fig. 2c: precession rate (top), nutation rate (middle), their FFTs (bottom)",
+        "fig2d_torque.png": "Fig. 2d: control effort",
+    }
+    fallback = {
+        "fig2a_pointing.png": "pointing path q(t) on the unit sphere S^2, q_d dashed",
+        "fig2b_errors.png": "Psi% (%) and e_omega3 (rad/s) against time (s)",
+        "fig2c_rates.png": "Euler 3-1-3 rates (rad/s) by eq:omegaeuler and their Hann amplitude spectra",
+        "fig2d_torque.png": "control torque u1, u2, u3 and |u| in body axes (N m)",
+    }
+    figures = [
+        _captioned(out, p.name, paper_captions.get(p.name, "(no counterpart)"), fallback.get(p.name, p.name))
+        for p in paths
     ]
-    figures = [Figure(p.name, a, b) for p, (a, b) in zip(paths, captions, strict=True)]
+    lit, cons = (summary, other) if sc.reference.kind == "paper" else (other, summary)
     findings = [
         Finding(
             "With the paper's literal reference (R_d without spin, omega_d = spin e3) the sliding "
-            "variable s is driven by R_d's rotation; with a dynamically consistent reference "
-            "ds/dt = -gamma s holds exactly and the pointing error falls to the numerical floor.",
-            f"max Psi% {summary['max_pointing_error_percent']:.3g} % (literal) against "
-            f"{cons['max_pointing_error_percent']:.3g} % (consistent); the decay test "
+            f"variable s ({eq('eq:S')}) is driven by R_d's rotation; with a dynamically consistent "
+            "reference ds/dt = -gamma s holds exactly and the pointing error falls to the numerical floor.",
+            f"max Psi% {lit.max_pointing_error_percent:.3g} % (literal) against "
+            f"{cons.max_pointing_error_percent:.3g} % (consistent), this scenario; the decay test "
             "tests/test_closed_loop.py::test_sliding_variable_decays_exactly_with_a_consistent_reference",
-            "pdav simulate --json --reference consistent",
+            cmd("simulate", "--json", "--reference", other_kind),
         )
     ]
     return Section(
         key="simulate",
-        title="IV. A PDAV tracking case (Fig. 2)",
+        title="IV. The tracking case (Fig. 2)",
         intro=(
-            "90 deg about E1 then 90 deg about E3, minimum-snap segments of 2 s each and a 0.5 s hold, "
-            f"spin 1000 rad/s, RKMK4 at h = {res.step:g} s ({res.steps} steps, "
-            f"{res.wall_time:.2f} s of integration). Maxima are taken over every step."
+            f"Manoeuvre: {describe_manoeuvre(sc)}. Integrated with {res.method} at h = {res.step:g} s "
+            f"({res.steps} steps, {res.wall_time:.2f} s of integration); maxima are taken over every step. "
+            f"Shown by: {cmd('simulate', '--json')}"
         ),
         summary=summary_all,
         rows=rows,
         figures=figures,
         findings=findings,
         files=["simulation.nc", "simulate.json"],
+        banner=banner(sc, ["tracking"]),
     )
 
 
-def _spectrum_figures(spec: dict, out: Path, est_hz: float, paper_hz: float) -> list[Figure]:
-    """Spectra near the nutation band: PNG and an interactive plotly figure."""
-    import matplotlib
+def _decimated_spectrum(f, a, keep: tuple[float, float], n: int = 600):
+    """``f, a`` with every bin inside ``keep`` (Hz) and, outside it, the largest value of
+    each of about ``n`` blocks: what a screen can show, peaks kept (the full spectrum stays
+    in simulation.nc, from which it is recomputed)."""
+    import numpy as np
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    inside = (f >= keep[0]) & (f <= keep[1])
+    idx = [np.flatnonzero(inside)]
+    rest = np.flatnonzero(~inside)
+    if rest.size:
+        block = max(1, rest.size // n)
+        for k in range(0, rest.size, block):
+            chunk = rest[k : k + block]
+            idx.append(chunk[[int(np.argmax(a[chunk]))]])
+    sel = np.unique(np.concatenate(idx))
+    return f[sel], a[sel]
+
+
+def _spectrum_figures(
+    spec: dict, out: Path, line_hz: float, line_label: str, est_hz: float, paper_hz: float | None
+) -> list[Figure]:
+    """Spectra around the nutation band: the PNG (:func:`pdav.plots.spectra.spectra_lines_png`)
+    and an interactive plotly figure of the same signals, decimated to what a screen shows."""
     import numpy as np
     import plotly.graph_objects as go
 
-    names = [n for n in ("theta_dot", "theta_dot_psi_reversed", "omega1", "u3") if n in spec]
-    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names)), sharex=True)
+    from pdav.plots.spectra import DEFAULT_SIGNALS, signal_unit, spectra_lines_png
+
+    spectra_lines_png(spec, out / "spectra_lines.png", est_hz, paper_hz)
+    lo, hi = 0.45 * line_hz, 1.1 * line_hz
     pfig = go.Figure()
-    for ax, n in zip(np.atleast_1d(axes), names, strict=True):
+    for n in (n for n in DEFAULT_SIGNALS if n in spec):
         sp = spec[n]
-        ax.semilogy(sp.freqs, np.maximum(sp.amplitude, 1e-16), lw=0.7)
-        ax.axvline(paper_hz, color="tab:red", ls="--", lw=0.8, label=f"paper FFT {paper_hz} Hz")
-        ax.axvline(est_hz, color="tab:green", ls=":", lw=0.8, label=f"eq:freqest {est_hz:.2f} Hz")
-        ax.set(ylabel=n, xlim=(140, 340))
-        ax.set_title(f"{n}: {sp.description} (df = {sp.resolution_hz:.3f} Hz)", fontsize=8)
-        pfig.add_trace(go.Scatter(x=sp.freqs, y=np.maximum(sp.amplitude, 1e-16), name=n, mode="lines"))
-    np.atleast_1d(axes)[0].legend(fontsize=7)
-    np.atleast_1d(axes)[-1].set_xlabel("f (Hz)")
-    fig.tight_layout()
-    fig.savefig(out / "spectra_lines.png", dpi=110)
-    plt.close(fig)
-    pfig.add_vline(x=paper_hz, line_dash="dash", line_color="red")
+        fd, ad = _decimated_spectrum(sp.freqs, np.maximum(sp.amplitude, 1e-16), (lo, hi))
+        pfig.add_trace(go.Scatter(x=fd, y=ad, name=f"{n} ({signal_unit(n)})", mode="lines"))
+    pfig.add_vline(x=line_hz, line_dash="dash", line_color="red")
     pfig.add_vline(x=est_hz, line_dash="dot", line_color="green")
     pfig.update_layout(
-        title="Amplitude spectra (Hann), zoom into the lines; red: paper's 318.6454 Hz, green: eq:freqest",
-        xaxis={"title": "f (Hz)", "range": [150, 330]},
-        yaxis={"title": "amplitude", "type": "log"},
+        title=f"Hann amplitude spectra; red: {line_label}, green: eq:freqest {est_hz:.2f} Hz",
+        xaxis={"title": "f (Hz)", "range": [lo, hi]},
+        yaxis={"title": "amplitude (rad/s or N m)", "type": "log"},
     )
-    (out / "spectra_lines.plotly.json").write_text(pfig.to_json())
+    atomic_write_text(out / "spectra_lines.plotly.json", pfig.to_json())
+    paper = "Fig. 2c bottom: precession and nutation frequency by FFT (318.6454 Hz)"
     return [
-        Figure(
+        _captioned(
+            out,
             "spectra_lines.png",
-            "Fig. 2c bottom: precession and nutation frequency by FFT (318.6454 Hz)",
-            "spectra of theta_dot as printed, theta_dot with psi reversed, omega1 and u3",
+            paper,
+            f"amplitude spectra near {line_hz:.4g} Hz (dashed red, {line_label}); where a panel shows "
+            "only the floor at the mark, that signal has no such line",
         ),
-        Figure("spectra_lines.plotly.json", "(no counterpart)", "the same spectra, interactive"),
+        Figure(
+            "spectra_lines.plotly.json",
+            "(no counterpart)",
+            "the same spectra, interactive (zoom in; outside the band each point is the largest "
+            "of its block of bins)",
+        ),
     ]
 
 
-def frequency_study(sc: Scenario, out: Path) -> Section:
+def frequency_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Sec. VI: the nutation estimate eq:freqest against every measured line."""
-    from pdav.analysis.frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ, measure
-    from pdav.cli.frequency import frequency_report
-    from pdav.integrate.simulate import simulate
+    from pdav.analysis.frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ
+    from pdav.analysis.frequency_report import frequency_report
 
-    res = simulate(sc)
-    rep = frequency_report(sc, res=res)
-    (out / "frequency.json").write_text(dumps_json(rep))
-    spec = measure(res)
-    est = rep["estimate_hz"]["nutation"]
-    figures = _spectrum_figures(spec, out, est, PAPER_FFT_HZ)
-    line = rep["paper_fft_line"]["by_signal"]
+    cmd = _cmd(sc)
+    total = sc.reference.duration
+    rep = frequency_report(sc, progress=lambda t, _: _tick(progress, int(1000 * t), int(1000 * total)))
+    atomic_write_text(out / "frequency.json", dumps_json(rep.to_dict()))
+    est = rep.estimate
+    paper_est = paper_applies(sc, "estimate")
+    paper_run = paper_applies(sc, "tracking")
+    line_label = (
+        f"paper's FFT line {PAPER_FFT_HZ} Hz" if rep.paper_spin else f"eq:freqest line {rep.line_hz:.2f} Hz"
+    )
+    figures = _spectrum_figures(
+        rep.spectra, out, rep.line_hz, line_label, est.nutation_hz, PAPER_FFT_HZ if rep.paper_spin else None
+    )
+    line = rep.line_by_signal
 
-    def at_paper_line(name: str) -> str:
+    unit = {"theta_dot": "rad/s", "theta_dot_psi_reversed": "rad/s", "u3": "N m"}
+
+    def at_line(name: str) -> str:
         e = line.get(name)
         if not e:
             return "not measured"
+        u = unit.get(name, "")
         if e["present"]:
-            return f"line at {e['nearest_hz']:.4f} Hz (amplitude {e['amplitude']:.3g})"
-        return f"absent: band floor {e['band_floor']:.2g}, strongest line elsewhere {e['strongest_line']:.2g}"
+            return f"line at {e['nearest_hz']:.4f} Hz (amplitude {e['amplitude']:.3g} {u})"
+        return (
+            f"absent: band median {e['band_floor']:.2g} {u}, strongest line of the signal "
+            f"{e['strongest_line']:.2g} {u}"
+        )
 
-    lam = rep["estimate"]["lambda_1"]
-    lam = complex(lam[0], lam[1]) if isinstance(lam, list) else complex(lam)
+    def lines_of(name: str) -> str:
+        pk = rep.spectra[name].peaks[:2] if name in rep.spectra else ()
+        return " and ".join(f"{p.hz:.2f} Hz" for p in pk) or "none resolved"
+
+    res_hz = rep.spectra["omega1"].resolution_hz
     rows = [
         Row(
-            "mu_1 = Im lambda_1 (desired, frozen)",
-            "1.0055e3 rad/s",
-            f"{lam.imag:.4f} rad/s",
-            difference(1005.5, lam.imag),
+            f"mu_1 = Im lambda_1 (desired, frozen {eq('eq:mat')}), rad/s",
+            "1.0055e3 rad/s" if paper_est else "",
+            f"{est.mu_1:.4f} rad/s",
+            difference(1005.5, est.mu_1, "rad/s") if paper_est else "",
         ),
         Row(
-            "f_n = (omega_d + mu_1)/(2 pi), eq:freqest",
-            f"{PAPER_ESTIMATE_HZ} Hz",
-            f"{est:.4f} Hz",
-            difference(PAPER_ESTIMATE_HZ, est),
-            "the paper truncates 319.185",
+            f"f_n = (omega_d + mu_1)/(2 pi), {eq('eq:freqest')}",
+            f"{PAPER_ESTIMATE_HZ} Hz" if paper_est else "",
+            f"{est.nutation_hz:.4f} Hz",
+            difference(PAPER_ESTIMATE_HZ, est.nutation_hz, "Hz") if paper_est else "",
+            "the paper truncates 319.185" if paper_est else f"at omega_d = {est.omega_d:g} rad/s",
         ),
         Row(
-            "FFT line in theta_dot (eq:omegaeuler as printed)",
-            f"{PAPER_FFT_HZ} Hz",
-            at_paper_line("theta_dot"),
+            f"line at {rep.line_hz:.4f} Hz in theta_dot ({eq('eq:omegaeuler')} as printed), {unit['theta_dot']}",
+            f"{PAPER_FFT_HZ} Hz" if paper_run else "",
+            at_line("theta_dot"),
             "",
-            "resolution 0.248 Hz",
+            f"bin width {line.get('theta_dot', {}).get('resolution_hz', res_hz):.3g} Hz; "
+            "amplitudes in rad/s; band median: the floor within 5 Hz",
         ),
         Row(
-            "the same, theta_dot with psi's sign reversed",
-            f"{PAPER_FFT_HZ} Hz",
-            at_paper_line("theta_dot_psi_reversed"),
+            "the same, theta_dot with psi's sign reversed, rad/s",
+            f"{PAPER_FFT_HZ} Hz" if paper_run else "",
+            at_line("theta_dot_psi_reversed"),
             "",
-            "a doublet around 2 omega_d/(2 pi)",
+            f"a doublet around 2 omega_d/(2 pi) = {2 * est.omega_d / 6.283185307179586:.2f} Hz",
         ),
-        Row("u3 (spin torque)", "not reported", at_paper_line("u3")),
+        Row("u3 (spin torque), N m", "not reported" if paper_run else "", at_line("u3")),
         Row(
             "peak torque |u|",
-            "up to about 0.2 N m",
-            f"{rep['actuator']['peak_torque']:.4g} N m",
-            difference(0.2, rep["actuator"]["peak_torque"]),
-            f"analytic prediction {rep['actuator']['predicted_peak_torque']:.4g} N m",
+            "up to about 0.2 N m" if paper_run else "",
+            f"{rep.torque.peak_torque_simulated:.4g} N m",
+            difference(0.2, rep.torque.peak_torque_simulated, "N m") if paper_run else "",
+            f"analytic prediction {rep.torque.peak_torque_predicted:.4g} N m",
         ),
     ]
     for name in ("omega1", "u1", "u2", "u3"):
-        pk = rep["measured"][name]["peaks"][:2]
+        pk = rep.spectra[name].peaks[:2]
         rows.append(
-            Row(f"strongest lines of {name}", "not reported", ", ".join(f"{p['hz']:.3f} Hz" for p in pk))
+            Row(
+                f"strongest lines of {name}, Hz",
+                "not reported" if paper_run else "",
+                ", ".join(f"{p.hz:.3f} Hz" for p in pk) or "none resolved",
+            )
         )
-    d = rep["derivation_vs_expm"]
+    dv = rep.derivation_vs_expm
+    th, rev = at_line("theta_dot"), at_line("theta_dot_psi_reversed")
+    present = line.get("theta_dot", {}).get("present", False)
     findings = [
         Finding(
-            "The paper's 318.6454 Hz line does not appear in theta_dot computed with eq:omegaeuler as "
-            "printed (Euler 3-1-3, R = Rz(phi) Rx(theta) Rz(psi)) and a perfect controller model. It "
-            "appears, as the upper line of a doublet around 2 omega_d/(2 pi) = 318.31 Hz, in theta_dot "
-            "with psi's sign reversed, and in theta_dot as printed whenever the controller's model "
-            "differs from the plant. The estimate 319.19 Hz is not that doublet's centre.",
-            f"theta_dot as printed: {at_paper_line('theta_dot')}; psi reversed: "
-            f"{at_paper_line('theta_dot_psi_reversed')}",
-            "pdav frequency --json",
+            (
+                f"The paper's {PAPER_FFT_HZ} Hz line does not appear in theta_dot computed with "
+                f"{eq('eq:omegaeuler')} as printed (Euler 3-1-3, R = Rz(phi) Rx(theta) Rz(psi))"
+                if rep.paper_spin
+                else f"At omega_d = {est.omega_d:g} rad/s the line eq:freqest predicts ({rep.line_hz:.2f} Hz) "
+                f"is {'present' if present else 'absent'} in theta_dot computed with {eq('eq:omegaeuler')} as "
+                "printed (Euler 3-1-3, R = Rz(phi) Rx(theta) Rz(psi))"
+            )
+            + (
+                " and a perfect controller model"
+                if rep.controller_is_plant
+                else " (this scenario's controller model differs from the plant)"
+            )
+            + ". The strongest lines of theta_dot with psi's sign reversed are at "
+            + lines_of("theta_dot_psi_reversed")
+            + f", about 2 omega_d/(2 pi) = {est.omega_d / 3.141592653589793:.2f} Hz; "
+            f"the estimate {est.nutation_hz:.2f} Hz is not their centre.",
+            f"theta_dot as printed: {th}; psi reversed: {rev}",
+            cmd("frequency", "--json"),
         ),
         Finding(
-            "eq:solreexp as printed omits the decay exp(pi_k t), and the product-to-sum step swaps the "
-            "sign of D2; corrected, every step of the derivation matches expm(A t) x0 to ~3e-11, and "
+            f"{eq('eq:solreexp')} as printed omits the decay exp(pi_k t), and the product-to-sum step "
+            "swaps the sign of D2; corrected, every step of the derivation matches expm(A t) x0, and "
             "the omega_d - mu_1 tone vanishes because v1 is circular.",
-            f"relative error against expm: eq:solreexp as printed {d['eq:solreexp_as_printed']:.2g}, "
-            f"corrected {d['eq:solreexp']:.2g}; two tones as printed {d['two_tone_as_printed']:.2g}, "
-            f"corrected {d['two_tone_corrected']:.2g}",
-            "pdav frequency --json  (key derivation_vs_expm)",
+            f"relative error against expm: {eq('eq:solreexp')} as printed {dv['eq:solreexp_as_printed']:.2g}, "
+            f"corrected {dv['eq:solreexp']:.2g}; two tones as printed {dv['two_tone_as_printed']:.2g}, "
+            f"corrected {dv['two_tone_corrected']:.2g}",
+            cmd("frequency", "--json") + "  (key derivation_vs_expm)",
         ),
     ]
+    from pdav.analysis.frequency import EULER_CONVENTION
+
     return Section(
         key="frequency",
         title="VI. Precession/nutation frequency estimation",
         intro=(
-            "The paper's estimate from the frozen linearization at the desired equilibrium, the "
-            "derivation rebuilt as code and checked against expm(A t), and the measured lines of every "
-            f"signal of the tracking case ({rep['euler_convention']})."
+            f"The estimate {eq('eq:freqest')} from the frozen linearization at the desired equilibrium "
+            f"(omega_d = {est.omega_d:g} rad/s), its derivation rebuilt as code and checked against "
+            f"expm(A t), and the measured lines of every signal of this scenario's tracking run "
+            f"({rep.duration:g} s sampled at {rep.sample_rate:g} Hz, bin width fs/N = {res_hz:.3g} Hz; "
+            f"Euler {EULER_CONVENTION}). A 'line' is a Hann-interpolated local maximum of the "
+            "amplitude spectrum. Shown by: " + cmd("frequency", "--json")
         ),
-        summary=rep,
+        summary=rep.to_dict(),
         rows=rows,
         figures=figures,
         findings=findings,
         files=["frequency.json"],
+        banner=banner(sc, ["estimate", "tracking"]),
     )
 
 
@@ -262,134 +399,144 @@ PAPER_EIGENVALUES = {
 }
 
 
-def _z(p) -> complex:
-    return complex(p[0], p[1])
-
-
 def _fmt_z(z: complex) -> str:
     if abs(z.imag) < 1e-6 * max(1.0, abs(z)):
         return f"{z.real:.4f}"
     return f"{z.real:.4f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.4f}i"
 
 
-def linearize_study(sc: Scenario, out: Path) -> Section:
+def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Secs. V-VII: eq:mat at both equilibria, frozen (paper) against the true exponents."""
     import numpy as np
 
-    from pdav.analysis.stability import critical_spins, stability_sweep, sweep_figure, sweep_table
-    from pdav.cli.linearize import linearize_report
+    from pdav.analysis.linearize_report import linearize_report
+    from pdav.analysis.summaries import stability_sweep_report
+    from pdav.io.output import write_netcdf
+    from pdav.plots.stability import sweep_figure
 
-    reps = {w: linearize_report(sc, w, None) for w in ("desired", "antipodal")}
+    cmd = _cmd(sc)
+    spins = np.linspace(200.0, 2000.0, 10)
+    n_steps = 2 + spins.size
+    reps = {}
+    for k, w in enumerate(("desired", "antipodal")):
+        reps[w] = linearize_report(sc, w, None)
+        _tick(progress, k + 1, n_steps)
+    paper = paper_applies(sc, "linearization")
     rows: list[Row] = []
     for which, rep in reps.items():
-        frozen = [_z(p) for p in rep["frozen"]["eigenvalues"]]
-        for k, paper in enumerate(PAPER_EIGENVALUES[which]):
+        frozen = [complex(z) for z in rep.frozen.eigenvalues]
+        for k, pz in enumerate(PAPER_EIGENVALUES[which]):
             z = frozen[k]
-            diff = f"{abs(z - paper):.3g}" + (
-                " (within the printed rounding)" if abs(z - paper) <= 0.05 else ""
-            )
+            d = abs(z - pz)
             rows.append(
                 Row(
-                    f"{which}: lambda_{k + 1} (frozen eq:mat)",
-                    _fmt_z(complex(paper)),
+                    f"{which}: lambda_{k + 1} (frozen {eq('eq:mat')}), 1/s",
+                    _fmt_z(complex(pz)) if paper else "",
                     _fmt_z(z),
-                    diff,
+                    (f"|difference| {d:.3g} 1/s" + (" (within the printed rounding)" if d <= 0.05 else ""))
+                    if paper
+                    else "",
                     "lambda_5,6 are the conjugates of lambda_1,2",
                 )
             )
         rows.append(
             Row(
                 f"{which}: classification",
-                "stable focus" if which == "desired" else "saddle",
-                f"frozen: {rep['frozen']['classification']}; true: {rep['classification']}",
+                ("stable focus" if which == "desired" else "saddle") if paper else "",
+                f"frozen: {rep.frozen.classification}; true: {rep.classification}",
             )
         )
-        true = sorted((_z(p) for p in rep["body"]["eigenvalues"]), key=lambda z: z.real)
+        true = sorted((complex(z) for z in rep.body.eigenvalues), key=lambda z: z.real)
         rows.append(
             Row(
-                f"{which}: true exponents (body frame, = Floquet)",
-                "not computed",
+                f"{which}: true exponents (body frame, = Floquet), 1/s",
+                "not computed" if paper else "",
                 ", ".join(_fmt_z(z) for z in true),
-                f"Floquet vs body {rep['floquet']['multiplier_vs_body_rel_error']:.1g}",
+                "",
+                f"Floquet multipliers against exp(lambda T): relative error "
+                f"{rep.multiplier_vs_body_rel_error:.1g}",
             )
         )
         rows.append(
             Row(
-                f"{which}: printed A against autodiff",
-                "(A derived by hand)",
-                f"max abs {rep['jacobian_check']['max_abs_error']:.2g}",
+                f"{which}: printed A against automatic differentiation, 1/s",
+                "(A derived by hand)" if paper else "",
+                f"max abs difference {rep.jacobian.max_abs_error:.2g}",
             )
         )
-    (out / "linearize.json").write_text(dumps_json(reps))
-    spins = np.linspace(200.0, 2000.0, 10)
-    ds = stability_sweep(sc, spins)
+    atomic_write_text(out / "linearize.json", dumps_json({w: r.to_dict() for w, r in reps.items()}))
+    sweep = stability_sweep_report(
+        sc, spins, refine=False, progress=lambda k, n: _tick(progress, 2 + k, n_steps)
+    )
+    ds = sweep.dataset
     sweep_figure(ds, out / "stability_sweep.png")
-    from pdav.io.output import write_netcdf
-
     write_netcdf(ds, out / "stability_sweep.nc")
-    crit = critical_spins(ds)
-    false_spins = [
-        float(w)
-        for w in ds["omega_d"].values[ds["frozen_false_instability"].sel(equilibrium="desired").values]
-    ]
     g = sc.gains
     threshold = float(np.sqrt(g.gamma * g.Lambda / g.eta))
+    spin = abs(sc.reference.spin)
+    fmt = lambda r: ", ".join(_fmt_z(complex(z)) for z in r.body.eigenvalues)  # noqa: E731
     findings = [
         Finding(
             "The body spins at the equilibria, so they are relative equilibria and A(t) is periodic; the "
-            "eigenvalues of eq:mat frozen at one instant are not the characteristic exponents. The true "
-            "exponents (Floquet multipliers of the nonlinear flow over one spin period, and the "
+            f"eigenvalues of {eq('eq:mat')} frozen at one instant are not the characteristic exponents. The "
+            "true exponents (Floquet multipliers of the nonlinear flow over one spin period, and the "
             "time-invariant linearization in body coordinates, which agree) are 0, -gamma (x3) and "
             "-Lambda/eta (x2) at the desired equilibrium, a stable node for every spin, and 0, -gamma (x3), "
             "+(Lambda + 2)/eta (x2) at the antipodal one, a saddle.",
-            "desired true: "
-            + ", ".join(_fmt_z(_z(p)) for p in reps["desired"]["body"]["eigenvalues"])
-            + "; antipodal true: "
-            + ", ".join(_fmt_z(_z(p)) for p in reps["antipodal"]["body"]["eigenvalues"])
-            + f"; Floquet multipliers agree with exp(lambda T) to "
-            f"{reps['desired']['floquet']['multiplier_vs_body_rel_error']:.1g}",
-            "pdav linearize --json; pdav linearize --equilibrium antipodal --json",
+            f"desired true: {fmt(reps['desired'])}; antipodal true: {fmt(reps['antipodal'])} (1/s); "
+            "Floquet multipliers agree with exp(lambda T) to "
+            f"{reps['desired'].multiplier_vs_body_rel_error:.1g}",
+            cmd("linearize", "--json") + "; " + cmd("linearize", "--equilibrium", "antipodal", "--json"),
         ),
         Finding(
-            f"The frozen analysis calls the desired equilibrium unstable for |omega_d| > sqrt(gamma Lambda/eta)"
-            f" = {threshold:.4f} rad/s ({100 * (threshold / abs(sc.reference.spin) - 1):+.1f} % from this "
-            "scenario's spin: near that threshold the frozen Re lambda_1 is small); the nonlinear flow decays "
-            "at -gamma at every spin.",
-            f"frozen critical spin {', '.join(f'{c:.4f}' for c in crit)} rad/s; frozen-unstable but "
-            f"nonlinearly stable at omega_d = {false_spins}",
-            "pdav stability-sweep --omega-d 200:2000:10 --json",
+            f"The frozen analysis calls the desired equilibrium unstable for |omega_d| > "
+            f"sqrt(gamma Lambda/eta) = {threshold:.4f} rad/s (this scenario's spin {spin:g} rad/s is "
+            f"{100 * (threshold / spin - 1):+.1f} % from it; near that threshold the frozen Re lambda_1 "
+            "is small); the nonlinear flow decays at -gamma at every spin.",
+            "frozen critical spin on the grid "
+            + (", ".join(f"{c:.4f}" for c in sweep.critical_spins) or "none")
+            + " rad/s; frozen-unstable but nonlinearly stable at omega_d = "
+            + (", ".join(f"{w:g}" for w in sweep.false_instability_spins) or "none")
+            + " rad/s",
+            cmd("stability-sweep", "--omega-d", "200:2000:10", "--json"),
         ),
     ]
     figures = [
-        Figure(
+        _captioned(
+            out,
             "stability_sweep.png",
             "(no counterpart: the paper analyses omega_d = 1000 rad/s only)",
-            "frozen eq:mat against true exponents and the nonlinear decay rate over the spin",
+            "frozen eq:mat against true exponents and the nonlinear decay rate (1/s) over the spin (rad/s)",
         )
     ]
     summary = {
-        "desired": reps["desired"],
-        "antipodal": reps["antipodal"],
+        "desired": reps["desired"].to_dict(),
+        "antipodal": reps["antipodal"].to_dict(),
         "stability_sweep": {
             "omega_d": spins,
-            "frozen_critical_spins": crit,
-            "frozen_false_instability_spins": false_spins,
-            "rows": sweep_table(ds),
+            "frozen_critical_spins": list(sweep.critical_spins),
+            "frozen_false_instability_spins": list(sweep.false_instability_spins),
+            "rows": [dict(r) for r in sweep.rows],
         },
     }
     return Section(
         key="linearize",
         title="V-VII. Linearization and eigen-structure of both equilibria",
         intro=(
-            "eq:mat evaluated at the desired (eq:des) and antipodal (eq:anti) equilibria with the gains "
-            "eq:gains; eigenvectors unit-norm with the paper's phase; the printed A checked against "
-            "automatic differentiation of eq:cld; then the true exponents of the spinning equilibria."
+            f"{eq('eq:mat')} evaluated at the desired ({eq('eq:des')}) and antipodal ({eq('eq:anti')}) "
+            f"equilibria with this scenario's gains (Lambda = {g.Lambda:g} 1/s^2, eta = {g.eta:g} 1/s, "
+            f"gamma = {g.gamma:g} 1/s) and spin omega_d = {sc.reference.spin:g} rad/s; eigenvectors "
+            f"unit-norm with the paper's phase; the printed A checked against automatic differentiation of "
+            f"{eq('eq:cld')}; then the true exponents of the spinning equilibria. 'Frozen': A(t) taken at "
+            "t = 0 as the paper does; 'true': the characteristic exponents of the periodic A(t). "
+            "Shown by: " + cmd("linearize", "--json")
         ),
         summary=summary,
         rows=rows,
         figures=figures,
         findings=findings,
         files=["linearize.json", "stability_sweep.nc"],
+        banner=banner(sc, ["linearization"]),
     )
 
 
@@ -400,175 +547,190 @@ def _median(xs) -> float:
     return float(np.median(a)) if a.size else float("nan")
 
 
-def manifold_study(sc: Scenario, out: Path) -> Section:
+#: at most this many samples per path in an interactive sphere (a screen shows no more)
+SPHERE_SAMPLES = 800
+
+
+def _thin(q, spin, n: int = SPHERE_SAMPLES):
+    """Every k-th sample (and the last) so that a path has at most ``n`` samples."""
+    import numpy as np
+
+    m = q.shape[1]
+    idx = np.unique(np.r_[np.arange(0, m, max(1, -(-m // n))), m - 1])
+    return q[:, idx], spin[:, idx]
+
+
+def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Sec. VIII: flows near the saddle's stable manifold and into the desired focus."""
     from pdav.analysis import manifold as mf
-    from pdav.cli.manifold import manifold_figures
     from pdav.io.output import write_netcdf
+    from pdav.plots.manifold import manifold_figures
     from pdav.plots.sphere import sphere_figure
 
-    st_paper = mf.study(sc, "antipodal", "paper")
-    st_true = mf.study(sc, "antipodal", "true")
-    st_focus = mf.study(sc, "desired")
-    saddle = mf.summarize(st_paper, st_true, mf.observations(st_paper))
-    focus = mf.summarize(st_focus, None, mf.observations(st_focus))
-    from pdav.cli.manifold import flows_dataset
-
-    write_netcdf(flows_dataset(st_paper), out / "flows_saddle.nc")
-    write_netcdf(flows_dataset(st_focus), out / "flows_focus.nc")
-    manifold_figures(st_paper, out)
-    manifold_figures(st_focus, out)
-    for f in out.glob("*.html"):  # the report embeds plotly JSON instead of 4 MB pages each
-        f.unlink()
+    cmd = _cmd(sc)
+    saddle_run = mf.analyse(sc, "antipodal", "paper")
+    _tick(progress, 1, 3)
+    focus_run = mf.analyse(sc, "desired")
+    _tick(progress, 2, 3)
+    st_paper, st_focus = saddle_run.study, focus_run.study
+    saddle, focus = saddle_run.summary, focus_run.summary
+    write_netcdf(mf.flows_dataset(st_paper), out / "flows_saddle.nc")
+    write_netcdf(mf.flows_dataset(st_focus), out / "flows_focus.nc")
+    manifold_figures(st_paper, out, html=False)
+    manifold_figures(st_focus, out, html=False)
     b, fb = st_paper.backward, st_focus.backward
-    (out / "saddle_backward.plotly.json").write_text(
+    atomic_write_text(
+        out / "saddle_backward.plotly.json",
         sphere_figure(
-            b.q, b.spin, title="backward flow from eq:elocs (paper points, v4), coloured by spin"
-        ).to_json()
+            *_thin(b.q, b.spin), title="backward flow from eq:elocs (paper points, v4), colour = spin (rad/s)"
+        ).to_json(),
     )
-    (out / "focus_backward.plotly.json").write_text(
-        sphere_figure(fb.q, fb.spin, title="backward flow from eq:deslocs, coloured by spin").to_json()
+    atomic_write_text(
+        out / "focus_backward.plotly.json",
+        sphere_figure(
+            *_thin(fb.q, fb.spin), title="backward flow from eq:deslocs, colour = spin (rad/s)"
+        ).to_json(),
     )
-    (out / "manifold.json").write_text(dumps_json({"antipodal": saddle, "desired": focus}))
-    so, fo = saddle["observations"], focus["observations"]
-    cmp = saddle["comparison"]
-    lim = saddle["precision_limit"]
+    atomic_write_text(
+        out / "manifold.json", dumps_json({"antipodal": saddle.to_dict(), "desired": focus.to_dict()})
+    )
+    _tick(progress, 3, 3)
+    paper = paper_applies(sc, "flows")
+    so, fo = saddle.observations, focus.observations
+    cmp = saddle.comparison
+    lim = saddle.precision_limit
+    spin = sc.reference.spin
     pitch = _median(so["backward_spiral_pitch"])
+    trs = saddle.trajectories
     rows = [
         Row(
-            "saddle, backward: log-spiral pitch near the saddle",
-            "approximately logarithmic spirals",
+            "saddle, backward: log-spiral pitch |d ln(rho)/d phi| near the saddle (dimensionless)",
+            "approximately logarithmic spirals" if paper else "",
             f"{pitch:.4f}",
             "",
             f"true prediction gamma/omega_d = {so['predicted_pitch_true'][0]:.4g}; "
             f"frozen {so['predicted_pitch_frozen'][0]:.4g}",
         ),
         Row(
-            "saddle, backward: turns about the pole by 0.045 s",
-            "wrap around S^2 in an intricate manner",
+            f"saddle, backward: turns about the pole by t = {saddle.t_max:g} s",
+            "wrap around S^2 in an intricate manner" if paper else "",
             f"{min(so['backward_azimuth_turns']):.3g} to {max(so['backward_azimuth_turns']):.3g} turns",
             "",
             f"equator crossings per path: {so['backward_equator_crossings']}",
         ),
         Row(
-            "saddle: spin at the forward flows' closest approach",
-            "converges to -omega_d = -1000 rad/s",
-            f"{min(so['forward_from_sample_spin_at_min']):.2f} to {max(so['forward_from_sample_spin_at_min']):.2f}"
-            " rad/s",
+            "saddle: spin at the forward flows' closest approach, rad/s",
+            f"converges to -omega_d = {-spin:g} rad/s" if paper else "",
+            f"{min(so['forward_from_sample_spin_at_min']):.2f} to "
+            f"{max(so['forward_from_sample_spin_at_min']):.2f} rad/s",
         ),
         Row(
-            "saddle, forward from the paper's points: closest approach (eq:dmet)",
-            "very close to the saddle",
-            f"median {cmp['paper']['median_min_distance']:.3g}",
+            f"saddle, forward from the paper's points: closest approach d ({eq('eq:dmet')})",
+            "very close to the saddle" if paper else "",
+            f"median {cmp['paper'].median_min_distance:.3g}",
             "",
-            f"they leave (d > 1e-3) after a median {1e3 * cmp['paper']['median_time_leaving']:.2f} ms",
+            f"they leave (d > {saddle.leave_distance:g}) after a median "
+            f"{1e3 * cmp['paper'].median_time_leaving:.2f} ms",
         ),
         Row(
-            "saddle, forward: final distance to the desired equilibrium",
-            "converges to the desired",
-            f"max {max(t['forward_from_sample']['final_distance_to_desired'] for t in saddle['trajectories']):.2g}",
+            "saddle, forward: final distance d to the desired equilibrium",
+            "converges to the desired" if paper else "",
+            f"max {max(t.forward_from_sample.final_distance_to_desired for t in trs):.2g}",
         ),
         Row(
-            "pdav's true-subspace points: closest approach / stay",
-            "(not in the paper)",
-            f"median {cmp['true']['median_min_distance']:.3g} / {1e3 * cmp['true']['median_time_leaving']:.2f} ms",
+            "pdav's true-subspace points: closest approach d / stay (ms)",
+            "(not in the paper)" if paper else "",
+            f"median {cmp['true'].median_min_distance:.3g} / {1e3 * cmp['true'].median_time_leaving:.2f} ms",
             "",
             f"double-precision bound on the stay {1e3 * lim['max_time_near_saddle']:.2f} ms",
         ),
         Row(
-            "focus, backward: first equator crossing",
-            "between Fig. 5b (t = 0.0068) and 5c (t = 0.0083)",
+            "focus, backward: first equator crossing, s",
+            "between Fig. 5b (t = 0.0068 s) and 5c (t = 0.0083 s)" if paper else "",
             f"t = {abs(_median(fo['backward_first_equator_time'])):.4f} s",
         ),
         Row(
-            "focus, backward: spin at t = 0.025 s",
-            "changes sign past the equator, then begins to increase",
+            f"focus, backward: spin at t = {focus.t_max:g} s, rad/s",
+            "changes sign past the equator, then begins to increase" if paper else "",
             f"{min(fo['backward_spin_at_t_max']):.1f} to {max(fo['backward_spin_at_t_max']):.1f} rad/s",
             "",
             f"spin range along the flows {fo['backward_spin_range'][0]:.1f} to "
             f"{fo['backward_spin_range'][1]:.1f} rad/s",
         ),
     ]
-    figures = [
-        Figure(
-            "saddle_backward.png",
-            "Fig. 3a-f: backward flow from eq:elocs at t = 0.0366, 0.0409, 0.0420, "
-            "0.0433, 0.0450 (both sides), colour = spin",
-            "backward flow phi^-t of the ten paper points (v4), "
-            "snapshots and both sides of S^2; hidden paths faded",
-        ),
-        Figure(
-            "saddle_backward.plotly.json",
-            "Fig. 3 (interactive counterpart)",
-            "rotate to look behind the sphere",
-        ),
-        Figure(
-            "saddle_forward_from_sample.png",
-            "Fig. 4a: forward flow from the points p_s on S^2",
-            "forward flow phi^t from the sampled points",
-        ),
-        Figure(
-            "saddle_distance.png",
-            "Fig. 4b: eq:dmet to the saddle along the forward flow",
-            "distance to (-q_d, -omega_d); threshold 1e-3 marks leaving",
-        ),
-        Figure(
-            "saddle_forward_from_backward.png",
-            "(Sec. fcse: the forward check of backward-computed points)",
-            "forward flow from phi^-t_max of the points: the unstable direction amplifies rounding by "
-            "exp(2083 t_max), so it cannot return to the saddle at t_max = 0.045 s",
-        ),
-        Figure(
-            "focus_backward.png",
-            "Fig. 5a-e: backward flow from eq:deslocs at t = 0.0058, 0.0068, 0.0083, "
-            "0.0250 and detail near -q_d",
-            "backward flow of the ten points near the focus",
-        ),
-        Figure(
-            "focus_backward.plotly.json",
-            "Fig. 5 (interactive counterpart)",
-            "rotate to look behind the sphere",
-        ),
-        Figure(
-            "focus_distance_desired.png",
-            "Fig. 5f: eq:dmet along the forward flow",
-            "distance to the desired equilibrium, forward from the points",
-        ),
-    ]
+    times3 = ", ".join(f"{t:g}" for t in mf.FIG3_TIMES)
+    times5 = ", ".join(f"{t:g}" for t in mf.FIG5_TIMES)
+    spec = [
+        ("saddle_backward.png", f"Fig. 3a-f: backward flow from eq:elocs at t = {times3} s (both sides)",
+         "backward flow phi^-t of the points near the saddle, snapshots and both sides of S^2"),
+        ("saddle_backward.plotly.json", "Fig. 3 (interactive counterpart)",
+         "rotate to look behind the sphere; colour = spin (rad/s)"),
+        ("saddle_forward_from_sample.png", "Fig. 4a: forward flow from the points p_s on S^2",
+         "forward flow phi^t from the sampled points"),
+        ("saddle_distance.png", "Fig. 4b: eq:dmet to the saddle along the forward flow",
+         f"distance d to (-q_d, -omega_d); the threshold {saddle.leave_distance:g} marks leaving"),
+        ("saddle_distance_desired.png", "(no counterpart)",
+         "distance d to the desired equilibrium along the forward flow from the saddle's points"),
+        ("saddle_forward_from_backward.png", "(Sec. fcse: the forward check of backward-computed points)",
+         "forward flow from phi^-t_max of the points: the unstable direction amplifies rounding, so it "
+         "cannot return to the saddle"),
+        ("focus_backward.png", f"Fig. 5a-e: backward flow from eq:deslocs at t = {times5} s and detail near -q_d",
+         "backward flow of the points near the desired equilibrium"),
+        ("focus_backward.plotly.json", "Fig. 5 (interactive counterpart)",
+         "rotate to look behind the sphere; colour = spin (rad/s)"),
+        ("focus_forward_from_sample.png", "(no counterpart)",
+         "forward flow from the points near the desired equilibrium"),
+        ("focus_forward_from_backward.png", "(no counterpart)",
+         "forward check from the end points of the backward flow near the desired equilibrium"),
+        ("focus_distance.png", "(no counterpart)",
+         "distance d to the antipodal saddle along the forward flow from the focus points"),
+        ("focus_distance_desired.png", "Fig. 5f: eq:dmet along the forward flow",
+         "distance d to the desired equilibrium, forward from the points"),
+    ]  # fmt: skip
+    figures = [_captioned(out, name, p, c) for name, p, c in spec if (out / name).is_file()]
+    un = [t.unstable_component for t in trs]
     findings = [
         Finding(
             "The paper's points from E^s_loc (frozen v1, v5) are not on the stable subspace of the true "
-            "linearization: each carries a true-unstable component, which is why the forward flow leaves the "
-            "saddle after a few ms, as the paper saw. Points from the true stable subspace stay until the "
-            "double-precision floor.",
-            f"unstable component of the paper's points {min(t['unstable_component'] for t in saddle['trajectories']):.2g}"
-            f" to {max(t['unstable_component'] for t in saddle['trajectories']):.2g}; stays "
-            f"{1e3 * cmp['paper']['median_time_leaving']:.2f} ms (paper points) against "
-            f"{1e3 * cmp['true']['median_time_leaving']:.2f} ms (true subspace); bound "
+            "linearization: each carries a true-unstable component |x_u|, which is why the forward flow "
+            "leaves the saddle after a few ms, as the paper saw. Points from the true stable subspace stay "
+            "until the double-precision floor.",
+            f"|x_u| of the paper's points {min(un):.2g} to {max(un):.2g}; stays "
+            f"{1e3 * cmp['paper'].median_time_leaving:.2f} ms (paper points) against "
+            f"{1e3 * cmp['true'].median_time_leaving:.2f} ms (true subspace); bound "
             f"ln(1e-3/(eps omega_d))/lambda_u = {1e3 * lim['max_time_near_saddle']:.2f} ms with the true "
-            f"lambda_u = {lim['unstable_exponent_true']:.2f} (frozen {lim['unstable_exponent_frozen']:.2f})",
-            "pdav manifold --json; pdav manifold --method true --json",
+            f"lambda_u = {lim['unstable_exponent_true']:.2f} 1/s (frozen {lim['unstable_exponent_frozen']:.2f} 1/s)",
+            cmd("manifold", "--json") + "; " + cmd("manifold", "--method", "true", "--json"),
         ),
         Finding(
-            "eq:elocs read literally uses v3 (lambda = 0, xi along e3), which violates the constraint eq:constr "
-            "and makes the varsigma term vanish; pdav uses v4 (lambda = -500, the stable spin mode) by default.",
-            "DESIGN item 4; the literal reading is --spin-vector v3",
-            "pdav manifold --spin-vector v3 --json",
+            f"{eq('eq:elocs')} read literally uses v3 (lambda = 0, xi along e3), which violates the "
+            f"constraint {eq('eq:constr')} and makes the varsigma term vanish; pdav uses v4 (lambda = -gamma, "
+            "the stable spin mode) by default.",
+            "docs/design.md item 4 (the stable eigenspace of eq:elocs); the literal reading is --spin-vector v3",
+            cmd("manifold", "--spin-vector", "v3", "--json"),
         ),
     ]
     return Section(
         key="manifold",
         title="VIII. Flow close to the PDAV equilibria (Figs. 3-5)",
         intro=(
-            "Ten points from eq:elocs (epsilon = varsigma = 1e-6, sigma = 1 + 1i) and from eq:deslocs "
-            "(epsilon = 1e-6, varsigma = 1e-7), flowed backward and forward with the forced Lie group "
-            f"variational integrator at h = {saddle['step']:g} s; R_d = I, omega_d = 1000 e3."
+            f"{saddle.points} points from {eq('eq:elocs')} (epsilon = varsigma = 1e-6, sigma = 1 + 1i) and "
+            f"{focus.points} from {eq('eq:deslocs')} (epsilon = 1e-6, varsigma = 1e-7), flowed backward "
+            f"(to t = {saddle.t_max:g} s and {focus.t_max:g} s) and forward with the {saddle.integrator} "
+            f"integrator at h = {saddle.step:g} s; R_d = I, omega_d = {spin:g} e3 rad/s (the section's "
+            f"constant reference; the manoeuvre's segments do not enter). d is the distance "
+            f"{eq('eq:dmet')}, which adds the dimensionless Psi to |omega - omega_d| in rad/s; |x_u| is the "
+            "size of a point's component along the true unstable subspace. Shown by: "
+            + cmd("manifold", "--json")
+            + "; "
+            + cmd("manifold", "--equilibrium", "desired", "--json")
         ),
-        summary={"antipodal": saddle, "desired": focus},
+        summary={"antipodal": saddle.to_dict(), "desired": focus.to_dict()},
         rows=rows,
         figures=figures,
         findings=findings,
         files=["manifold.json", "flows_saddle.nc", "flows_focus.nc"],
+        banner=banner(sc, ["flows"]),
     )
 
 

@@ -1,0 +1,246 @@
+"""The report's words for a scenario: its parameters with units, how it differs from the
+paper's, the "Shown by" commands that reproduce a result, and equation numbers.
+
+Which paper comparisons apply: every study declares the parameter groups its numbers
+depend on (:data:`DEPENDS`); the paper's printed values are put beside pdav's only where
+the scenario agrees with the paper's in all of them. The closed loop with a perfect
+controller model does not depend on the plant (eq:u cancels it exactly, eq:cld), so the
+linearization, the frequency estimate and the flows near the equilibria depend on the
+gains, the spin and whether the controller's model is the plant; the tracking run depends
+on everything.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shlex
+from collections.abc import Iterable
+from functools import lru_cache
+
+from pdav.model.params import Scenario
+
+__all__ = [
+    "GROUPS",
+    "DEPENDS",
+    "differences",
+    "paper_applies",
+    "banner",
+    "parameter_rows",
+    "scenario_toml",
+    "Commands",
+    "eq",
+    "describe_manoeuvre",
+]
+
+#: parameter groups, in the order the parameters table lists them
+GROUPS = ("plant", "controller model", "gains", "spin", "manoeuvre", "integrator", "initial state")
+
+#: the groups each quantity's value depends on
+DEPENDS: dict[str, tuple[str, ...]] = {
+    "tracking": GROUPS,
+    "linearization": ("gains", "spin", "controller model"),
+    "estimate": ("gains", "spin", "controller model"),
+    "flows": ("gains", "spin", "controller model", "integrator"),
+}
+
+
+@lru_cache(maxsize=1)
+def _paper() -> Scenario:
+    from pdav.io.scenario import paper_scenario
+
+    return paper_scenario()
+
+
+def _group_values(sc: Scenario) -> dict[str, object]:
+    ref = sc.reference
+    return {
+        "plant": sc.plant,
+        "controller model": sc.controller_plant,
+        "gains": sc.gains,
+        "spin": ref.spin,
+        "manoeuvre": (ref.kind, ref.hold, ref.segments),
+        "integrator": sc.integrator,
+        "initial state": (sc.initial.rotation_vector, _initial_omega(sc)),
+    }
+
+
+def _initial_omega(sc: Scenario) -> tuple[float, float, float]:
+    return sc.initial.omega if sc.initial.omega is not None else (0.0, 0.0, float(sc.reference.spin))
+
+
+def differences(sc: Scenario) -> tuple[str, ...]:
+    """The groups of :data:`GROUPS` in which ``sc`` differs from the paper's scenario."""
+    mine, paper = _group_values(sc), _group_values(_paper())
+    out = [g for g in GROUPS if mine[g] != paper[g]]
+    if "controller model" in out and sc.controller_model is None and "plant" in out:
+        out.remove("controller model")  # the controller knows the plant, as in the paper
+    return tuple(out)
+
+
+def paper_applies(sc: Scenario, quantity: str) -> bool:
+    """Whether the paper's printed values apply to ``quantity`` (a :data:`DEPENDS` key)."""
+    return not set(differences(sc)) & set(DEPENDS[quantity])
+
+
+def banner(sc: Scenario, quantities: Iterable[str]) -> str:
+    """One sentence saying which paper comparisons are left out and why ('' if none)."""
+    diff = differences(sc)
+    gone = [q for q in quantities if set(diff) & set(DEPENDS[q])]
+    if not gone:
+        return ""
+    why = sorted(set(diff) & {g for q in gone for g in DEPENDS[q]}, key=GROUPS.index)
+    return (
+        "The paper's printed values are not shown beside pdav's for the "
+        + ", ".join(gone)
+        + ": this scenario's "
+        + ", ".join(why)
+        + (" differs" if len(why) == 1 else " differ")
+        + " from the paper's, and these numbers depend on "
+        + ("it." if len(why) == 1 else "them.")
+    )
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def _vec(v: Iterable[float]) -> str:
+    return "(" + ", ".join(_fmt(x) for x in v) + ")"
+
+
+def describe_manoeuvre(sc: Scenario) -> str:
+    """The reference in words, e.g. '90 deg about E1 (2 s), then ... 0.5 s hold, spin 1000 rad/s'."""
+    ref = sc.reference
+    names = {(1.0, 0.0, 0.0): "E1", (0.0, 1.0, 0.0): "E2", (0.0, 0.0, 1.0): "E3"}
+    parts = []
+    for s in ref.segments:
+        axis = tuple(float(x) for x in s.unit_axis)
+        where = names.get(axis, "axis " + _vec(axis))
+        parts.append(f"{_fmt(s.angle_deg)} deg about {where} ({_fmt(s.duration)} s)")
+    seg = ", then ".join(parts) if parts else "no pointing segment"
+    kind = "literal reference (R_d without spin)" if ref.kind == "paper" else "consistent reference"
+    return (
+        f"{seg}, then a {_fmt(ref.hold)} s hold ({_fmt(ref.duration)} s in all); "
+        f"spin omega_d = {_fmt(ref.spin)} rad/s; {kind}"
+    )
+
+
+def parameter_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
+    """``(group, parameter, value, unit)`` for every parameter of the resolved scenario."""
+    p, g, ref, integ = sc.plant, sc.gains, sc.reference, sc.integrator
+    rows: list[tuple[str, str, str, str]] = []
+
+    def plant_rows(group: str, pl) -> None:
+        rows.extend(
+            [
+                (group, "inertia J (eq:Ji)", "; ".join(_vec(r) for r in pl.inertia), "kg m^2"),
+                (group, "mass m", _fmt(pl.mass), "kg"),
+                (group, "arm d (pivot to centre of mass along e3)", _fmt(pl.arm), "m"),
+                (group, "gravity g", _fmt(pl.gravity), "m/s^2"),
+                (group, "propeller torque M_p (body)", _vec(pl.propeller_torque), "N m"),
+                (group, "thrust F_p (body)", _vec(pl.thrust), "N"),
+            ]
+        )
+
+    plant_rows("plant", p)
+    if sc.controller_model is None:
+        rows.append(("controller model", "the plant the controller believes in", "the plant itself", ""))
+    else:
+        plant_rows("controller model", sc.controller_model)
+    rows += [
+        ("gains (eq:gains)", "Lambda", _fmt(g.Lambda), "1/s^2"),
+        ("gains (eq:gains)", "eta", _fmt(g.eta), "1/s"),
+        ("gains (eq:gains)", "gamma", _fmt(g.gamma), "1/s"),
+        ("reference", "kind", ref.kind, ""),
+        ("reference", "spin omega_d", _fmt(ref.spin), "rad/s"),
+        ("reference", "final hold", _fmt(ref.hold), "s"),
+    ]
+    for k, s in enumerate(ref.segments, 1):
+        rows.append(
+            (
+                "reference",
+                f"segment {k}: axis, angle, duration",
+                f"{_vec(s.axis)}, {_fmt(s.angle_deg)} deg, {_fmt(s.duration)} s",
+                "1, deg, s",
+            )
+        )
+    rows += [
+        ("integrator", "method", integ.method, ""),
+        ("integrator", "step h", _fmt(integ.step), "s"),
+        ("integrator", "sample rate", _fmt(integ.sample_rate), "Hz"),
+    ]
+    if integ.method == "adaptive":
+        rows += [("integrator", "rtol", _fmt(integ.rtol), "1"), ("integrator", "atol", _fmt(integ.atol), "1")]
+    rows += [
+        ("initial state", "rotation vector of R(0)", _vec(sc.initial.rotation_vector), "rad"),
+        (
+            "initial state",
+            "body rate omega(0)",
+            _vec(_initial_omega(sc)) + ("" if sc.initial.omega is not None else " (spin e3)"),
+            "rad/s",
+        ),
+    ]
+    return rows
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        f = float(v)
+        if not math.isfinite(f):
+            raise ValueError(f"{v!r} cannot be written to a scenario file")
+        return repr(f)
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def scenario_toml(sc: Scenario) -> str:
+    """The resolved scenario as a scenario file (:func:`pdav.io.scenario.load_scenario` reads it back)."""
+    from pdav.io.scenario import scenario_to_dict
+
+    d = scenario_to_dict(sc)
+    lines = ["# the resolved scenario of this report (pdav reproduce wrote it)"]
+    for section in ("plant", "controller_model", "gains", "reference", "integrator", "initial"):
+        if section not in d:
+            continue
+        lines.append(f"\n[{section}]")
+        for key, value in d[section].items():
+            if value is None:
+                continue
+            if section == "reference" and key == "segments":
+                segs = ",\n".join("  " + _toml_value(s) for s in value)
+                lines.append(f"segments = [\n{segs},\n]" if value else "segments = []")
+                continue
+            lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+@dataclasses.dataclass(frozen=True)
+class Commands:
+    """Builds the "Shown by" command lines: ``--scenario FILE`` unless the scenario is the paper's."""
+
+    scenario_file: str | None  # None: the embedded paper scenario
+
+    @classmethod
+    def for_scenario(cls, sc: Scenario, path: str) -> Commands:
+        return cls(None if sc == _paper() else path)
+
+    def __call__(self, command: str, *options: str) -> str:
+        parts = ["pdav", command]
+        if self.scenario_file is not None:
+            parts += ["--scenario", self.scenario_file]
+        parts += list(options)
+        return " ".join(shlex.quote(p) if p and not p.startswith("--") else p for p in parts)
+
+
+def eq(label: str) -> str:
+    """``label`` with the paper's equation number beside it, e.g. ``eq:freqest (39)``
+    (:func:`pdav.equation_numbers.cite`; docs/equations.md)."""
+    from pdav.equation_numbers import cite
+
+    return cite(label)

@@ -1,0 +1,220 @@
+"""The public API does not trap: names resolve, none hides a submodule, ``import pdav`` is
+light, and float64 is on whenever pdav code uses JAX (docs/design.md items 9 and 10)."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import importlib.metadata
+import pkgutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+import pdav
+
+SRC = Path(pdav.__file__).resolve().parent
+HEAVY = ("jax", "jaxlib", "diffrax", "matplotlib", "xarray", "dask", "distributed", "plotly", "scipy")
+HEAVY += ("numba",)
+
+#: Known shadows still to be fixed: (package, name). ``pdav.report.reproduce`` is the
+#: function, hiding the module pdav/report/reproduce.py.
+KNOWN_SHADOWS = {("pdav.report", "reproduce")}
+
+#: Modules that import JAX but not yet pdav._jax (others are editing them); each entry
+#: flips to a failure (strict xfail) once the line is in, so delete it then.
+AWAITING_JAX_LINE = {
+    "model/arrays.py",
+    "model/closed_loop.py",
+    "model/control.py",
+    "model/plant.py",
+    "model/reference.py",
+    "integrate/batch.py",
+    "integrate/sampled.py",
+    "analysis/linear_model.py",
+    "analysis/iosys.py",
+    "analysis/margins.py",
+    "analysis/sampling.py",
+    "_rebind.py",
+}
+
+
+def _fresh(code: str) -> str:
+    """Run ``code`` in a fresh interpreter (nothing imported yet) and return its stdout."""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
+def _packages() -> list[types.ModuleType]:
+    pkgs = [pdav]
+    for info in pkgutil.walk_packages(pdav.__path__, "pdav."):
+        if info.ispkg:
+            pkgs.append(importlib.import_module(info.name))
+    return pkgs
+
+
+def _shadows() -> list[tuple[str, str]]:
+    """``(package, name)`` where a name of ``package.__all__`` is not the submodule of the
+    same name that the package has."""
+    found = []
+    for pkg in _packages():
+        subs = {m.name for m in pkgutil.iter_modules(pkg.__path__)}
+        for name in getattr(pkg, "__all__", ()):
+            if name in subs and not isinstance(getattr(pkg, name), types.ModuleType):
+                found.append((pkg.__name__, name))
+    return found
+
+
+def test_every_public_name_resolves():
+    assert len(pdav.__all__) == len(set(pdav.__all__))
+    for pkg in _packages():
+        for name in getattr(pkg, "__all__", ()):
+            assert getattr(pkg, name) is not None, f"{pkg.__name__}.{name}"
+    assert set(pdav.__all__) <= set(dir(pdav))
+    with pytest.raises(AttributeError):
+        pdav.no_such_name  # noqa: B018
+
+
+def test_static_all_matches_the_lazy_tables():
+    import pdav.integrate
+
+    assert set(pdav.__all__) == {"__version__", "so3", *pdav._EXPORTS}
+    assert set(pdav.integrate.__all__) == set(pdav.integrate._EXPORTS)
+
+
+def test_the_first_names_a_user_needs_are_exported():
+    from pdav.integrate.simulate import SimulationResult, simulate
+    from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
+
+    assert pdav.simulate is simulate and pdav.SimulationResult is SimulationResult
+    assert pdav.load_scenario is load_scenario and pdav.paper_scenario is paper_scenario
+    assert pdav.scenario_to_dict is scenario_to_dict
+    assert pdav.load_scenario(None) == pdav.paper_scenario()
+
+
+def test_no_public_name_shadows_a_submodule():
+    bad = [s for s in _shadows() if s not in KNOWN_SHADOWS]
+    assert not bad, bad
+    # the trap of issue 10: pdav.errors was the function control.errors
+    import pdav.errors
+
+    assert isinstance(pdav.errors, types.ModuleType) and issubclass(pdav.errors.PdavError, Exception)
+    from pdav.model.control import errors
+
+    assert pdav.error_vectors is errors
+
+
+@pytest.mark.xfail(
+    strict=True, reason="known: pdav.report.__all__ 'reproduce' hides pdav/report/reproduce.py"
+)
+def test_known_shadows_are_gone():
+    assert not [s for s in _shadows() if s in KNOWN_SHADOWS]
+
+
+def test_version_has_one_source():
+    from pdav._version import __version__
+
+    assert pdav.__version__ == __version__ == importlib.metadata.version("pdav")
+
+
+def test_pdav_version_command(capsys):
+    from pdav.cli import main
+
+    main(["--version"])  # exits 0: main only calls sys.exit on a nonzero code
+    assert capsys.readouterr().out.strip() == f"pdav {pdav.__version__}"
+
+
+def test_import_pdav_and_the_cli_load_nothing_heavy():
+    """``import pdav`` (and the CLI, whose --help must answer at once) load no JAX,
+    matplotlib, xarray, Dask, plotly, SciPy or Numba: the front is lazy."""
+    out = _fresh(
+        f"import sys, pdav; a = sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r}); "
+        f"import pdav.cli; b = sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r}); "
+        "print(len(a), len(b), a[:5], b[:5])"
+    )
+    assert out.startswith("0 0 "), out
+
+
+def test_x64_is_on_when_pdav_code_uses_jax():
+    """A fresh process that imports one JAX-using pdav module (without ``import jax``
+    first, without the package front importing anything) computes in float64."""
+    out = _fresh(
+        "import pdav.model.equilibria as e, pdav.io.scenario as s, jax; "
+        "eq = e.equilibrium(s.paper_scenario(), 'antipodal'); "
+        "print(jax.config.jax_enable_x64, eq.R.dtype, eq.omega.dtype)"
+    )
+    assert out.split() == ["True", "float64", "float64"]
+    out = _fresh("import pdav.so3 as so3, jax.numpy as jnp; print(so3.hat(jnp.ones(3)).dtype)")
+    assert out.strip() == "float64"
+
+
+def _jax_modules() -> list[str]:
+    """Modules (relative to src/pdav) with any import of jax, jaxlib, diffrax or equinox."""
+    names = []
+    for path in sorted(SRC.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            mods = []
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                mods = [node.module or ""]
+            if any(m.split(".")[0] in ("jax", "jaxlib", "diffrax", "equinox") for m in mods):
+                names.append(path.relative_to(SRC).as_posix())
+                break
+    return [n for n in names if n != "_jax.py"]
+
+
+def _jax_line_first(rel: str) -> bool:
+    """An ``import pdav._jax`` precedes (in line order) the module's first JAX import; a
+    module that imports JAX only inside a function may import the switch there."""
+    first_jax, switch = None, None
+    for node in ast.walk(ast.parse((SRC / rel).read_text())):
+        if isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            mods = [node.module or ""]
+        else:
+            continue
+        if "pdav._jax" in mods:
+            switch = min(node.lineno, switch or node.lineno)
+        if any(m.split(".")[0] in ("jax", "jaxlib", "diffrax", "equinox") for m in mods):
+            first_jax = min(node.lineno, first_jax or node.lineno)
+    return switch is not None and first_jax is not None and switch < first_jax
+
+
+def test_jax_modules_are_found():
+    mods = _jax_modules()
+    assert "so3.py" in mods and "analysis/floquet.py" in mods  # the scan is not vacuous
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="pdav._jax line not yet added"))
+        if m in AWAITING_JAX_LINE
+        else m
+        for m in _jax_modules()
+    ],
+)
+def test_every_jax_module_imports_the_x64_switch_first(rel):
+    assert _jax_line_first(rel), f"src/pdav/{rel}: add `import pdav._jax  # noqa: F401` above `import jax`"
+
+
+def test_jax_cache_folder_follows_the_environment(monkeypatch, tmp_path):
+    from pdav._jax import cache_dir
+
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.setenv("PDAV_JAX_CACHE", str(tmp_path))
+    assert cache_dir() == str(tmp_path)
+    monkeypatch.setenv("PDAV_JAX_CACHE", "")
+    assert cache_dir() is None  # empty: off
+    monkeypatch.delenv("PDAV_JAX_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert cache_dir() == str(tmp_path / "pdav" / "jax")
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    assert cache_dir() is None  # JAX reads its own variable

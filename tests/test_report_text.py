@@ -1,0 +1,87 @@
+"""The report's words for a scenario: differences from the paper, banners, parameters,
+the scenario file and the "Shown by" commands; one cheap study on a short paper scenario."""
+
+import dataclasses
+
+import pytest
+
+from pdav.io.scenario import load_scenario, paper_scenario
+from pdav.model.params import Gains, Plant
+from pdav.report.model import bound
+from pdav.report.scenario_text import (
+    Commands,
+    banner,
+    describe_manoeuvre,
+    differences,
+    paper_applies,
+    parameter_rows,
+    scenario_toml,
+)
+
+
+def short_paper() -> "object":
+    sc = paper_scenario()
+    return dataclasses.replace(sc, reference=sc.reference.with_segment_duration(0.3))
+
+
+def test_the_papers_scenario_differs_in_nothing():
+    sc = paper_scenario()
+    assert differences(sc) == ()
+    assert banner(sc, ["tracking", "linearization"]) == ""
+    assert Commands.for_scenario(sc, "scenario.toml")("simulate", "--json") == "pdav simulate --json"
+    assert "90 deg about E1 (2 s), then 90 deg about E3 (2 s)" in describe_manoeuvre(sc)
+
+
+def test_differences_name_what_differs_and_what_it_affects():
+    sc = short_paper()
+    assert differences(sc) == ("manoeuvre",)
+    # the linearization does not depend on the manoeuvre, the tracking run does
+    assert paper_applies(sc, "linearization") and not paper_applies(sc, "tracking")
+    assert "manoeuvre differs" in banner(sc, ["tracking", "linearization"])
+    other = dataclasses.replace(sc, gains=Gains(gamma=400.0), plant=Plant(mass=0.1))
+    assert differences(other) == ("plant", "gains", "manoeuvre")
+    assert not paper_applies(other, "linearization")
+    cmd = Commands.for_scenario(other, "scenario.toml")
+    assert cmd("manifold", "--method", "true", "--json") == (
+        "pdav manifold --scenario scenario.toml --method true --json"
+    )
+
+
+def test_parameters_have_units_and_the_scenario_file_reads_back(tmp_path):
+    sc = dataclasses.replace(short_paper(), controller_model=Plant(mass=0.07))
+    rows = parameter_rows(sc)
+    assert all(len(r) == 4 for r in rows)
+    units = {name: unit for _, name, _, unit in rows}
+    assert units["spin omega_d"] == "rad/s" and units["step h"] == "s" and units["Lambda"] == "1/s^2"
+    assert any(g == "controller model" and "0.07" in v for g, _, v, _ in rows)
+    path = tmp_path / "scenario.toml"
+    path.write_text(scenario_toml(sc))
+    assert load_scenario(path) == sc
+
+
+def test_a_bound_is_met_or_exceeded_not_a_signed_difference():
+    assert bound(8e-5, 4.9e-5).startswith("meets the bound")
+    assert bound(6e-3, 7e-3).startswith("exceeds the bound")
+
+
+def test_frequency_study_compares_only_what_the_scenario_shares_with_the_paper(tmp_path):
+    """Short segments: the estimate (gains, spin) is the paper's, the measured lines are not."""
+    from pdav.report.studies import frequency_study
+
+    sec = frequency_study(short_paper(), tmp_path)
+    rows = {r.quantity.split(",")[0]: r for r in sec.rows}
+    est = next(r for q, r in rows.items() if q.startswith("f_n"))
+    assert est.paper == "319.18 Hz" and est.difference
+    line = next(r for q, r in rows.items() if q.startswith("line at"))
+    assert line.paper == ""  # the tracking run differs: no paper value beside it
+    assert "manoeuvre" in sec.banner
+    assert all("--scenario scenario.toml" in f.command for f in sec.findings)
+
+
+@pytest.mark.parametrize("name", ["rk4", "rkmk4", "lgvi"])
+def test_one_integrator_vocabulary(name):
+    from pdav.model.params import integrator_name
+
+    assert integrator_name(name) in ("rkmk4", "lgvi")
+    with pytest.raises(Exception, match="must be one of"):
+        integrator_name("euler")
