@@ -31,6 +31,8 @@ import platform
 import time
 from functools import partial
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -27,6 +27,8 @@ import json
 import os
 import time
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import numpy as np
 from scipy.integrate import solve_ivp
 

@@ -27,18 +27,11 @@ KNOWN_SHADOWS = {("pdav.report", "reproduce")}
 #: Modules that import JAX but not yet pdav._jax (others are editing them); each entry
 #: flips to a failure (strict xfail) once the line is in, so delete it then.
 AWAITING_JAX_LINE = {
-    "model/arrays.py",
-    "model/closed_loop.py",
-    "model/control.py",
-    "model/plant.py",
-    "model/reference.py",
-    "integrate/batch.py",
     "integrate/sampled.py",
     "analysis/linear_model.py",
     "analysis/iosys.py",
     "analysis/margins.py",
     "analysis/sampling.py",
-    "_rebind.py",
 }
 
 

@@ -104,7 +104,7 @@ def test_sliding_variable_decays_exactly_with_a_consistent_reference():
 
 
 def test_sliding_variable_is_driven_with_the_papers_reference():
-    # DESIGN item 3: with R_d not spinning, ds/dt + gamma s = -eta R^T R_d S(omega_Rd) omega_d != 0
+    # docs/design.md item 3: with R_d not spinning, ds/dt + gamma s = -eta R^T R_d S(omega_Rd) omega_d != 0
     sc = Scenario(
         reference=Reference(kind="paper", segments=(Segment(duration=0.05),), hold=0.0),
         initial=Initial(rotation_vector=(0.02, -0.01, 0.3), omega=(3.0, -2.0, 990.0)),

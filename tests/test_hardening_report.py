@@ -183,7 +183,9 @@ def test_injected_script_in_a_cached_plotly_spec_does_not_run(tmp_path):
     parsed.feed(html)
     run = [text for attrs, text in parsed.scripts if attrs.get("type") is None]
     data = [text for attrs, text in parsed.scripts if attrs.get("type") == "application/json"]
-    assert len(run) == 2  # plotly.js and the loader, nothing the payload opened
+    # the loader only, nothing the payload opened: plotly.js is a gzip data block
+    # (type application/octet-stream) that the loader inflates and runs
+    assert len(run) == 1
     assert "pwned" not in "".join(run)
     # the data block still carries the exact string (escaping loses nothing)
     assert json.loads(data[0])["data"][0]["name"] == PAYLOAD

@@ -58,7 +58,7 @@ def test_body_poles_are_the_true_exponents(which, gains):
     lam, eta, gam, spin = gains
     sc = _scenario(lam, eta, gam)
     poles = control.poles(linear_model(sc, which, "body", spin=spin).to_control())
-    tilt = -lam / eta if which == "desired" else (lam + 2.0) / eta  # DESIGN item 6
+    tilt = -lam / eta if which == "desired" else (lam + 2.0) / eta  # docs/design.md item 6
     want = np.array([tilt, tilt, -gam, -gam, -gam, 0.0], dtype=complex)
     # closed form against LAPACK on the autodiff matrix; a double root loses at most
     # half the digits (sqrt(eps) ~ 1e-8), inside the 1e-6

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -58,7 +59,9 @@ def test_sections_parse_and_absent_sections_leave_the_scenario_unchanged(paper):
     assert sc.sensors.seed == 7 and implementation_warnings(sc) == []
     # no section: the dict (hence the digest and every cache key and figure) is as before
     assert set(scenario_to_dict(paper)) == {"plant", "gains", "reference", "integrator", "initial"}
-    assert scenario_digest(parse_scenario({})) == scenario_digest(paper) or True  # paper.toml sets values
+    bare = dataclasses.replace(sc, implementation=None, actuator=None, sensors=None)
+    assert scenario_to_dict(bare) == scenario_to_dict(parse_scenario({}))
+    assert scenario_digest(bare) == scenario_digest(parse_scenario({}))
     assert "implementation" in scenario_to_dict(sc)
 
 
@@ -180,13 +183,18 @@ def test_held_flow_is_fourth_order_in_the_step(paper):
     z0 = jnp.asarray([0.0, 0.0, 0.0])
     c = jnp.asarray([0.02, -0.01, 0.005])
 
-    def run(m):
-        lay = hold_layout(impl, act, m)
-        R, w, _ = held_flow(p, R0, w0, z0, c, jnp.asarray(impl.period), m, acts, lay)
-        return np.concatenate([np.asarray(R).ravel(), np.asarray(w) / 1000.0])
+    ms = (16, 32, 64, 512)
 
-    ref = run(512)
-    errs = [np.abs(run(m) - ref).max() for m in (16, 32, 64)]
+    @jax.jit
+    def run(R0, w0, z0, c):  # noqa: N803 - one compilation for every step count
+        out = []
+        for m in ms:
+            R, w, _ = held_flow(p, R0, w0, z0, c, impl.period, m, acts, hold_layout(impl, act, m))
+            out.append(jnp.concatenate([R.ravel(), w / 1000.0]))
+        return out
+
+    *runs, ref = (np.asarray(x) for x in run(R0, w0, z0, c))
+    errs = [np.abs(x - ref).max() for x in runs]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 3.7) & (orders < 4.3)), orders
 
@@ -230,3 +238,95 @@ def test_one_degree_step_diverges_below_and_converges_above_the_critical_rate(pa
 def test_sampled_loop_needs_an_implementation(paper):
     with pytest.raises(ParameterError):
         simulate_sampled(paper, duration=0.01)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["sampling", "--omega-d", "1:2"], "START:STOP:N"),
+        (["sampling", "--omega-d", "-5:5:3"], "omega_d = 0"),
+    ],
+)
+def test_cli_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
+    from pdav.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and needle in err and err.count("\n") == 1
+
+
+def test_cli_rejects_a_bad_section_before_any_work(capsys, tmp_path):
+    from pdav.cli import main
+
+    f = tmp_path / "bad.toml"
+    f.write_text("[implementation]\nsample_rate = 1000.0\n[actuator]\nbandwidth_hz = -5.0\n")
+    with pytest.raises(SystemExit) as e:
+        main(["sampling", "--scenario", str(f), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "bandwidth_hz" in err and not (tmp_path / "o").exists()
+
+
+# --------------------------------------------------------------------------- semantics
+
+
+def _short(paper, **hardware):
+    """A 0.3 s quarter turn and a 0.1 s hold at 2 kHz: cheap runs of the sampled loop."""
+    seg = dataclasses.replace(paper.reference.segments[0], duration=0.3)
+    ref = dataclasses.replace(paper.reference, segments=(seg,), hold=0.1)
+    return dataclasses.replace(
+        paper, reference=ref, implementation=Implementation(sample_rate=2000.0), **hardware
+    )
+
+
+def test_delay_holds_each_command_from_t_k_plus_delay(paper):
+    """delay = 1.5 T: on [t_k, t_k + T/2) the torque is u_{k-2} (zero for k < 2)."""
+    sc = _short(paper)
+    sc = dataclasses.replace(sc, implementation=Implementation(sample_rate=2000.0, delay=1.5 / 2000.0))
+    res = simulate_sampled(sc, duration=0.02, steps_per_sample=8)
+    np.testing.assert_array_equal(res.torque[:2], 0.0)
+    np.testing.assert_array_equal(res.torque[2:], res.u[:-2])
+
+
+def test_saturation_bounds_the_torque_and_is_inactive_above_the_peak(paper):
+    sc = _short(paper)
+    free = simulate_sampled(sc, steps_per_sample=8)
+    peak = np.abs(free.u).max(axis=0)
+    lim = tuple(0.5 * peak)
+    sat = simulate_sampled(dataclasses.replace(sc, actuator=Actuator(torque_limit=lim)), steps_per_sample=8)
+    assert np.all(np.abs(sat.torque) <= np.asarray(lim))
+    assert np.any(np.isclose(np.abs(sat.torque), np.asarray(lim)[None, :], rtol=0, atol=0))
+    loose = Actuator(torque_limit=tuple(1.01 * peak))
+    same = simulate_sampled(dataclasses.replace(sc, actuator=loose), steps_per_sample=8)
+    np.testing.assert_array_equal(same.omega, free.omega)
+
+
+def test_gyro_reading_is_bias_plus_seeded_noise_clipped_to_the_range(paper):
+    from pdav.model.implementation import Sensors, noise_samples
+
+    sens = Sensors(gyro_noise_density=1e-3, gyro_bias=(0.01, -0.02, 0.0), seed=11)
+    sc = _short(paper, sensors=sens)
+    res = simulate_sampled(sc, duration=0.01, steps_per_sample=8)
+    n = noise_samples(sens, res.u.shape[0])
+    sigma = 1e-3 * math.sqrt(2000.0)  # density * sqrt(sample_rate)
+    expect = res.omega[:-1] + np.asarray(sens.gyro_bias) + sigma * n[:, :3]
+    np.testing.assert_allclose(res.omega_meas, expect, rtol=0, atol=1e-12)
+    again = simulate_sampled(sc, duration=0.01, steps_per_sample=8)
+    np.testing.assert_array_equal(again.omega_meas, res.omega_meas)  # reproducible from the seed
+    clipped = dataclasses.replace(sens, gyro_range=35.0)
+    res2 = simulate_sampled(dataclasses.replace(sc, sensors=clipped), duration=0.01, steps_per_sample=8)
+    np.testing.assert_array_equal(res2.omega_meas[:, 2], 35.0)  # a 2000 deg/s gyro at 1000 rad/s
+
+
+def test_torque_margin_brackets_a_failure(paper):
+    """The bisection's two bracketing runs: the smaller limit fails, the larger succeeds,
+    within rtol; the unlimited run succeeds with the peak demand above the found limit."""
+    from pdav.analysis.saturation import torque_margin
+
+    tm = torque_margin(_short(paper), steps_per_sample=8, rtol=0.02)
+    assert tm.unlimited_error_deg <= tm.max_error_deg <= tm.tolerance_deg < tm.failing_error_deg
+    assert tm.failing_limit[0] < tm.min_limit[0] <= 1.02 * tm.failing_limit[0]
+    assert tm.min_limit[0] <= max(tm.peak_torque) * 1.001

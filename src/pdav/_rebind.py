@@ -71,6 +71,8 @@ def source_digest(*modules: types.ModuleType) -> str:
 
 def jax_primitives() -> dict[str, Any]:
     """The primitives of the JAX backends (``jnp``; ``select`` is ``jnp.where``)."""
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
     import jax.numpy as jnp
 
     return {

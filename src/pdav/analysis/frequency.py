@@ -402,9 +402,7 @@ def measure(res: SimulationResult, *, n_peaks: int = 5, highpass_hz: float = 20.
     return out
 
 
-def line_near(
-    spec: Spectrum, hz: float, halfwidth_hz: float, *, above: float = 0.0
-) -> SpectralPeak | None:
+def line_near(spec: Spectrum, hz: float, halfwidth_hz: float, *, above: float = 0.0) -> SpectralPeak | None:
     """The interpolated local maximum of ``spec`` nearest ``hz`` within ``hz +- halfwidth_hz``
     whose amplitude exceeds ``above`` (signal units); ``None`` if there is none."""
     pk = find_peaks(

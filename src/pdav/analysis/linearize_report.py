@@ -136,7 +136,6 @@ class LinearizeReport:
             ),
         }
 
-
     def _floquet_dict(self) -> dict[str, Any]:
         fl = self.floquet
         if fl is None:

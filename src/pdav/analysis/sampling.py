@@ -219,8 +219,12 @@ _map = jax.jit(_chart_map, static_argnames=("lay",))
 
 
 def _lin_layout(pt: LoopPoint, steps: int | None) -> HoldLayout:
-    # small signals never reach the rate limit or the torque limit: the lag alone
+    # small signals never reach the rate limit or the torque limit: the lag alone. With a
+    # delay fraction each sub-interval gets the full step count, so the layout (a static
+    # argument: one compilation each) does not change with the delay being bisected
     lay = pt.layout(steps)
+    if lay.split:
+        lay = lay._replace(m1=lay.m1 + lay.m2, m2=lay.m1 + lay.m2)
     return lay._replace(rate=False)
 
 

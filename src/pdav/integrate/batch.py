@@ -34,6 +34,8 @@ from collections.abc import Callable
 from functools import partial
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -33,13 +33,14 @@ __all__ = ["pack", "run_chunk", "tracking_kernels", "flow_kernels", "batch_run",
 
 _NB = numba_backend()
 _jit = nb.njit(**NUMBA_OPTIONS)
+_jit_inline = nb.njit(**NUMBA_OPTIONS, inline="always")  # see pdav.model.backends.NUMBA_INLINE
 _closed_loop = _NB.closed_loop
 _closed_loop_at = _NB.closed_loop_at
 _reference = _NB.reference
 _dot = _NB.dot
 
 
-@_jit
+@_jit_inline
 def _tracking_field(t, R, w, args):
     """eq:cld through eq:u and eq:eom; aux: ``(Psi, e_omega3, u1, u2, u3, |u|)``."""
     plant, model, gains, ref, r_start = args
@@ -65,7 +66,9 @@ def _build(field, n_diag: int, prefix: str) -> types.SimpleNamespace:
     # threads run chunks side by side (the kernels release the GIL), so the rows of one call
     # stay on one core: no nested parallelism inside Dask workers or the local thread pool
     prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=n_diag, prange=range)
-    compile_fn = _jit
+
+    def compile_fn(f):  # the step and the reductions inlined into the loops (~20 % a step)
+        return _jit_inline(f) if f.__name__ in ("rkmk4_step", "reduce_flow") else _jit(f)
     digest = source_digest(so3_scalar, equations, kernel_source, sys.modules[__name__])
     return build_backend(kernel_source, prims, compile_fn, prefix=f"{prefix}{digest}_")
 
@@ -79,7 +82,7 @@ def tracking_kernels() -> types.SimpleNamespace:
 _flow_distances = _NB.flow_distances
 
 
-@_jit
+@_jit_inline
 def _flow_field(t, R, w, args):
     """The closed loop with aux ``(d_desired, d_saddle, Psi)`` (eq:dmet, eq:psi)."""
     plant, model, gains, ref, r_start = args
@@ -88,10 +91,38 @@ def _flow_field(t, R, w, args):
     return wdot, _flow_distances(R, w, q_d, om_d, psi)
 
 
+@_jit_inline
+def _held_flow_field(t, R, w, args):
+    """:func:`_flow_field` for a reference that does not move: its state is evaluated once,
+    before the loop (``args = (plant, model, gains, (R_d, q_d, q_d_dot, omega_d, omega_d_dot))``)."""
+    plant, model, gains, rs = args
+    r_d, q_d, q_d_dot, om_d, om_d_dot = rs
+    wdot, psi, _, _ = _closed_loop_at(R, w, plant, model, gains, r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return wdot, _flow_distances(R, w, q_d, om_d, psi)
+
+
 @functools.cache
 def flow_kernels() -> types.SimpleNamespace:
     """Kernels of flows reduced on the fly (basin maps, sweeps): aux ``(d_des, d_saddle, Psi)``."""
     return _build(_flow_field, 6, "flow_")
+
+
+@functools.cache
+def held_flow_kernels() -> types.SimpleNamespace:
+    """:func:`flow_kernels` for a constant reference (convergence maps hold ``R_d``)."""
+    return _build(_held_flow_field, 6, "hflow_")
+
+
+def _is_held(ref: np.ndarray) -> bool:
+    """True when the reference table describes a constant reference: the paper's kind (the
+    consistent one turns ``R_d`` at the spin) with every segment angle zero."""
+    from pdav.model import layout
+
+    if ref[layout.REF_CONSISTENT] > 0.5:
+        return False
+    n = (len(ref) - layout.REF_SEG0) // layout.SEG_STRIDE
+    angles = ref[layout.REF_SEG0 + layout.SEG_ANGLE :: layout.SEG_STRIDE][:n]
+    return bool(np.all(angles == 0.0))
 
 
 def run_chunk(t0, i0, R0, w0, h, n_samples, sps, plant, model, gains, ref, r_start):
@@ -122,14 +153,19 @@ def batch_run(
     slices of about :data:`SLICE_STEPS` trajectory-steps, and ``stop()`` (if given) is asked
     between slices: when it returns true a :class:`KeyboardInterrupt` is raised.
     """
-    k = flow_kernels()
+    plant, model, gains, ref, r_start = packed
+    if _is_held(ref):  # the reference's state, once: the same numbers as evaluating it per step
+        k = held_flow_kernels()
+        args = (plant, model, gains, _reference(float(t0), ref, r_start))
+    else:
+        k = flow_kernels()
+        args = tuple(packed)
     b = R0.shape[0]
     R = np.ascontiguousarray(np.asarray(R0, dtype=np.float64).reshape(b, 9)).copy()
     w = np.ascontiguousarray(np.asarray(w0, dtype=np.float64)).copy()
     ired = np.full((b, 3), -1, dtype=np.int64)
     fred = np.empty((b, 3))
     fred[:, 0], fred[:, 1], fred[:, 2] = np.inf, -np.inf, np.nan
-    args = tuple(packed)
     per_call = max(1, SLICE_STEPS // max(b, 1))
     i = 0
     while i < n_steps:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax.numpy as jnp
 import numpy as np
 from jax import Array

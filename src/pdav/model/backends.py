@@ -27,12 +27,20 @@ from pdav import so3_scalar
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
 from pdav.model import equations
 
-__all__ = ["numba_backend", "jax_backend", "numpy_backend", "numba_primitives", "NUMBA_OPTIONS"]
+__all__ = ["numba_backend", "jax_backend", "numpy_backend", "numba_primitives", "NUMBA_OPTIONS", "NUMBA_INLINE"]
 
 #: Options of every Numba compilation of the source. ``error_model="numpy"``: a division by
 #: zero gives inf/NaN as in the other backends instead of raising (``select`` evaluates both
 #: of its sides); ``fastmath`` stays off so that every backend rounds alike.
 NUMBA_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+#: Source functions that Numba inlines into their callers at its own IR level. They return
+#: nested tuples; compiled as separate functions their results travel through memory with
+#: an error check per call, and LLVM does not inline across Numba's function boundaries:
+#: measured on the paper scenario's RKMK4 kernel, inlining these five (plus the kernels'
+#: vector fields) makes a step 2.2x faster for ~2 s more compilation (cached on disk).
+NUMBA_INLINE = frozenset({"reference", "errors", "control_torque", "closed_loop_at", "closed_loop"})
 
 
 @functools.cache
@@ -65,7 +73,12 @@ def numba_backend() -> types.SimpleNamespace:
     import numba as nb
 
     prefix = f"nb_{source_digest(so3_scalar, equations)}_"
-    return build_backend(equations, numba_primitives(), nb.njit(**NUMBA_OPTIONS), prefix=prefix)
+    jit, jit_inline = nb.njit(**NUMBA_OPTIONS), nb.njit(**NUMBA_OPTIONS, inline="always")
+
+    def compile_fn(f):
+        return jit_inline(f) if f.__name__ in NUMBA_INLINE else jit(f)
+
+    return build_backend(equations, numba_primitives(), compile_fn, prefix=prefix)
 
 
 @functools.cache

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 from jax import Array
 
 from pdav.model.arrays import GainArrays, PlantArrays, gain_arrays, plant_arrays
@@ -60,13 +62,13 @@ def closed_loop_rhs(la: LoopArrays, t: Array, R: Array, omega: Array) -> Array:
     return from_vec(wdot)
 
 
-def cld_rhs(gains: GainArrays, ref_arrays: ReferenceArrays, t: Array, R: Array, omega: Array) -> Array:  # noqa: N803
+def cld_rhs(gains: GainArrays, ref_arrays: ReferenceArrays, t: Array, R: Array, omega: Array) -> Array:
     """The paper's closed-loop body acceleration eq:cld_1 (independent of J, m, d, M_p)."""
     ref = reference_state(ref_arrays, t)
     return commanded_omega_dot(errors(R, omega, ref, gains), gains)
 
 
-def torque_and_errors(la: LoopArrays, t: Array, R: Array, omega: Array):  # noqa: N803
+def torque_and_errors(la: LoopArrays, t: Array, R: Array, omega: Array):
     """Control torque and the error set at one state, for diagnostics and metrics."""
     ref = reference_state(la.ref, t)
     u, err = control_torque(la.model, la.gains, R, omega, ref)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 from jax import Array
 
 from pdav.model.arrays import GainArrays, PlantArrays

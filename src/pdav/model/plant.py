@@ -7,6 +7,8 @@ arrays (leading batch axes broadcast).
 
 from __future__ import annotations
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 from jax import Array
 
 from pdav.model.arrays import PlantArrays

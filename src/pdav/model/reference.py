@@ -6,7 +6,7 @@ axes, each following the minimum-snap profile ``s(tau) = 35 tau^4 - 84 tau^5 + 7
 Mellinger & Kumar), then a hold. Segments follow one another, so at any time at most one
 is moving; :func:`reference_state` picks it in O(1) instead of composing all of them.
 
-Two kinds (DESIGN item 3):
+Two kinds (docs/design.md item 3):
 
 - ``paper``: ``R_d = R_p(t)`` (the pointing rotation alone), ``omega_d = spin e3`` and
   ``omega_d_dot = 0``, the paper's literal text. ``omega_d`` is then not ``R_d``'s body
@@ -19,6 +19,8 @@ Two kinds (DESIGN item 3):
 from __future__ import annotations
 
 from typing import NamedTuple
+
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
 import jax.numpy as jnp
 import numpy as np

@@ -76,9 +76,12 @@ def _page_png(path: Path) -> bytes:
     from PIL import Image
 
     raw = path.read_bytes()
-    with Image.open(io.BytesIO(raw)) as im:
-        buf = io.BytesIO()
-        im.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE).save(buf, "PNG", optimize=True)
+    try:
+        with Image.open(io.BytesIO(raw)) as im:
+            buf = io.BytesIO()
+            im.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE).save(buf, "PNG", optimize=True)
+    except (OSError, SyntaxError, ValueError, AttributeError):  # not a PNG PIL can decode: as it is
+        return raw
     small = buf.getvalue()
     return small if len(small) < len(raw) else raw
 

@@ -226,7 +226,13 @@ def _show_every_png(sec: Section, stage: Path, written: set[str]) -> Section:
     from pdav.plots._common import caption
     from pdav.report.model import Figure
 
-    figs = [Figure(n, "(no counterpart)", caption(stage / n) or n) for n in extra]
+    def text(n: str) -> str:
+        try:
+            return caption(stage / n) or n
+        except (OSError, SyntaxError, ValueError, AttributeError):  # not a PNG PIL can read
+            return n
+
+    figs = [Figure(n, "(no counterpart)", text(n)) for n in extra]
     return dataclasses.replace(sec, figures=[*sec.figures, *figs])
 
 

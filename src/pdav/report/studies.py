@@ -66,7 +66,10 @@ def _captioned(out: Path, name: str, paper: str, fallback: str) -> Figure:
     if name.endswith(".png") and (out / name).is_file():
         from pdav.plots._common import caption
 
-        text = caption(out / name)
+        try:
+            text = caption(out / name)
+        except (OSError, SyntaxError, ValueError, AttributeError):  # not a PNG PIL can read
+            text = ""
     return Figure(name, paper, text or fallback)
 
 
@@ -226,7 +229,11 @@ def _spectrum_figures(
     pfig.add_vline(x=line_hz, line_dash="dash", line_color="red")
     pfig.add_vline(x=est_hz, line_dash="dot", line_color="green")
     pfig.update_layout(
-        title=f"Hann amplitude spectra; red: {line_label}, green: eq:freqest {est_hz:.2f} Hz",
+        title=(
+            f"Hann amplitude spectra; red: {line_label}, green: eq:freqest {est_hz:.2f} Hz"
+            if paper_hz is not None
+            else f"Hann amplitude spectra; red/green: the line eq:freqest predicts, {est_hz:.2f} Hz"
+        ),
         xaxis={"title": "f (Hz)", "range": [lo, hi]},
         yaxis={"title": "amplitude (rad/s or N m)", "type": "log"},
     )
@@ -278,10 +285,13 @@ def frequency_study(sc: Scenario, out: Path, progress: Progress | None = None) -
         u = unit.get(name, "")
         if e["present"]:
             return f"line at {e['nearest_hz']:.4f} Hz (amplitude {e['amplitude']:.3g} {u})"
-        return (
-            f"absent: band median {e['band_floor']:.2g} {u}, strongest line of the signal "
-            f"{e['strongest_line']:.2g} {u}"
+        top = e.get("strongest_line")
+        strongest = (
+            f"strongest line of the signal {top:.2g} {u}"
+            if top is not None and top == top
+            else "no line stands out of the signal's floor anywhere"
         )
+        return f"absent: band median {e['band_floor']:.2g} {u}, {strongest}"
 
     def lines_of(name: str) -> str:
         pk = rep.spectra[name].peaks[:2] if name in rep.spectra else ()
@@ -405,6 +415,13 @@ def _fmt_z(z: complex) -> str:
     return f"{z.real:.4f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.4f}i"
 
 
+def _printed_z(z: complex) -> str:
+    """A printed eigenvalue with the digits the paper gives (no padding zeros)."""
+    if z.imag == 0.0:
+        return f"{z.real:g}"
+    return f"{z.real:g} {'+' if z.imag >= 0 else '-'} {abs(z.imag):g}i"
+
+
 def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Secs. V-VII: eq:mat at both equilibria, frozen (paper) against the true exponents."""
     import numpy as np
@@ -419,7 +436,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
     n_steps = 2 + spins.size
     reps = {}
     for k, w in enumerate(("desired", "antipodal")):
-        reps[w] = linearize_report(sc, w, None)
+        reps[w] = linearize_report(sc, w, None, with_floquet=True)
         _tick(progress, k + 1, n_steps)
     paper = paper_applies(sc, "linearization")
     rows: list[Row] = []
@@ -431,7 +448,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
             rows.append(
                 Row(
                     f"{which}: lambda_{k + 1} (frozen {eq('eq:mat')}), 1/s",
-                    _fmt_z(complex(pz)) if paper else "",
+                    _printed_z(complex(pz)) if paper else "",
                     _fmt_z(z),
                     (f"|difference| {d:.3g} 1/s" + (" (within the printed rounding)" if d <= 0.05 else ""))
                     if paper
@@ -486,7 +503,9 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
             f"desired true: {fmt(reps['desired'])}; antipodal true: {fmt(reps['antipodal'])} (1/s); "
             "Floquet multipliers agree with exp(lambda T) to "
             f"{reps['desired'].multiplier_vs_body_rel_error:.1g}",
-            cmd("linearize", "--json") + "; " + cmd("linearize", "--equilibrium", "antipodal", "--json"),
+            cmd("linearize", "--floquet", "--json")
+            + "; "
+            + cmd("linearize", "--equilibrium", "antipodal", "--floquet", "--json"),
         ),
         Finding(
             f"The frozen analysis calls the desired equilibrium unstable for |omega_d| > "
@@ -529,7 +548,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
             f"unit-norm with the paper's phase; the printed A checked against automatic differentiation of "
             f"{eq('eq:cld')}; then the true exponents of the spinning equilibria. 'Frozen': A(t) taken at "
             "t = 0 as the paper does; 'true': the characteristic exponents of the periodic A(t). "
-            "Shown by: " + cmd("linearize", "--json")
+            "Shown by: " + cmd("linearize", "--floquet", "--json")
         ),
         summary=summary,
         rows=rows,

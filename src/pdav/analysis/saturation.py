@@ -1,0 +1,202 @@
+"""Saturation and sensor noise by simulation of the sampled loop (issue 14 item 4).
+
+:func:`torque_margin`: the torque limit (N m, the same on every axis, or the scenario's
+``torque_limit`` vector scaled) below which the scenario's manoeuvre fails, by bisection
+on simulations of the sampled loop (:func:`pdav.integrate.sampled.simulate_sampled`). A run
+*fails* when the pointing error ``arccos(1 - Psi)`` exceeds ``tolerance_deg`` anywhere, or
+the state stops being finite. The bisection assumes that a larger limit never fails where
+a smaller one succeeds (saturation removes authority monotonically); the two runs that
+bracket the answer are reported, so the assumption can be seen to hold there.
+
+:func:`noise_effect`: the pointing error (max and RMS over the final hold, degrees) for a
+list of gyro noise densities, same seed, everything else as in the scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from pdav.errors import ParameterError
+from pdav.integrate.sampled import SampledResult, simulate_sampled
+from pdav.model.implementation import Actuator, Implementation, Sensors
+from pdav.model.params import Scenario
+
+__all__ = ["TorqueMargin", "torque_margin", "NoiseEffect", "noise_effect", "pointing_error_deg"]
+
+
+def pointing_error_deg(res: SampledResult) -> np.ndarray:
+    """Angle between ``q`` and ``q_d`` at the samples (deg): ``arccos(1 - Psi)`` (eq:psi)."""
+    with np.errstate(invalid="ignore"):
+        return np.degrees(np.arccos(np.clip(1.0 - res.Psi, -1.0, 1.0)))
+
+
+def _sampled(sc: Scenario, sample_rate: float | None) -> Scenario:
+    if sample_rate is not None:
+        impl = Implementation(
+            sample_rate=sample_rate, delay=0.0 if sc.implementation is None else sc.implementation.delay
+        )
+        return dataclasses.replace(sc, implementation=impl)
+    if sc.implementation is None:
+        raise ParameterError("sample_rate", None, "give one: the scenario has no [implementation] section")
+    return sc
+
+
+def _with_limit(sc: Scenario, limit: tuple[float, float, float]) -> Scenario:
+    act = sc.actuator if sc.actuator is not None else Actuator()
+    return dataclasses.replace(sc, actuator=dataclasses.replace(act, torque_limit=limit))
+
+
+@dataclass(frozen=True)
+class TorqueMargin:
+    """The torque limit the manoeuvre needs (N m), found by simulation.
+
+    ``min_limit``: the smallest limit (per axis, N m) that succeeds, to ``rtol``;
+    ``failing_limit``: the largest tried that fails; ``peak_torque``: the largest ``|u_i|``
+    of the run without a limit (per axis); ``margin``: ``peak / min_limit`` on the axis
+    that binds (how far the unsaturated demand may exceed the limit); ``max_error_deg`` of
+    the succeeding and the failing bracket runs; ``tolerance_deg``; ``sample_rate_hz``.
+    """
+
+    min_limit: tuple[float, float, float]
+    failing_limit: tuple[float, float, float]
+    peak_torque: tuple[float, float, float]
+    margin: float
+    max_error_deg: float
+    failing_error_deg: float
+    unlimited_error_deg: float
+    tolerance_deg: float
+    sample_rate_hz: float
+    runs: int
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def torque_margin(
+    sc: Scenario,
+    *,
+    sample_rate: float | None = None,
+    tolerance_deg: float = 1.0,
+    rtol: float = 1e-3,
+    steps_per_sample: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> TorqueMargin:
+    """The torque limit below which the scenario's manoeuvre fails (see the module docstring).
+
+    The limit's shape: the scenario's ``torque_limit`` if it has one (scaled), else equal on
+    all three axes. ``sample_rate`` (Hz) overrides or supplies ``[implementation]``.
+    """
+    if not (math.isfinite(tolerance_deg) and 0.0 < tolerance_deg < 180.0):
+        raise ParameterError("tolerance_deg", tolerance_deg, "must be between 0 and 180 degrees")
+    sc = _sampled(sc, sample_rate)
+    shape = np.ones(3)
+    if sc.actuator is not None and sc.actuator.torque_limit is not None:
+        shape = np.asarray(sc.actuator.torque_limit) / max(sc.actuator.torque_limit)
+    free = dataclasses.replace(
+        sc, actuator=None if sc.actuator is None else dataclasses.replace(sc.actuator, torque_limit=None)
+    )
+    runs = 0
+
+    def run(scale: float | None) -> float:
+        nonlocal runs
+        runs += 1
+        s = free if scale is None else _with_limit(free, tuple(float(x) for x in scale * shape))
+        res = simulate_sampled(s, steps_per_sample=steps_per_sample)
+        if progress is not None:
+            progress(runs)
+        err = pointing_error_deg(res)
+        return math.inf if not np.all(np.isfinite(err)) else float(err.max())
+
+    res0 = simulate_sampled(free, steps_per_sample=steps_per_sample)
+    peak = np.abs(res0.torque).max(axis=0)
+    e0 = float(pointing_error_deg(res0).max())
+    if not e0 <= tolerance_deg:
+        raise ParameterError(
+            "tolerance_deg", tolerance_deg, f"the manoeuvre fails even without a limit (error {e0:.3g} deg)"
+        )
+    hi = float(np.max(peak / shape)) * 1.001  # no axis saturates: the unlimited run
+    e_hi = run(hi)
+    lo = hi
+    e_lo = e_hi
+    while e_lo <= tolerance_deg:
+        lo *= 0.5
+        e_lo = run(lo)
+        if lo < 1e-9 * hi:
+            raise ParameterError("torque_limit", lo, "the manoeuvre succeeds at every limit tried")
+        if e_lo <= tolerance_deg:
+            hi, e_hi = lo, e_lo
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        e = run(mid)
+        if e <= tolerance_deg:
+            hi, e_hi = mid, e
+        else:
+            lo, e_lo = mid, e
+    binding = int(np.argmax(peak / shape))
+    return TorqueMargin(
+        min_limit=tuple(float(x) for x in hi * shape),
+        failing_limit=tuple(float(x) for x in lo * shape),
+        peak_torque=tuple(float(x) for x in peak),
+        margin=float(peak[binding] / (hi * shape[binding])),
+        max_error_deg=e_hi,
+        failing_error_deg=e_lo,
+        unlimited_error_deg=e0,
+        tolerance_deg=float(tolerance_deg),
+        sample_rate_hz=float(sc.implementation.sample_rate),
+        runs=runs + 1,
+    )
+
+
+@dataclass(frozen=True)
+class NoiseEffect:
+    """Pointing error (deg) against gyro noise density (rad/s/sqrt(Hz)) over the final
+    ``hold_s`` seconds of the manoeuvre: ``max_deg`` and ``rms_deg`` per density."""
+
+    densities: np.ndarray
+    max_deg: np.ndarray
+    rms_deg: np.ndarray
+    hold_s: float
+    sample_rate_hz: float
+    seed: int
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_xarray(self) -> xr.Dataset:
+        return xr.Dataset(
+            {"max_deg": (("density",), self.max_deg), "rms_deg": (("density",), self.rms_deg)},
+            coords={"density": self.densities},
+            attrs={"hold_s": self.hold_s, "sample_rate_hz": self.sample_rate_hz, "seed": self.seed},
+        )
+
+
+def noise_effect(
+    sc: Scenario,
+    densities: Sequence[float],
+    *,
+    sample_rate: float | None = None,
+    steps_per_sample: int | None = None,
+) -> NoiseEffect:
+    """Run the manoeuvre once per gyro noise density (other sensor settings kept)."""
+    d = np.asarray(list(densities), dtype=float)
+    if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)) or np.any(d < 0.0):
+        raise ParameterError("densities", list(densities), "must be a non-empty list of numbers >= 0")
+    sc = _sampled(sc, sample_rate)
+    base = sc.sensors if sc.sensors is not None else Sensors()
+    hold = sc.reference.hold
+    mx, rms = np.zeros(d.size), np.zeros(d.size)
+    for k, nd in enumerate(d):
+        res = simulate_sampled(
+            dataclasses.replace(sc, sensors=dataclasses.replace(base, gyro_noise_density=float(nd))),
+            steps_per_sample=steps_per_sample,
+        )
+        err = pointing_error_deg(res)[res.t >= res.t[-1] - hold]
+        mx[k] = float(err.max())
+        rms[k] = float(np.sqrt(np.mean(err**2)))
+    return NoiseEffect(d, mx, rms, float(hold), float(sc.implementation.sample_rate), int(base.seed))
