@@ -2,20 +2,23 @@
 
 Run from the repository root::
 
-    /work/venv/bin/python benchmarks/bench_batch.py [--steps 1000] [--json bench_batch.json]
+    python benchmarks/bench_batch.py [--steps 1000] [--json bench_batch.json]
 
 Everything is measured in this one process, on the same machine, one after the other:
 
 1. a loop of ``scipy.integrate.solve_ivp`` calls (DOP853, rtol 1e-9, atol 1e-12, 2 x 0.01 s) on the same
-   closed loop (pdav's jitted right-hand side, R flattened into the state), reported as
+   closed loop (pdav's NumPy right-hand side from the one model source,
+   :func:`pdav.integrate.scipy_rhs.closed_loop_ode`), reported as
    equivalent fixed steps per second: simulated time / h / wall time;
 2. pdav's single-trajectory paths: ``pdav.integrate.sample_flow`` (JAX, one state) and the
    Numba kernel ``pdav.integrate.compiled.run_chunk`` that ``pdav simulate`` uses;
-3. the batched engine at several chunk sizes on one thread, then on one thread per core,
-   and its scaling with the batch size;
+3. the batched engines: the Numba kernel (the default; one compiled loop per trajectory,
+   state in registers, chunks on one thread per core), then the JAX engine (vmapped
+   ``lax.scan``) at several chunk sizes, threads, unroll factors and batch sizes;
 4. memory per trajectory (XLA's memory analysis of one compiled chunk);
-5. floating-point work per RKMK4 step, counted from the jaxpr and from XLA's cost
-   analysis, and the fraction of the machine's double-precision peak that is reached.
+5. floating-point work per RKMK4 step, counted exactly for the Numba kernel
+   (``benchmarks/count_flops.py``) and from the jaxpr for JAX, and the fraction of the
+   machine's double-precision peak that is reached.
 
 "Steps" are RKMK4 steps of single trajectories (one step of a batch of B is B steps).
 The reference is held at R_d = I (the convergence-map setting), h = 5e-6 s.
@@ -30,6 +33,7 @@ import os
 import platform
 import time
 from functools import partial
+from pathlib import Path
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
@@ -39,7 +43,6 @@ import numpy as np
 
 import pdav
 from pdav.integrate import batch, rkmk4_step, sample_flow
-from pdav.model.closed_loop import closed_loop_rhs
 from pdav.model.params import Reference
 
 H = 5e-6
@@ -67,19 +70,11 @@ def best_of(fn, repeat: int = 3) -> float:
 def bench_scipy(sc, n_traj: int, horizon: float) -> dict:
     from scipy.integrate import solve_ivp
 
-    la = pdav.loop_arrays(sc)
-    rhs = jax.jit(partial(closed_loop_rhs, la))
+    from pdav.integrate.scipy_rhs import closed_loop_ode
 
-    def f(t, y):
-        R = y[:9].reshape(3, 3)
-        w = y[9:]
-        wd = np.asarray(rhs(jnp.asarray(t), jnp.asarray(R), jnp.asarray(w)))
-        S = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-        return np.concatenate([(R @ S).ravel(), wd])
+    f = closed_loop_ode(sc)  # pdav's NumPy right-hand side, from the one model source
 
     R0, w0 = states(n_traj, seed=1)
-    f(np.float64(0.0), np.concatenate([R0[0].ravel(), w0[0]]))  # compile (t as solve_ivp passes it)
-    f(0.0, np.concatenate([R0[0].ravel(), w0[0]]))
     t = time.perf_counter()
     nfev = 0
     for k in range(n_traj):
@@ -127,12 +122,15 @@ def bench_numba_single(sc, n_steps: int) -> dict | None:
     return {"steps": n_steps, "wall_s": wall, "steps_per_second": n_steps / wall}
 
 
-def bench_batched(sc, chunk: int, n: int, n_steps: int, threads: int, unroll: int = 1) -> dict:
+def bench_batched(
+    sc, chunk: int, n: int, n_steps: int, threads: int, unroll: int = 1, engine: str = "jax"
+) -> dict:
     R0, w0 = states(n)
-    s = batch.FlowSettings(horizon=n_steps * H, step=H, chunk_size=chunk, unroll=unroll)
+    s = batch.FlowSettings(horizon=n_steps * H, step=H, chunk_size=chunk, unroll=unroll, engine=engine)
     batch.batch_flow(sc, R0[:chunk], w0[:chunk], s, threads=1)  # compile
     wall = best_of(lambda: batch.batch_flow(sc, R0, w0, s, threads=threads))
     return {
+        "engine": engine,
         "chunk": chunk,
         "trajectories": n,
         "threads": threads,
@@ -226,6 +224,20 @@ def cpu_peak() -> dict:
             "peak_gflops": per_core * cores, "assumption": "2 FMA units per core"}  # fmt: skip
 
 
+def _numba_flops() -> int:
+    """Floating-point operations of one step of the Numba batch kernel (count_flops.py)."""
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("count_flops.py"))],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return int(json.loads(res.stdout)["per_step"]["flops"])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=1000, help="steps per trajectory (batched runs)")
@@ -243,6 +255,13 @@ def main() -> None:
     out["numba_single"] = bench_numba_single(sc, 20000)
     print("numba single", out["numba_single"], flush=True)
     n = args.steps
+    # the Numba engine (the default for rkmk4): one loop per trajectory, state in registers
+    cores = out["peak"]["cores"] or 1
+    nrows = []
+    for threads in sorted({1, cores}):
+        nrows.append(bench_batched(sc, 256, 256 * cores * 4, 4 * n, threads=threads, engine="numba"))
+        print("numba batched", nrows[-1], flush=True)
+    out["numba_engine"] = nrows
     rows = []
     for chunk in (8, 64, 256, 512, 1024, 2048):
         rows.append(bench_batched(sc, chunk, chunk, n, threads=1))
@@ -257,11 +276,11 @@ def main() -> None:
     R0, w0 = states(n_traj)
     walls: dict = {c: [] for c in configs}
     for c in configs:  # compile each unroll once
-        s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=best, unroll=c[1])
+        s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=best, unroll=c[1], engine="jax")
         batch.batch_flow(sc, R0[:best], w0[:best], s, threads=1)
     for _ in range(3):
         for t, u in configs:
-            s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=best, unroll=u)
+            s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=best, unroll=u, engine="jax")
             t0 = time.perf_counter()
             batch.batch_flow(sc, R0, w0, s, threads=t)
             walls[(t, u)].append(time.perf_counter() - t0)
@@ -275,21 +294,27 @@ def main() -> None:
     t_best, u_best = max(configs, key=lambda c: -min(walls[c]))
     rows = []
     for mult in (1, 4, 16):
-        rows.append(bench_batched(sc, best, best * cores * mult, n, threads=t_best, unroll=u_best))
+        rows.append(
+            bench_batched(sc, best, best * cores * mult, n, threads=t_best, unroll=u_best, engine="jax")
+        )
         print("scaling", rows[-1], flush=True)
     out["batch_scaling"] = rows
     mem = []
     for chunk in (64, best, 2048):
-        s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=chunk)
+        s = batch.FlowSettings(horizon=n * H, step=H, chunk_size=chunk, engine="jax")
         mem.append(batch.memory_per_trajectory(sc, s))
     out["memory"] = mem
     print("memory", mem, flush=True)
     out["flops"] = flops_per_step(sc, best)
     print("flops", out["flops"], flush=True)
-    top = max(r["steps_per_second"] for r in out["batch_scaling"] + out["threads_unroll"])
-    gflops = top * out["flops"]["flops_per_batched_trajectory_step"] / 1e9
+    top_jax = max(r["steps_per_second"] for r in out["batch_scaling"] + out["threads_unroll"])
+    top = max(r["steps_per_second"] for r in out["numba_engine"])
+    numba_flops = _numba_flops()
+    gflops = top * numba_flops / 1e9
     out["summary"] = {
         "best_steps_per_second": top,
+        "best_jax_engine_steps_per_second": top_jax,
+        "numba_flops_per_step": numba_flops,
         "goal_steps_per_second": 1e7,
         "fraction_of_goal": top / 1e7,
         "achieved_gflops": gflops,

@@ -108,12 +108,16 @@ def test_fuzz_cli(scenario, use_scenario, spec, cmd, json_, force):
         (work / "pdav-own").mkdir()
         (work / "pdav-own" / MARKER).write_text("written by pdav\n")
         args, out = cmd
+        if args[0] == "sweep" and out is None:
+            out_given, out = False, "sweep-out"  # the sweep's default --out, in the current folder
+        else:
+            out_given = out is not None
         args = [str(work / "spec.toml") if a == "SPEC" else a for a in args]
         if use_scenario and args[0] == "linearize":
             args += ["--scenario", str(work / "scenario.toml")]
-        if out is not None:
+        if out_given:
             args += ["--out", str(work / out) if out else ""]
-        if force and out is not None:
+        if force and out_given:
             args += ["--force"]
         if json_:
             args += ["--json"]
@@ -137,7 +141,8 @@ def test_fuzz_cli(scenario, use_scenario, spec, cmd, json_, force):
             k for k in set(before) | set(after) if before.get(k, b"<absent>") != after.get(k, b"<absent>")
         }
         inside = (out or "\0") + os.sep
-        assert all(k == out or k.startswith(inside) for k in changed), (args, sorted(changed))
+        made = {str(Path(out).parents[i]) for i in range(len(Path(out).parents) - 1)} if out else set()
+        assert all(k == out or k.startswith(inside) or k in made for k in changed), (args, sorted(changed))
         if code != 0:
             assert not changed, (args, sorted(changed), err)  # no partial --out
         elif out == "user" or out == "file" or out == "":

@@ -303,3 +303,12 @@ def test_interrupt_while_writing_a_chunk_leaves_no_temporary_file(tmp_path):
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert p.returncode == 130 and p.stderr.strip() == "pdav: interrupted", p.stderr
     assert listing(tmp_path) == ["spec.toml"]  # no temp file, no stage, no empty --out
+
+
+def test_a_failed_run_removes_the_folders_it_created(tmp_path):
+    from pdav.io.output import claim_output, release_outputs
+
+    claim_output(tmp_path / "deep" / "a" / "out")
+    assert (tmp_path / "deep" / "a" / "out" / MARKER).is_file()
+    release_outputs(success=False)
+    assert list(tmp_path.iterdir()) == []

@@ -330,3 +330,16 @@ def test_torque_margin_brackets_a_failure(paper):
     assert tm.unlimited_error_deg <= tm.max_error_deg <= tm.tolerance_deg < tm.failing_error_deg
     assert tm.failing_limit[0] < tm.min_limit[0] <= 1.02 * tm.failing_limit[0]
     assert tm.min_limit[0] <= max(tm.peak_torque) * 1.001
+
+
+def test_noise_effect_is_zero_noise_exact_and_grows_with_the_density(paper):
+    """Density 0 reproduces the noiseless run exactly; the error grows with the density."""
+    from pdav.analysis.saturation import noise_effect, pointing_error_deg
+
+    sc = _short(paper)
+    ne = noise_effect(sc, [0.0, 1e-2], steps_per_sample=8)
+    res = simulate_sampled(sc, steps_per_sample=8)
+    err = pointing_error_deg(res)[res.t >= res.t[-1] - sc.reference.hold]
+    assert ne.max_deg[0] == err.max()
+    assert ne.rms_deg[1] > ne.rms_deg[0] and ne.psi_spectrum.shape == (2, ne.freq_hz.size)
+    assert set(ne.to_xarray().data_vars) == {"max_deg", "rms_deg", "psi_spectrum"}

@@ -108,6 +108,9 @@ def _scalar():
 
 
 def _vec(v: Array) -> tuple:
+    v = jnp.asarray(v)
+    if not jnp.issubdtype(v.dtype, jnp.floating):  # integers to float64; float32 stays
+        v = v.astype(float)
     return (v[..., 0], v[..., 1], v[..., 2])
 
 
@@ -122,12 +125,12 @@ def rodrigues_coefficients(u: Array) -> tuple[Array, Array]:
     Below ``t = 1e-4`` both switch to their Taylor series (error below 1e-17) so the map
     and its derivatives stay finite at ``u = 0`` (:func:`pdav.so3_scalar.rodrigues_ab`).
     """
-    return _scalar().rodrigues_ab(_vec(jnp.asarray(u, dtype=float)))
+    return _scalar().rodrigues_ab(_vec(u))
 
 
 def expm_minus_eye(u: Array) -> Array:
     """``exp(S(u)) - I`` by Rodrigues (eq:expm), without forming the identity."""
-    return _mat(_scalar().expm_minus_eye(_vec(jnp.asarray(u, dtype=float))))
+    return _mat(_scalar().expm_minus_eye(_vec(u)))
 
 
 def expm_so3(u: Array) -> Array:

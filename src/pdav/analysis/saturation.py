@@ -156,22 +156,32 @@ def torque_margin(
 @dataclass(frozen=True)
 class NoiseEffect:
     """Pointing error (deg) against gyro noise density (rad/s/sqrt(Hz)) over the final
-    ``hold_s`` seconds of the manoeuvre: ``max_deg`` and ``rms_deg`` per density."""
+    ``hold_s`` seconds of the manoeuvre: ``max_deg`` and ``rms_deg`` per density, and the
+    Hann-windowed amplitude spectrum of ``Psi`` there (``psi_spectrum``, density x
+    ``freq_hz``; :func:`pdav.analysis.metrics.amplitude_spectrum`)."""
 
     densities: np.ndarray
     max_deg: np.ndarray
     rms_deg: np.ndarray
+    freq_hz: np.ndarray
+    psi_spectrum: np.ndarray
     hold_s: float
     sample_rate_hz: float
     seed: int
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        del d["freq_hz"], d["psi_spectrum"]  # series: see to_xarray
+        return d
 
     def to_xarray(self) -> xr.Dataset:
         return xr.Dataset(
-            {"max_deg": (("density",), self.max_deg), "rms_deg": (("density",), self.rms_deg)},
-            coords={"density": self.densities},
+            {
+                "max_deg": (("density",), self.max_deg),
+                "rms_deg": (("density",), self.rms_deg),
+                "psi_spectrum": (("density", "freq_hz"), self.psi_spectrum),
+            },
+            coords={"density": self.densities, "freq_hz": self.freq_hz},
             attrs={"hold_s": self.hold_s, "sample_rate_hz": self.sample_rate_hz, "seed": self.seed},
         )
 
@@ -190,13 +200,20 @@ def noise_effect(
     sc = _sampled(sc, sample_rate)
     base = sc.sensors if sc.sensors is not None else Sensors()
     hold = sc.reference.hold
-    mx, rms = np.zeros(d.size), np.zeros(d.size)
+    from pdav.analysis.metrics import amplitude_spectrum
+
+    mx, rms, spec = np.zeros(d.size), np.zeros(d.size), []
+    freq = np.zeros(0)
     for k, nd in enumerate(d):
         res = simulate_sampled(
             dataclasses.replace(sc, sensors=dataclasses.replace(base, gyro_noise_density=float(nd))),
             steps_per_sample=steps_per_sample,
         )
-        err = pointing_error_deg(res)[res.t >= res.t[-1] - hold]
+        last = res.t >= res.t[-1] - hold
+        err = pointing_error_deg(res)[last]
         mx[k] = float(err.max())
         rms[k] = float(np.sqrt(np.mean(err**2)))
-    return NoiseEffect(d, mx, rms, float(hold), float(sc.implementation.sample_rate), int(base.seed))
+        freq, amp = amplitude_spectrum(res.Psi[last], sc.implementation.sample_rate)
+        spec.append(amp)
+    fs = float(sc.implementation.sample_rate)
+    return NoiseEffect(d, mx, rms, freq, np.array(spec), float(hold), fs, int(base.seed))

@@ -74,6 +74,7 @@ _ACTIVE_TEMPS: set[Path] = set()
 class _Claim:
     fd: int  # the open folder holding the flock
     created: bool  # this process made the folder (removed again if the run fails)
+    parents: tuple[Path, ...]  # missing parents this process made, deepest first
     owned: bool  # pdav's folder (marker present or created now): replaced whole
     stage_in_parent: bool  # the parent is writable: stage beside the folder, swap whole
 
@@ -211,6 +212,7 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
         return out
     check_output_folder(out, estimate_bytes=estimate_bytes)
     created = False
+    parents = tuple(p for p in _key(out).parents if not p.exists())  # deepest first
     try:
         out.mkdir(parents=True)
         created = True
@@ -238,6 +240,7 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
     _CLAIMS[key] = _Claim(
         fd=fd,
         created=created,
+        parents=parents if created else (),
         owned=owned,
         stage_in_parent=os.access(key.parent, os.W_OK | os.X_OK),
     )
@@ -253,6 +256,8 @@ def _release(key: Path, success: bool) -> None:
             files = [f for _, _, fs in os.walk(key) for f in fs]
             if set(files) <= {MARKER}:  # no results (a sweep's finished chunks stay)
                 shutil.rmtree(key, ignore_errors=True)
+                for parent in claim.parents:  # and the parents it made, if still empty
+                    os.rmdir(parent)
     with contextlib.suppress(OSError):
         os.close(claim.fd)
 

@@ -60,9 +60,10 @@ def flat_reference(ra) -> tuple[Array, Array]:
             ra.angles[:, None],
             ra.c[:, None],
             ra.psi_before[:, None],
-            jnp.zeros((k, 1)),
+            jnp.zeros((k, 1), dtype=ra.t0.dtype),
         ],
         axis=1,
     )
-    head = jnp.stack([jnp.asarray(ra.spin, dtype=float), jnp.asarray(ra.consistent, dtype=float)])
+    # the table keeps the reference's dtype (float64 in pdav; float32 only in benchmarks)
+    head = jnp.stack([jnp.asarray(ra.spin, dtype=ra.t0.dtype), jnp.asarray(ra.consistent, dtype=ra.t0.dtype)])
     return jnp.concatenate([head, rows.reshape(-1)]), ra.r_start.reshape(k, 9)
