@@ -26,13 +26,7 @@ KNOWN_SHADOWS = {("pdav.report", "reproduce")}
 
 #: Modules that import JAX but not yet pdav._jax (others are editing them); each entry
 #: flips to a failure (strict xfail) once the line is in, so delete it then.
-AWAITING_JAX_LINE = {
-    "integrate/sampled.py",
-    "analysis/linear_model.py",
-    "analysis/iosys.py",
-    "analysis/margins.py",
-    "analysis/sampling.py",
-}
+AWAITING_JAX_LINE: set[str] = set()
 
 
 def _fresh(code: str) -> str:

@@ -10,6 +10,8 @@ scenario's reference (:func:`pdav.model.reference.reference_state`) as a
 
 from __future__ import annotations
 
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
 import jax
 import jax.numpy as jnp
 import numpy as np

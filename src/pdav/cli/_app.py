@@ -102,7 +102,17 @@ JsonOption = typer.Option(False, "--json", help="Print one JSON object on stdout
 
 
 def get_scenario(path: Path | None) -> Scenario:
-    return load_scenario(path)
+    """The scenario file (default: the paper's), with its hardware warnings raised loudly
+    (a gyro range below the spin: :func:`pdav.model.implementation.implementation_warnings`);
+    the CLI prints each as one line when the command ends."""
+    import warnings
+
+    from pdav.model.implementation import implementation_warnings
+
+    sc = load_scenario(path)
+    for line in implementation_warnings(sc):
+        warnings.warn(line, stacklevel=2)
+    return sc
 
 
 def progress_bar(console: Console, unit: str | None = None, *, transient: bool = True) -> Progress:

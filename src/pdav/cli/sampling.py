@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import typer
@@ -38,11 +37,8 @@ def sampling_command(
     check_out(out)
     from pdav.analysis.sampling import sampling_analysis, sampling_sweep
     from pdav.cli.linearize import parse_range
-    from pdav.model.implementation import implementation_warnings
 
-    sc = get_scenario(scenario)
-    for line in implementation_warnings(sc):
-        print(f"pdav: {line}", file=sys.stderr)
+    sc = get_scenario(scenario)  # also warns when the gyro range is below the spin
     spins = parse_range(omega_d) if omega_d is not None else None
     console = Console(stderr=True)
     if spins is None:

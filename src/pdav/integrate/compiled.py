@@ -69,6 +69,7 @@ def _build(field, n_diag: int, prefix: str) -> types.SimpleNamespace:
 
     def compile_fn(f):  # the step and the reductions inlined into the loops (~20 % a step)
         return _jit_inline(f) if f.__name__ in ("rkmk4_step", "reduce_flow") else _jit(f)
+
     digest = source_digest(so3_scalar, equations, kernel_source, sys.modules[__name__])
     return build_backend(kernel_source, prims, compile_fn, prefix=f"{prefix}{digest}_")
 

@@ -27,7 +27,14 @@ from pdav import so3_scalar
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
 from pdav.model import equations
 
-__all__ = ["numba_backend", "jax_backend", "numpy_backend", "numba_primitives", "NUMBA_OPTIONS", "NUMBA_INLINE"]
+__all__ = [
+    "numba_backend",
+    "jax_backend",
+    "numpy_backend",
+    "numba_primitives",
+    "NUMBA_OPTIONS",
+    "NUMBA_INLINE",
+]
 
 #: Options of every Numba compilation of the source. ``error_model="numpy"``: a division by
 #: zero gives inf/NaN as in the other backends instead of raising (``select`` evaluates both

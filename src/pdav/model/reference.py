@@ -108,5 +108,6 @@ def reference_state(ra: ReferenceArrays, t: Array) -> ReferenceState:
     from pdav.model.jax_tuples import flat_reference, from_mat, from_vec
 
     table, r_start = flat_reference(ra)
-    r_d, q_d, q_d_dot, om_d, om_d_dot = jax_backend().reference(jnp.asarray(t, dtype=table.dtype), table, r_start)
+    t = jnp.asarray(t, dtype=table.dtype)
+    r_d, q_d, q_d_dot, om_d, om_d_dot = jax_backend().reference(t, table, r_start)
     return ReferenceState(from_mat(r_d), from_vec(q_d), from_vec(q_d_dot), from_vec(om_d), from_vec(om_d_dot))
