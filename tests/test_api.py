@@ -20,9 +20,9 @@ SRC = Path(pdav.__file__).resolve().parent
 HEAVY = ("jax", "jaxlib", "diffrax", "matplotlib", "xarray", "dask", "distributed", "plotly", "scipy")
 HEAVY += ("numba",)
 
-#: Known shadows still to be fixed: (package, name). ``pdav.report.reproduce`` is the
-#: function, hiding the module pdav/report/reproduce.py.
-KNOWN_SHADOWS = {("pdav.report", "reproduce")}
+#: Known shadows still to be fixed: (package, name). ``pdav.report.build`` is the
+#: function, hiding the module pdav/report/build.py.
+KNOWN_SHADOWS: set[tuple[str, str]] = set()
 
 #: Modules that import JAX but not yet pdav._jax (others are editing them); each entry
 #: flips to a failure (strict xfail) once the line is in, so delete it then.
@@ -95,9 +95,6 @@ def test_no_public_name_shadows_a_submodule():
     assert pdav.error_vectors is errors
 
 
-@pytest.mark.xfail(
-    strict=True, reason="known: pdav.report.__all__ 'reproduce' hides pdav/report/reproduce.py"
-)
 def test_known_shadows_are_gone():
     assert not [s for s in _shadows() if s in KNOWN_SHADOWS]
 

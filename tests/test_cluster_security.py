@@ -53,10 +53,12 @@ def test_client_with_other_credentials_cannot_run_code(private, tmp_path):
     from distributed.security import Security
 
     flag = tmp_path / "ran"
-    with pytest.raises(Exception, match="(?i)certificate|TLS|SSL|closed"):
+    with pytest.raises(OSError) as info:
         c = Client(private.scheduler.address, timeout=3, security=Security.temporary())
         c.submit(flag.write_text, "pwned").result()  # never reached
-    assert not flag.exists()
+    # the handshake is refused: distributed reports it as a closed comm or a connect timeout
+    # (both OSError; the message is sometimes empty), never as a task that ran
+    assert not flag.exists(), info.value
 
 
 def test_raw_tls_without_a_client_certificate_is_dropped(private):

@@ -23,7 +23,7 @@ from pdav.io.output import MARKER, overwrite_allowed, write_netcdf
 from pdav.io.scenario import paper_scenario
 from pdav.report import Section, reproduce
 
-rmod = importlib.import_module("pdav.report.reproduce")
+rmod = importlib.import_module("pdav.report.build")
 CALLS: list[str] = []
 
 

@@ -20,7 +20,7 @@ from pdav.errors import PdavError
 from pdav.io.scenario import paper_scenario
 from pdav.report import Figure, Row, Section, reproduce
 
-rmod = importlib.import_module("pdav.report.reproduce")
+rmod = importlib.import_module("pdav.report.build")
 CALLS: list[str] = []
 
 

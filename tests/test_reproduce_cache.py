@@ -10,7 +10,7 @@ from pdav.io.scenario import paper_scenario
 from pdav.report import Figure, Row, Section, reproduce
 
 # the module, not the function of the same name that pdav.report re-exports
-reproduce_mod = importlib.import_module("pdav.report.reproduce")
+reproduce_mod = importlib.import_module("pdav.report.build")
 
 CALLS: list[str] = []
 

@@ -28,8 +28,6 @@ Every matrix comes from ``jax.jacfwd`` of pdav's own code: ``A`` (frozen) from e
 implemented in :func:`~pdav.analysis.linearize.paper_A` (which equals the autodiff Jacobian
 of eq:cld, tests/test_linearize.py); ``A`` (body) from the plant :func:`pdav.model.plant.
 omega_dot` driven by :func:`pdav.model.control.control_torque` (:func:`broken_loop`); ``B``
-import pdav._jax  # noqa: F401  (float64 before any JAX use)
-
 from ``omega_dot`` in ``u``; ``C`` from :func:`pdav.model.control.errors`.
 """
 
@@ -38,6 +36,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import Any
+
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
 import jax
 import jax.numpy as jnp
