@@ -20,8 +20,8 @@ SRC = Path(pdav.__file__).resolve().parent
 HEAVY = ("jax", "jaxlib", "diffrax", "matplotlib", "xarray", "dask", "distributed", "plotly", "scipy")
 HEAVY += ("numba",)
 
-#: Known shadows still to be fixed: (package, name). ``pdav.report.build`` is the
-#: function, hiding the module pdav/report/build.py.
+#: Known shadows still to be fixed: (package, name); none left (the report's module is
+#: pdav/report/build.py, so ``pdav.report.reproduce`` is only the function).
 KNOWN_SHADOWS: set[tuple[str, str]] = set()
 
 #: Modules that import JAX but not yet pdav._jax (others are editing them); each entry
