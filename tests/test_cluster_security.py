@@ -53,11 +53,13 @@ def test_client_with_other_credentials_cannot_run_code(private, tmp_path):
     from distributed.security import Security
 
     flag = tmp_path / "ran"
-    with pytest.raises(OSError) as info:
+    # the handshake with foreign credentials is refused; distributed reports that as a closed
+    # comm, a connect timeout or (on a loaded machine) a client loop that never started, so
+    # any failure counts, and what is asserted is that no code ran. The positive control is
+    # test_own_client_runs_tasks: the cluster's own credentials do run tasks.
+    with pytest.raises(Exception) as info:  # noqa: B017
         c = Client(private.scheduler.address, timeout=3, security=Security.temporary())
         c.submit(flag.write_text, "pwned").result()  # never reached
-    # the handshake is refused: distributed reports it as a closed comm or a connect timeout
-    # (both OSError; the message is sometimes empty), never as a task that ran
     assert not flag.exists(), info.value
 
 

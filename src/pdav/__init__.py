@@ -90,6 +90,17 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "saddle_points": ("pdav.analysis.manifold", "saddle_points"),
     "focus_points": ("pdav.analysis.manifold", "focus_points"),
     "manifold_study": ("pdav.analysis.manifold", "study"),
+    # python-control and the sampled loop (implementing PDAV on hardware)
+    "LinearModel": ("pdav.analysis.linear_model", "LinearModel"),
+    "linear_model": ("pdav.analysis.linear_model", "linear_model"),
+    "closed_loop_system": ("pdav.analysis.iosys", "closed_loop_system"),
+    "Margins": ("pdav.analysis.margins", "Margins"),
+    "margins": ("pdav.analysis.margins", "margins"),
+    "SamplingResult": ("pdav.analysis.sampling", "SamplingResult"),
+    "sampling_analysis": ("pdav.analysis.sampling", "sampling_analysis"),
+    "sampling_sweep": ("pdav.analysis.sampling", "sampling_sweep"),
+    "SampledResult": ("pdav.integrate.sampled", "SampledResult"),
+    "simulate_sampled": ("pdav.integrate.sampled", "simulate_sampled"),
 }
 
 #: Submodules and subpackages reachable as attributes (``pdav.so3``, ``pdav.errors``, ...).
@@ -168,6 +179,16 @@ __all__ = [
     "saddle_points",
     "focus_points",
     "manifold_study",
+    "LinearModel",
+    "linear_model",
+    "closed_loop_system",
+    "Margins",
+    "margins",
+    "SamplingResult",
+    "sampling_analysis",
+    "sampling_sweep",
+    "SampledResult",
+    "simulate_sampled",
 ]
 
 
@@ -193,14 +214,19 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.analysis.basin import convergence_map, fibonacci_sphere, psi0_statistics
     from pdav.analysis.floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization
     from pdav.analysis.frequency import NutationEstimate, measure, nutation_estimate
+    from pdav.analysis.iosys import closed_loop_system
+    from pdav.analysis.linear_model import LinearModel, linear_model
     from pdav.analysis.linearize import EigenStructure, autodiff_A, frozen_eigen, paper_A
     from pdav.analysis.manifold import focus_points, saddle_points
     from pdav.analysis.manifold import study as manifold_study
+    from pdav.analysis.margins import Margins, margins
+    from pdav.analysis.sampling import SamplingResult, sampling_analysis, sampling_sweep
     from pdav.analysis.sweep import load_sweep_spec, run_sweep
     from pdav.analysis.torque_lines import predict_torque
     from pdav.errors import IntegrationError, ParameterError, PdavError, ScenarioError
     from pdav.integrate.batch import BatchResult, FlowSettings, batch_flow
     from pdav.integrate.lgvi import lgvi_flow, lgvi_step
+    from pdav.integrate.sampled import SampledResult, simulate_sampled
     from pdav.integrate.simulate import SimulationResult, simulate
     from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
     from pdav.model.closed_loop import LoopArrays, cld_rhs, closed_loop_rhs, loop_arrays
