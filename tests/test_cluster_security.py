@@ -39,28 +39,53 @@ def test_own_client_runs_tasks(private):
     assert private.submit(sum, [1, 2, 3], pure=False).result() == 6
 
 
-def test_client_without_credentials_cannot_connect(private):
-    from distributed import Client
+#: An attacker: another process on this machine that tries to run code on the cluster with
+#: the given security (none, or TLS credentials of its own). It prints RAN only if its task
+#: ran. A separate process is what the attack is, and it keeps the failed clients out of
+#: this process (a failed distributed.Client collected by the garbage collector while a new
+#: client starts its loop can deadlock the test run).
+_ATTACK = """
+import sys
+from pathlib import Path
+from distributed import Client
+from distributed.security import Security
+addr, mode, flag = sys.argv[1:4]
+sec = Security.temporary() if mode == "foreign" else None
+try:
+    c = Client(addr, timeout=3, security=sec)
+    c.submit(Path(flag).write_text, "pwned", pure=False).result(timeout=10)
+    print("RAN")
+except Exception as e:
+    print("REFUSED", type(e).__name__)
+"""
 
-    with pytest.raises(Exception):  # noqa: B017 - any failure to connect is a pass
-        Client(private.scheduler.address, timeout=3)
-    with pytest.raises(Exception):  # noqa: B017 - plain TCP to the TLS port
-        Client(private.scheduler.address.replace("tls://", "tcp://"), timeout=3)
+
+def _attack(address: str, mode: str, flag) -> str:
+    res = subprocess.run(
+        [sys.executable, "-c", _ATTACK, address, mode, str(flag)], capture_output=True, text=True, timeout=120
+    )
+    return res.stdout.strip()
 
 
-def test_client_with_other_credentials_cannot_run_code(private, tmp_path):
-    from distributed import Client
-    from distributed.security import Security
-
+def test_the_attack_runs_code_on_an_open_cluster(dask_processes, tmp_path):
+    """The attacker is real: on a scheduler without security (the plain ``dask scheduler``
+    of item 5) its code runs."""
     flag = tmp_path / "ran"
-    # the handshake with foreign credentials is refused; distributed reports that as a closed
-    # comm, a connect timeout or (on a loaded machine) a client loop that never started, so
-    # any failure counts, and what is asserted is that no code ran. The positive control is
-    # test_own_client_runs_tasks: the cluster's own credentials do run tasks.
-    with pytest.raises(Exception) as info:  # noqa: B017
-        c = Client(private.scheduler.address, timeout=3, security=Security.temporary())
-        c.submit(flag.write_text, "pwned").result()  # never reached
-    assert not flag.exists(), info.value
+    out = _attack(dask_processes, "none", flag)
+    assert out == "RAN" and flag.read_text() == "pwned"
+
+
+@pytest.mark.parametrize("mode", ["none", "foreign"])
+@pytest.mark.parametrize("protocol", ["tls", "tcp"])
+def test_other_clients_cannot_run_code(private, tmp_path, mode, protocol):
+    """A client without credentials, or with TLS credentials of its own, over TLS or over
+    plain TCP to the TLS port: refused, and no code runs. The positive control is
+    test_own_client_runs_tasks (the cluster's own credentials do run tasks)."""
+    flag = tmp_path / "ran"
+    address = private.scheduler.address.replace("tls://", f"{protocol}://")
+    out = _attack(address, mode, flag)
+    assert out.startswith("REFUSED"), out
+    assert not flag.exists()
 
 
 def test_raw_tls_without_a_client_certificate_is_dropped(private):
