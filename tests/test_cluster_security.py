@@ -12,6 +12,7 @@ tests/test_sweep.py (8 states x 400 steps), so the worker compiles one chunk ker
 
 from __future__ import annotations
 
+import gc
 import json
 import socket
 import ssl
@@ -26,6 +27,14 @@ import pytest
 from pdav.cli import main
 from pdav.integrate import cluster
 from pdav.integrate.cluster import ClusterError, open_client
+
+
+@pytest.fixture(autouse=True)
+def _collect_failed_clients():
+    """Collect clients that failed to connect now, at a safe point: collected later, inside
+    another client's start, their ``__del__`` can deadlock distributed's loop runner."""
+    yield
+    gc.collect()
 
 
 @pytest.fixture(scope="module")
