@@ -1,10 +1,10 @@
 """RKMK4 loops over the one model source, in the same scalar-and-tuple form.
 
 :mod:`pdav.integrate.compiled` builds these with Numba, once per vector field: the names
-``field``, ``diag`` and ``N_DIAG`` below are placeholders that each build rebinds (the
-same mechanism as :mod:`pdav.model.backends`), so one text serves the single-trajectory
-kernel with per-step torque maxima and the batched kernel with its convergence
-reductions. ``field(t, R, w, args)`` returns ``(omega_dot, aux)``.
+``field``, ``diag_zero``, ``diag_max``, ``N_DIAG`` and ``prange`` below are placeholders that
+each build rebinds (the same mechanism as :mod:`pdav.model.backends`), so one text serves
+the single-trajectory kernel with per-step torque maxima and the batched kernel with its
+convergence reductions. ``field(t, R, w, args)`` returns ``(omega_dot, aux)``.
 
 The method is the one of :func:`pdav.integrate.lie_rk.rkmk4_step` (JAX), written for
 registers: the stages use ``R exp(S(u_i))``, the update ``R + R (exp(S(u)) - I)``; a test
@@ -22,7 +22,7 @@ from pdav.model.equations import axpy, dexpinv, expm, mm, scale, times_expm
 __all__ = ["rkmk4_step", "run_chunk", "reduce_flow", "batch_chunk", "batch_final"]
 
 N_DIAG = 1
-prange = range  # a build may bind numba.prange (threads inside one call)
+prange = range  # a build may bind numba.prange; pdav's builds keep range (threads run chunks)
 
 
 def field(t, R, w, args):  # rebound per build
