@@ -14,6 +14,19 @@ def short_repr(value: object, limit: int = 60) -> str:
     return text if len(text) <= limit else f"{text[: limit - 15]}... ({len(text)} chars)"
 
 
+def short_path(path: object, limit: int = 48) -> str:
+    """A file path for a one-line message: its tail from a separator, at most ``limit``
+    characters (the file's own name always kept), so a deep path cannot push the message
+    past its length."""
+    text = str(path)
+    if len(text) <= limit:
+        return text
+    tail = text[-limit:]
+    cut = tail.find("/")
+    name = text.rsplit("/", 1)[-1]
+    return ".../" + (tail[cut + 1 :] if 0 <= cut < len(tail) - 1 else name)
+
+
 class ParameterError(PdavError, ValueError):
     """A parameter broke a rule; the message names the field, the value and the rule."""
 

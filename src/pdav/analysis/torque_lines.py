@@ -1,15 +1,7 @@
 """The analytic torque lines of a spinning, asymmetric body, with and without model mismatch.
 
-Mismatch (:class:`Mismatch`): the controller's plant model differs from the true plant by
-
-- ``inertia_error`` ``e``: ``J_model = (1 + e) J_asym`` (a relative error of every moment);
-- ``asymmetry_error`` ``a``: the model's in-plane asymmetry ``kappa_model = (1 + a) kappa``,
-  ``kappa = (J11 - J22)/2 + i J12``; ``a = -1`` is a controller that believes the body is
-  axisymmetric about ``e3`` (the in-plane mean ``(J11 + J22)/2`` is kept);
-- ``arm_offset`` (m): the model puts the centre of mass at ``(d + offset) e3``.
-
-In a scenario file: a ``[mismatch]`` section with these keys builds ``[controller_model]`` from
-``[plant]`` (the two sections cannot be combined).
+Mismatch is stated by :class:`pdav.model.mismatch.Mismatch` (inertia, in-plane asymmetry and
+centre-of-mass errors of the controller's model; a ``[mismatch]`` section in a scenario).
 
 Torque lines (:func:`predict_torque`). If the body tracks the reference exactly, its motion
 is the dynamically consistent reference (docs/design.md item 3): ``R_c(t) = R_p(t) Rz(psi(t))`` with

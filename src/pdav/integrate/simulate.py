@@ -92,14 +92,16 @@ def initial_state(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return R0, np.asarray(w0, dtype=float)
 
 
-def sample_diagnostics(sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray):
+def sample_diagnostics(sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray, *, la=None):
     """Control torque (N m), ``Psi``, ``e_omega`` (rad/s) and ``q_d`` at sampled states.
 
-    Evaluated by the Numba build of the model source (no JAX compilation per call).
+    Evaluated by the Numba build of the model source (no JAX compilation per call); ``la``:
+    the scenario's :func:`~pdav.model.closed_loop.loop_arrays` if the caller has them.
     """
     from pdav.integrate.compiled import diagnostics, pack
 
-    return diagnostics(np.asarray(t), np.asarray(R), np.asarray(omega), pack(loop_arrays(sc)))
+    la = loop_arrays(sc) if la is None else la
+    return diagnostics(np.asarray(t), np.asarray(R), np.asarray(omega), pack(la))
 
 
 def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
@@ -107,12 +109,12 @@ def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
     return float(t[np.argmax(bad)]) if bad.any() else None
 
 
-def _run_rkmk4(sc: Scenario, R0, w0, n_samples: int, progress: Progress | None):
+def _run_rkmk4(sc: Scenario, la, R0, w0, n_samples: int, progress: Progress | None):
     from pdav.integrate.compiled import pack, run_chunk
 
     integ = sc.integrator
     h, sps = integ.step, integ.steps_per_sample
-    packed = pack(loop_arrays(sc))
+    packed = pack(la)
     # compile (or load from Numba's cache) outside the timed region
     run_chunk(0.0, 0, R0.reshape(9), w0, h, 1, 1, *packed)
     n_chunks = max(1, min(50, n_samples // 200))
@@ -133,16 +135,14 @@ def _run_rkmk4(sc: Scenario, R0, w0, n_samples: int, progress: Progress | None):
     return R_all, np.concatenate(ws), np.concatenate(amax), len(R_all) * sps, wall
 
 
-def _run_adaptive(sc: Scenario, R0, w0, ts: np.ndarray, progress: Progress | None):
+def _run_adaptive(sc: Scenario, la, R0, w0, ts: np.ndarray, progress: Progress | None):
     from pdav.integrate.adaptive import adaptive_flow
 
     def field(la, t, R, w):
         return closed_loop_rhs(la, t, R, w), None
 
     tic = time.perf_counter()
-    R, w, nsteps = adaptive_flow(
-        field, loop_arrays(sc), 0.0, R0, w0, ts, rtol=sc.integrator.rtol, atol=sc.integrator.atol
-    )
+    R, w, nsteps = adaptive_flow(field, la, 0.0, R0, w0, ts, rtol=sc.integrator.rtol, atol=sc.integrator.atol)
     wall = time.perf_counter() - tic
     if progress is not None:
         progress(float(ts[-1]), float(ts[-1]))
@@ -164,11 +164,12 @@ def simulate(
     n_samples = int(math.ceil(T / dt_sample - 1e-9))
     t = np.arange(n_samples + 1) * dt_sample
     R0, w0 = initial_state(sc)
+    la = loop_arrays(sc)  # once: the integrator and the diagnostics share it
     if integ.method == "rkmk4":
-        R, w, amax, steps, wall = _run_rkmk4(sc, R0, w0, n_samples, progress)
+        R, w, amax, steps, wall = _run_rkmk4(sc, la, R0, w0, n_samples, progress)
         step = integ.step
     else:
-        R, w, amax, steps, wall = _run_adaptive(sc, R0, w0, t[1:], progress)
+        R, w, amax, steps, wall = _run_adaptive(sc, la, R0, w0, t[1:], progress)
         step = float("nan")
     R = np.concatenate([R0[None], R])
     w = np.concatenate([w0[None], w])
@@ -180,7 +181,7 @@ def simulate(
             f"the state stopped being finite at t = {when:.6g} s; "
             f"try a smaller integrator step (now {integ.step:g} s) or check the gains"
         )
-    u, psi, e_w, q_d = sample_diagnostics(sc, t, R, w)
+    u, psi, e_w, q_d = sample_diagnostics(sc, t, R, w, la=la)
     sample_max = np.column_stack([np.abs(psi), np.abs(e_w[:, 2]), np.abs(u), np.linalg.norm(u, axis=1)])
     if amax is None:
         amax = sample_max

@@ -30,7 +30,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pdav.errors import ParameterError, ScenarioError
+from pdav.errors import ParameterError, ScenarioError, short_path
 from pdav.errors import short_repr as _r
 from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
 from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
@@ -165,7 +165,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         name = "paper.toml (embedded)"
     else:
         p = Path(path)
-        name = str(p)
+        name = short_path(p)
         try:
             text = p.read_text(encoding="utf-8-sig")  # a UTF-8 BOM is legal TOML input
         except FileNotFoundError:
