@@ -30,7 +30,7 @@ import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache, partial
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
@@ -44,6 +44,7 @@ from pdav import so3
 from pdav.errors import ParameterError
 from pdav.integrate.lie_rk import rkmk4_step
 from pdav.model.arrays import PlantArrays
+from pdav.model.backends import jax_backend
 from pdav.model.closed_loop import loop_arrays
 from pdav.model.control import control_torque, errors
 from pdav.model.implementation import Actuator, Implementation, Sensors, noise_samples
@@ -62,6 +63,8 @@ __all__ = [
     "SampledResult",
     "simulate_sampled",
     "default_steps_per_sample",
+    "SampledEngine",
+    "SAMPLED_ENGINES",
 ]
 
 
@@ -135,29 +138,10 @@ def hold_layout(
 def actuator_state(z0: Array, c: Array, s: Array, act: ActuatorArrays, lay: HoldLayout) -> Array:
     """``z(s)`` of ``z_dot = clip(w_b (c - z), +-rate)``, ``z(0) = z0``, ``c`` held (per axis).
 
-    Closed form: while ``|w_b (c - z)| > rate`` the state slews at ``+-rate`` until ``|c - z|
-    = rate / w_b`` (at ``s_1 = (|c - z0| - rate / w_b) / rate``), then decays as ``c - (c -
-    z(s_1)) exp(-w_b (s - s_1))``. Without a lag: a pure slew ``z0 + clip(c - z0, +-rate
-    s)``; without a rate limit: the plain lag; with neither, ``z = c``.
+    The closed form :func:`pdav.model.equations.actuator_axis` of the one model source,
+    element-wise over the three axes (the Numba kernel compiles the same text).
     """
-    if not lay.memory:
-        return c
-    if not lay.lag:
-        return z0 + jnp.clip(c - z0, -act.rate * s, act.rate * s)
-    e0 = c - z0
-    if not lay.rate:
-        return c - e0 * jnp.exp(-act.w_b * s)
-    knee = act.rate / act.w_b
-    mag = jnp.abs(e0)
-    sgn = jnp.sign(e0)
-    slewing = mag > knee
-    s1 = jnp.where(slewing, (mag - knee) / act.rate, 0.0)
-    ramp = z0 + sgn * act.rate * s
-    # max(., 0): the unused branch must not overflow (its gradient would be NaN)
-    tail = c - sgn * knee * jnp.exp(-act.w_b * jnp.maximum(s - s1, 0.0))
-    big = jnp.where(s <= s1, ramp, tail)
-    small = c - e0 * jnp.exp(-act.w_b * s)
-    return jnp.where(slewing, big, small)
+    return jax_backend().actuator_axis(z0, c, s, act.w_b, act.rate, lay.lag, lay.rate)
 
 
 def held_flow(
@@ -179,7 +163,7 @@ def held_flow(
     h = duration / steps
 
     def field(s, R, w):  # noqa: N803
-        tau = jnp.clip(actuator_state(z0, c, s, act, lay), -act.limit, act.limit)
+        tau = jax_backend().clip(actuator_state(z0, c, s, act, lay), act.limit)
         return omega_dot(plant, R, w, tau), None  # eq:eom_1
 
     def body(carry, _):
@@ -216,6 +200,11 @@ def period_map(
     else:
         R, w, z = held_flow(plant, R, w, z, cmds[0], T, lay.m2, act, lay)  # noqa: N806
     return R, w, z, cmds[1:]
+
+
+#: Engines of :func:`simulate_sampled`.
+SampledEngine = Literal["numba", "jax"]
+SAMPLED_ENGINES: tuple[str, ...] = ("numba", "jax")
 
 
 def default_steps_per_sample(sc: Scenario) -> int:
@@ -298,11 +287,11 @@ def _run(la, act, sens, R0, w0, noise, T, f, lay: HoldLayout, n_samples: int):  
         t_k = k * T
         n = inp
         R_m = so3.matmul(R, so3.expm_so3(sig_a * n[3:]))  # noqa: N806
-        w_m = jnp.clip(w + bias + sig_g * n[:3], -rng, rng)
+        w_m = jnp.stack(jax_backend().gyro_reading(w, bias, sig_g, n[:3], rng))
         ref = reference_state(la.ref, t_k)
         u, _ = control_torque(la.model, la.gains, R_m, w_m, ref)  # eq:u at the sample
         c0 = buf[0] if lay.n_buffer > 0 else u
-        tau0 = jnp.clip(actuator_state(z, c0, 0.0, act, lay), -act.limit, act.limit)
+        tau0 = jax_backend().clip(actuator_state(z, c0, 0.0, act, lay), act.limit)
         err = errors(R, w, ref, la.gains)
         R1, w1, z1, buf1 = period_map(la.plant, R, w, z, buf, u, T, f, act, lay)  # noqa: N806
         return (k + 1, R1, w1, z1, buf1), (R, w, err.Psi, err.e_omega, u, tau0, w_m)
@@ -320,21 +309,24 @@ def simulate_sampled(
     duration: float | None = None,
     steps_per_sample: int | None = None,
     sample_rate: float | None = None,
+    engine: SampledEngine = "numba",
 ) -> SampledResult:
     """Simulate the sampled loop of ``sc`` over ``duration`` s (default: the reference).
 
     ``steps_per_sample`` RKMK4 steps per period (default :func:`default_steps_per_sample`);
     ``sample_rate`` (Hz) overrides the scenario's. The run starts with no command in flight
-    and the actuator at rest (``z = 0``). Raises :class:`ParameterError` without an
-    ``[implementation]`` section.
+    and the actuator at rest (``z = 0``). ``engine``: ``"numba"`` (the compiled kernel of
+    :mod:`pdav.integrate.sampled_kernels`, fast) or ``"jax"`` (this module's ``lax.scan``,
+    the form that :mod:`pdav.analysis.sampling` differentiates); the two agree to rounding.
+    Raises :class:`ParameterError` without an ``[implementation]`` section.
     """
-    from pdav.integrate.simulate import initial_state
-
     impl = sc.implementation
     if impl is None:
         raise ParameterError(
             "[implementation]", None, "the sampled loop needs a sample_rate (add the section)"
         )
+    if engine not in SAMPLED_ENGINES:
+        raise ParameterError("engine", engine, f"must be one of {', '.join(SAMPLED_ENGINES)}")
     if sample_rate is not None:
         impl = Implementation(sample_rate=sample_rate, delay=impl.delay)
         sc = _with_implementation(sc, impl)
@@ -344,6 +336,22 @@ def simulate_sampled(
     m = default_steps_per_sample(sc) if steps_per_sample is None else int(steps_per_sample)
     lay = hold_layout(impl, sc.actuator, m)
     n = int(math.ceil(T_total * impl.sample_rate - 1e-9))
+    if engine == "numba":
+        from pdav.integrate.sampled_kernels import pack_run, run_packed
+
+        row = pack_run(sc, n, m)
+        tic = time.perf_counter()
+        R, w, psi, e_w, u, tau, w_m, _ = (x[0] for x in run_packed([row], n, workers=1))
+        wall = time.perf_counter() - tic
+        return SampledResult(sc, np.arange(n + 1) * impl.period, R.reshape(n + 1, 3, 3), w, psi, e_w,
+                             u, tau, w_m, m, wall)  # fmt: skip
+    return _simulate_jax(sc, n, m, lay)
+
+
+def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResult:
+    from pdav.integrate.simulate import initial_state
+
+    impl = sc.implementation
     sens = sc.sensors if sc.sensors is not None else Sensors()
     rng = math.inf if sens.gyro_range is None else sens.gyro_range
     sens_arr = (

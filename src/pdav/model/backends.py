@@ -2,7 +2,7 @@
 
 Each backend is the source functions' code with its globals rebound
 (:func:`pdav._rebind.build_backend`): the few primitives the source uses (``sqrt``, ``sin``,
-``cos``, ``select``, ``fmin``, ``fmax``) are swapped for the backend's, and every source
+``cos``, ``exp``, ``select``, ``fmin``, ``fmax``) are swapped for the backend's, and every source
 function is handed to the backend's compiler. Nothing is re-typed, so a term added to the
 source reaches every backend.
 
@@ -71,7 +71,10 @@ def numba_primitives() -> dict[str, Any]:
     def fmax(a, b):
         return a if a > b else b
 
-    return {"sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "select": select, "fmin": fmin, "fmax": fmax}
+    return {
+        "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "exp": math.exp,
+        "select": select, "fmin": fmin, "fmax": fmax,
+    }  # fmt: skip
 
 
 @functools.cache

@@ -25,7 +25,7 @@ Equation labels are the paper's (``docs/equations.md`` gives their numbers).
 
 from __future__ import annotations
 
-from math import sqrt  # rebound per backend
+from math import exp, sqrt  # rebound per backend
 
 from pdav.model.layout import (
     G_ETA,
@@ -109,6 +109,10 @@ __all__ = [
     "closed_loop_at",
     "dmet",
     "flow_distances",
+    "clip",
+    "actuator_axis",
+    "held_omega_dot",
+    "gyro_reading",
 ]
 
 # --- references ---------------------------------------------------------------------------------
@@ -262,3 +266,68 @@ def flow_distances(R, w, q_d, om_d, psi):
     mq = (-q_d[0], -q_d[1], -q_d[2])
     mw = (-om_d[0], -om_d[1], -om_d[2])
     return dmet(q, w, q_d, om_d), dmet(q, w, mq, mw), psi
+
+
+# --- the hardware of the sampled loop (issue 14; docs/implementation.md) ------------------------
+# Not in the paper: the actuator and gyro of pdav.model.implementation. Written here so that
+# the Numba kernel of the sampled loop and its JAX form (autodiff of the one-sample map) share
+# one text. Over JAX or NumPy arrays these functions act element-wise on (3,) axes.
+
+
+def clip(x, lim):
+    """``x`` clipped to ``[-lim, lim]`` (``lim >= 0``; ``inf``: no limit)."""
+    return fmin(fmax(x, -lim), lim)
+
+
+def actuator_axis(z0, c, s, w_b, rate, lag, slew):
+    """Actuator state ``z(s)`` of ``z_dot = clip(w_b (c - z), +-rate)``, ``z(0) = z0``, under a
+    held command ``c``, one axis (N m; ``s`` in s, ``w_b`` rad/s, ``rate`` N m/s).
+
+    ``lag``/``slew``: whether the actuator has a first-order lag / a rate limit (static).
+    Closed form: while ``|w_b (c - z)| > rate`` the state slews at ``+-rate`` until ``|c - z|
+    = rate / w_b`` (at ``s_1 = (|c - z0| - rate / w_b) / rate``), then decays as ``c - (c -
+    z(s_1)) exp(-w_b (s - s_1))``. Without a lag: a pure slew ``z0 + clip(c - z0, rate s)``;
+    without a rate limit: the plain lag; with neither, ``z = c``.
+    """
+    if not (lag or slew):
+        return c
+    if not lag:
+        return z0 + clip(c - z0, rate * s)
+    e0 = c - z0
+    if not slew:
+        return c - e0 * exp(-w_b * s)
+    knee = rate / w_b
+    mag = abs(e0)
+    sgn = select(e0 < 0.0, -1.0, 1.0)
+    slewing = mag > knee
+    s1 = select(slewing, (mag - knee) / rate, 0.0)
+    ramp = z0 + sgn * rate * s
+    # fmax(., 0): the unused branch must not overflow (its gradient would be NaN in JAX)
+    tail = c - sgn * knee * exp(-w_b * fmax(s - s1, 0.0))
+    big = select(s <= s1, ramp, tail)
+    small = c - e0 * exp(-w_b * s)
+    return select(slewing, big, small)
+
+
+def held_omega_dot(p, R, w, z0, c, s, act, lag, slew):
+    """eq:eom_1 under the held command ``c`` (3-tuple, N m) at ``s`` s into the hold.
+
+    The torque on the body is ``clip(z(s), +-limit)`` per axis (:func:`actuator_axis`);
+    ``act = (w_b, rate, limit_x, limit_y, limit_z)``.
+    """
+    w_b, rate = act[0], act[1]
+    tau = (
+        clip(actuator_axis(z0[0], c[0], s, w_b, rate, lag, slew), act[2]),
+        clip(actuator_axis(z0[1], c[1], s, w_b, rate, lag, slew), act[3]),
+        clip(actuator_axis(z0[2], c[2], s, w_b, rate, lag, slew), act[4]),
+    )
+    return plant_omega_dot(p, R, w, tau)
+
+
+def gyro_reading(w, bias, sigma, n, rng):
+    """``clip(omega + bias + sigma n, +-range)`` per axis (rad/s): the gyro at a sample."""
+    return (
+        clip(w[0] + bias[0] + sigma * n[0], rng),
+        clip(w[1] + bias[1] + sigma * n[1], rng),
+        clip(w[2] + bias[2] + sigma * n[2], rng),
+    )

@@ -1,0 +1,176 @@
+"""The sampled loop's fast path (Numba), its JAX form and its adaptive reference agree.
+
+The Numba kernel (:mod:`pdav.integrate.sampled_kernels`) and the JAX ``lax.scan``
+(:mod:`pdav.integrate.sampled`) evaluate the same model source with the same RKMK4 steps,
+so they agree to rounding; the adaptive reference (:mod:`pdav.integrate.sampled_reference`)
+runs the same sample loop with scipy's DOP853 on the holds, so it agrees with the fast path
+to the fast path's own step error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from pdav.integrate.sampled import simulate_sampled
+from pdav.integrate.sampled_batch import simulate_sampled_batch
+from pdav.integrate.sampled_reference import simulate_sampled_adaptive
+from pdav.io.scenario import paper_scenario
+from pdav.model.implementation import Actuator, Implementation, Sensors
+from pdav.model.params import Gains, Initial, Plant
+
+#: the critical zero-order-hold rate of the paper scenario (Hz; docs/implementation.md,
+#: checked against python-control in tests/test_sampling.py)
+CRITICAL_HZ = 1386.36
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return paper_scenario()
+
+
+def _records(r):
+    return {
+        "R": r.R,
+        "omega": r.omega,
+        "Psi": r.Psi,
+        "e_omega": r.e_omega,
+        "u": r.u,
+        "torque": r.torque,
+        "omega_meas": r.omega_meas,
+    }
+
+
+CASES = {
+    # a delay of 0.66 periods (two holds a period), lag, rate limit and saturation active,
+    # gyro noise, bias and range, attitude noise; the paper's moving reference
+    "everything": dict(
+        implementation=Implementation(2000.0, delay=3.3e-4),
+        actuator=Actuator(torque_limit=(0.6, 0.5, 0.7), rate_limit=400.0, bandwidth_hz=300.0),
+        sensors=Sensors(
+            gyro_noise_density=1e-3,
+            gyro_bias=(1e-3, -2e-3, 5e-4),
+            gyro_range=1000.1,
+            attitude_noise=1e-4,
+            seed=3,
+        ),
+    ),
+    # two whole periods of delay (no split), a pure rate limiter
+    "whole-period-delay": dict(
+        implementation=Implementation(3000.0, delay=2.0 / 3000.0), actuator=Actuator(rate_limit=300.0)
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_numba_kernel_equals_the_jax_form(paper, case):
+    """Every record of a 0.1 s run to 1e-9 of its largest value. Both forms round
+    alike operation by operation but not bit for bit (XLA fuses and reorders); the
+    difference, ~1e-16 a step, grows with the loop's sensitivity over the run (measured
+    3e-11 on a diverging run); a modelling difference shows at 1e-4 or more."""
+    sc = dataclasses.replace(paper, **CASES[case])
+    fast = simulate_sampled(sc, duration=0.1)
+    ref = simulate_sampled(sc, duration=0.1, engine="jax")
+    assert fast.steps_per_sample == ref.steps_per_sample
+    for name, a in _records(fast).items():
+        b = _records(ref)[name]
+        assert a.shape == b.shape, name
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), name
+    if case == "everything":  # the limits are active, so the test covers them
+        assert np.max(np.abs(fast.torque)) == pytest.approx(0.7)
+        assert np.max(np.abs(fast.omega_meas[:, 2])) == pytest.approx(1000.1)
+
+
+def test_batch_rows_are_the_single_runs_bit_for_bit(paper):
+    """Runs that differ in plant, gains, reference, delay, actuator and noise, batched on
+    one or two threads, equal each one run alone: one kernel, the same arithmetic."""
+    base = dataclasses.replace(paper, implementation=Implementation(2500.0))
+    one_segment = dataclasses.replace(paper.reference, segments=paper.reference.segments[:1])
+    scs = [
+        base,
+        dataclasses.replace(
+            base,
+            plant=Plant(
+                inertia=((2.1e-4, 0.0, 0.0), (0.0, 2.0e-4, 0.0), (0.0, 0.0, 3.9e-4)), mass=0.05, arm=0.01
+            ),
+            gains=Gains(Lambda=20e6, eta=10e3, gamma=400.0),
+        ),
+        dataclasses.replace(
+            base,
+            reference=one_segment,
+            implementation=Implementation(2500.0, delay=1e-4),
+            actuator=Actuator(bandwidth_hz=800.0),
+        ),
+        dataclasses.replace(
+            base,
+            sensors=Sensors(gyro_noise_density=2e-3, seed=11),
+            initial=Initial(rotation_vector=(0.1, 0.0, 0.0), omega=(0.0, 0.0, 990.0)),
+        ),
+    ]
+    batch = simulate_sampled_batch(scs, duration=0.03, workers=2)
+    again = simulate_sampled_batch(scs, duration=0.03, workers=1)
+    assert np.array_equal(batch.Psi, again.Psi) and np.array_equal(batch.torque, again.torque)
+    for k, sc in enumerate(scs):
+        r = simulate_sampled(sc, duration=0.03, steps_per_sample=batch.steps_per_sample)
+        assert np.array_equal(batch.Psi[k], r.Psi)
+        assert np.array_equal(batch.omega[k], r.omega)
+        assert np.array_equal(batch.q[k], r.R[:, :, 2])
+        assert np.array_equal(batch.torque[k], r.torque)
+    assert np.all(batch.orthogonality < 1e-12)
+    assert not np.any(batch.diverged)
+
+
+def _step(paper, fs, *, delay=0.0, actuator=None):
+    """A 1-degree tilt off the spinning equilibrium with a long hold, sampled at ``fs`` Hz."""
+    ref = dataclasses.replace(paper.reference, segments=(), hold=10.0)
+    return dataclasses.replace(
+        paper,
+        reference=ref,
+        initial=Initial(
+            rotation_vector=(math.radians(1.0), 0.0, 0.0), omega=(0.0, 0.0, paper.reference.spin)
+        ),
+        implementation=Implementation(sample_rate=fs, delay=delay),
+        actuator=actuator,
+    )
+
+
+@pytest.mark.parametrize("factor", [0.85, 1.5])
+def test_step_on_the_fast_path_and_the_adaptive_reference_gives_the_same_numbers(paper, factor):
+    """Acceptance (issue 14): the 1-degree step diverges 15 % below the critical rate and
+    converges 50 % above it on both paths, whose Psi agree to the fast path's own step error
+    (estimated by halving the step; RKMK4 error ~h^4, so |P48 - P96| bounds it with a
+    factor 16/15) plus the adaptive run's tolerance (1e-12 relative, grown by the loop)."""
+    fs = factor * CRITICAL_HZ
+    sc = _step(paper, fs)
+    dur = 40.0 / fs
+    adaptive = simulate_sampled_adaptive(sc, duration=dur)
+    fast = simulate_sampled(sc, duration=dur, steps_per_sample=48)
+    finer = simulate_sampled(sc, duration=dur, steps_per_sample=96)
+    for r in (adaptive, fast):
+        if factor < 1.0:
+            assert r.Psi[-1] > 1e3 * r.Psi[0]
+        else:
+            assert r.Psi[-1] < 1e-8 * r.Psi[0] and not r.diverged
+    step_error = np.abs(fast.Psi - finer.Psi) * 16.0 / 15.0
+    assert np.all(np.abs(fast.Psi - adaptive.Psi) <= 2.0 * step_error + 1e-9 * np.max(adaptive.Psi))
+
+
+def test_fast_path_converges_to_the_adaptive_reference_at_fourth_order(paper):
+    """With a delay (two holds a period) and an actuator lag the held torque is smooth
+    inside every step, so the RKMK4 path keeps its order 4: halving the step divides the
+    distance to the adaptive run by ~16 (a rate-limit or saturation corner inside a step
+    would lower that step's order; none here)."""
+    sc = _step(
+        paper, 1.5 * CRITICAL_HZ, delay=0.3 / (1.5 * CRITICAL_HZ), actuator=Actuator(bandwidth_hz=3000.0)
+    )
+    dur = 40.0 / sc.implementation.sample_rate
+    adaptive = simulate_sampled_adaptive(sc, duration=dur)
+    errs = [
+        np.max(np.abs(simulate_sampled(sc, duration=dur, steps_per_sample=m).omega - adaptive.omega))
+        for m in (24, 48, 96)
+    ]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 3.7) & (orders < 4.3)), orders
