@@ -5,7 +5,7 @@ The held-command plant is :func:`pdav.model.equations.held_omega_dot`; its RKMK4
 :mod:`pdav.integrate.sampled_source`, both compiled here (cached on disk, with the sources'
 digest in the names so that a changed model never loads a stale kernel). A run costs the
 same arithmetic as the JAX form of :mod:`pdav.integrate.sampled` without XLA's per-kernel
-dispatch, about 15x less time on the paper scenario (``benchmarks/bench_sampled.py``).
+dispatch: about 9x faster on the paper scenario (``benchmarks/bench_sampled.py``).
 
 :func:`run_sampled` packs scenarios into per-row arrays and runs them on a thread pool
 (the kernel releases the GIL), rows grouped by the shape of their reference table.
