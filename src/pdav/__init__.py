@@ -73,6 +73,9 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "psi0_statistics": ("pdav.analysis.basin", "psi0_statistics"),
     "load_sweep_spec": ("pdav.analysis.sweep", "load_sweep_spec"),
     "run_sweep": ("pdav.analysis.sweep", "run_sweep"),
+    "monte_carlo": ("pdav.analysis.montecarlo", "run_montecarlo"),
+    "load_campaign": ("pdav.analysis.montecarlo", "load_campaign"),
+    "MonteCarloResult": ("pdav.analysis.montecarlo", "MonteCarloResult"),
     "paper_A": ("pdav.analysis.linearize", "paper_A"),
     "autodiff_A": ("pdav.analysis.linearize", "autodiff_A"),
     "EigenStructure": ("pdav.analysis.linearize", "EigenStructure"),
@@ -162,6 +165,9 @@ __all__ = [
     "psi0_statistics",
     "load_sweep_spec",
     "run_sweep",
+    "monte_carlo",
+    "load_campaign",
+    "MonteCarloResult",
     "paper_A",
     "autodiff_A",
     "EigenStructure",
@@ -220,6 +226,8 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.analysis.manifold import focus_points, saddle_points
     from pdav.analysis.manifold import study as manifold_study
     from pdav.analysis.margins import Margins, margins
+    from pdav.analysis.montecarlo import MonteCarloResult, load_campaign
+    from pdav.analysis.montecarlo import run_montecarlo as monte_carlo
     from pdav.analysis.sampling import SamplingResult, sampling_analysis, sampling_sweep
     from pdav.analysis.sweep import load_sweep_spec, run_sweep
     from pdav.analysis.torque_lines import predict_torque

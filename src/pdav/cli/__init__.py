@@ -17,6 +17,7 @@ from pdav.cli import frequency as _frequency  # noqa: F401
 from pdav.cli import linearize as _linearize  # noqa: F401
 from pdav.cli import manifold as _manifold  # noqa: F401
 from pdav.cli import margins as _margins  # noqa: F401
+from pdav.cli import montecarlo as _montecarlo  # noqa: F401
 from pdav.cli import reproduce as _reproduce  # noqa: F401
 from pdav.cli import sampling as _sampling  # noqa: F401
 from pdav.cli import simulate as _simulate  # noqa: F401

@@ -18,6 +18,9 @@ Sections and keys (any left out take the paper's values)::
     [sensors]           gyro_noise_density (rad/s/sqrt(Hz)), gyro_bias = [x, y, z] (rad/s),
                         gyro_range (rad/s), attitude_noise (rad), seed (integer)
                         (the last three: pdav.model.implementation, docs/implementation.md)
+    [campaign], [dispersions], [specification]
+                        a Monte Carlo campaign on this scenario (pdav.model.dispersions,
+                        docs/montecarlo.md); checked here, ignored by the scenario itself
 """
 
 from __future__ import annotations
@@ -35,7 +38,15 @@ from pdav.errors import short_repr as _r
 from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
 from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
 
-__all__ = ["load_scenario", "parse_scenario", "paper_scenario", "scenario_to_dict", "scenario_digest"]
+__all__ = [
+    "load_scenario",
+    "parse_scenario",
+    "paper_scenario",
+    "scenario_to_dict",
+    "scenario_digest",
+    "scenario_data",
+    "scenario_toml",
+]
 
 _SECTIONS: dict[str, type] = {
     "plant": Plant,
@@ -116,11 +127,15 @@ def _segments(value: Any) -> tuple[Segment, ...]:
 
 def parse_scenario(data: dict[str, Any]) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document (a dict of sections)."""
+    from pdav.model.dispersions import CAMPAIGN_SECTIONS, check_campaign_tables
+
     for name in data:
-        if name not in _SECTIONS:
+        if name not in _SECTIONS and name not in CAMPAIGN_SECTIONS:
+            known = (*_SECTIONS, *CAMPAIGN_SECTIONS)
             raise ScenarioError(
-                f"unknown section [{name}]; known sections: {', '.join('[' + s + ']' for s in _SECTIONS)}"
+                f"unknown section [{name}]; known sections: {', '.join('[' + s + ']' for s in known)}"
             )
+    check_campaign_tables(data)  # a Monte Carlo campaign's tables (issue 16): checked, not used
     plant = _build("plant", Plant, data.get("plant", {}))
     model = None
     if "controller_model" in data:
@@ -160,9 +175,19 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Read a scenario file; ``None`` gives the embedded paper scenario."""
+    data, name = scenario_data(path)
+    try:
+        return parse_scenario(data)
+    except ScenarioError as e:
+        raise ScenarioError(f"{name}: {e}") from None
+
+
+def scenario_data(path: str | Path | None = None, embedded: str = "paper.toml") -> tuple[dict[str, Any], str]:
+    """``(parsed TOML document, name for messages)`` of a scenario file, not yet validated;
+    ``None``: the embedded ``pdav/scenarios/<embedded>``."""
     if path is None:
-        text = resources.files("pdav").joinpath("scenarios/paper.toml").read_text()
-        name = "paper.toml (embedded)"
+        text = resources.files("pdav").joinpath(f"scenarios/{embedded}").read_text()
+        name = f"{embedded} (embedded)"
     else:
         p = Path(path)
         name = short_path(p)
@@ -173,13 +198,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
             raise ScenarioError(f"scenario file {name} cannot be read: {e}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), name
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{name}: TOML syntax error: {e}") from None
-    try:
-        return parse_scenario(data)
-    except ScenarioError as e:
-        raise ScenarioError(f"{name}: {e}") from None
 
 
 def paper_scenario() -> Scenario:
@@ -204,3 +225,40 @@ def scenario_digest(sc: Scenario) -> str:
     """A content hash of the resolved scenario (SHA-256 of its canonical JSON)."""
     blob = json.dumps(scenario_to_dict(sc), sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):  # integers stay integers (a sensor seed must be one)
+        return str(v)
+    if isinstance(v, float):
+        if v != v or v in (float("inf"), float("-inf")):
+            raise ScenarioError(f"{v!r} cannot be written to a scenario file")
+        return repr(v)  # the shortest text that reads back to the same double
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def scenario_toml(sc: Scenario, header: str = "") -> str:
+    """The resolved scenario as a scenario file, every section it has (hardware included);
+    :func:`load_scenario` reads it back to an equal :class:`Scenario`. ``header``: comment
+    lines put first (each prefixed with ``#``)."""
+    d = scenario_to_dict(sc)
+    lines = [f"# {line}" for line in header.splitlines()]
+    for section in _SECTIONS:
+        if section not in d:
+            continue
+        lines.append(f"\n[{section}]")
+        for key, value in d[section].items():
+            if value is None:
+                continue
+            if section == "reference" and key == "segments":
+                segs = ",\n".join("  " + _toml_value(s) for s in value)
+                lines.append(f"segments = [\n{segs},\n]" if value else "segments = []")
+                continue
+            lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines).lstrip("\n") + "\n"

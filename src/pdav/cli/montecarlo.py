@@ -1,0 +1,97 @@
+"""``pdav montecarlo``: a dispersion campaign (see :mod:`pdav.analysis.montecarlo`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from pdav.cli._app import JsonOption, app, check_out, progress_bar
+from pdav.cli._output import publish, table
+from pdav.cli.basin import WorkersOption
+
+__all__ = ["montecarlo_command"]
+
+
+@app.command("montecarlo")
+def montecarlo_command(
+    scenario: Path | None = typer.Option(
+        None,
+        "--scenario",
+        help="Scenario or campaign TOML with dispersions and specification tables "
+        "(default: the campaign shipped with pdav, on the paper scenario).",
+    ),
+    samples: int | None = typer.Option(
+        None, "--samples", min=1, help="Samples to draw (default: the file's)."
+    ),
+    seed: int | None = typer.Option(None, "--seed", min=0, help="Campaign seed (default: the file's)."),
+    scheduler: str = typer.Option(
+        "none",
+        "--scheduler",
+        help="'none' (this process, the default), 'local' (a private LocalCluster) or the "
+        "address of a running Dask scheduler (tcp://host:8786).",
+    ),
+    workers: int | None = WorkersOption,
+    out: Path = typer.Option(
+        Path("montecarlo-out"), "--out", help="Folder for chunks/, montecarlo.json/.nc, worst/*.toml, PNGs."
+    ),
+    json_: bool = JsonOption,
+) -> None:
+    """Draw uncertain vehicles, fly each, and estimate the probability of meeting the spec."""
+    check_out(out)
+    from pdav.analysis.montecarlo import load_campaign, run_montecarlo, write_montecarlo
+    from pdav.integrate.cluster import open_client
+
+    camp = load_campaign(scenario)
+    kw = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
+    camp = camp.with_settings(**kw) if kw else camp
+    console = Console(stderr=True)
+    with open_client(scheduler, n_workers=workers) as client, progress_bar(console) as bar:
+        task = bar.add_task("monte carlo (samples)", total=camp.settings.samples)
+        res = run_montecarlo(
+            camp, out, client=client, progress=lambda d, n: bar.update(task, completed=d, total=n)
+        )
+
+    def render(con) -> None:
+        d = res.to_dict()
+        rows = res.summary_rows()
+        con.print(table("pdav montecarlo", ["quantity", ("value", "right")], rows))
+        sens = [
+            (r["parameter"], f"{r['rho']:+.3f}", f"{r['p_value']:.2g}")
+            for r in d["sensitivity"]["ranking"][:8]
+        ]
+        if sens:
+            con.print(
+                table(
+                    "sensitivity (Spearman rho with utilisation)",
+                    ["parameter", ("rho", "right"), ("p", "right")],
+                    sens,
+                )
+            )
+        worst = [
+            (w["sample"], f"{w['utilisation']:.4g}", "yes" if w["passed"] else "NO", w["file"])
+            for w in d["worst"]
+        ]
+        if worst:
+            con.print(
+                table(
+                    "worst samples", [("sample", "right"), ("utilisation", "right"), "passed", "file"], worst
+                )
+            )
+
+    def write(stage: Path) -> list[str]:
+        from pdav.plots.montecarlo import write_montecarlo_figures
+
+        return write_montecarlo(res, stage) + write_montecarlo_figures(res, stage)
+
+    publish(
+        res,
+        out,
+        write=write,
+        json_file="montecarlo.json",
+        files="names",
+        json_=json_,
+        render=render,
+        keep=("chunks",),
+    )
