@@ -1,0 +1,89 @@
+"""The summary of one run of the sampled loop: what ``pdav simulate`` reports for a
+scenario with an ``[implementation]`` section (issue 14).
+
+The metrics are the tracking case's (:class:`pdav.analysis.metrics.TrackingSummary`), taken
+at the sample instants ``t_k`` where the controller reads the state (the continuous run
+takes them at every integration step): the pointing error ``Psi% = 100 Psi / 2``, the spin
+error ``|e_omega3|``, the torque on the body (after delay, actuator lag and saturation) and
+the commands ``u_k`` the controller asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from pdav.integrate.sampled import SampledResult
+from pdav.model.implementation import implementation_warnings
+
+__all__ = ["SampledSummary", "sampled_summary"]
+
+
+@dataclass(frozen=True)
+class SampledSummary:
+    """Maxima over the sample instants of a sampled run (SI units; Psi% in %).
+
+    ``max_torque``/``max_torque_components``: the torque on the body (N m), after the
+    actuator; ``max_command_components``: the commands ``u_k`` (N m); ``final_pointing_error_percent``
+    at the end; ``orthogonality_error``: ``max |R^T R - I|`` over the samples; ``diverged``:
+    the state stopped being finite or ``Psi`` reached 1 (90 degrees off).
+    """
+
+    loop: str
+    max_pointing_error_percent: float
+    final_pointing_error_percent: float
+    max_spin_error: float
+    max_torque: float
+    max_torque_components: tuple[float, float, float]
+    max_command_components: tuple[float, float, float]
+    orthogonality_error: float
+    diverged: bool
+    sample_rate_hz: float
+    delay_s: float
+    samples: int
+    steps_per_sample: int
+    duration: float
+    wall_time: float
+    reference: str
+    warnings: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        for k in ("max_torque_components", "max_command_components", "warnings"):
+            d[k] = list(d[k])
+        return d
+
+
+def _nanmax(x: np.ndarray, axis=None):
+    x = np.where(np.isfinite(x), x, np.nan)
+    with np.errstate(invalid="ignore"):
+        return np.nanmax(x, axis=axis) if np.isfinite(x).any() else math.nan
+
+
+def sampled_summary(res: SampledResult) -> SampledSummary:
+    """The :class:`SampledSummary` of ``res``."""
+    sc = res.scenario
+    R = res.R
+    drift = np.linalg.norm(np.einsum("kji,kjl->kil", R, R) - np.eye(3), axis=(1, 2))
+    tau = np.abs(res.torque)
+    return SampledSummary(
+        loop="sampled",
+        max_pointing_error_percent=float(100.0 * _nanmax(res.Psi) / 2.0),  # Psi% = 100 Psi / 2
+        final_pointing_error_percent=float(100.0 * res.Psi[-1] / 2.0),
+        max_spin_error=float(_nanmax(np.abs(res.e_omega[:, 2]))),
+        max_torque=float(_nanmax(np.linalg.norm(res.torque, axis=1))),
+        max_torque_components=tuple(float(v) for v in np.atleast_1d(_nanmax(tau, axis=0))),
+        max_command_components=tuple(float(v) for v in np.atleast_1d(_nanmax(np.abs(res.u), axis=0))),
+        orthogonality_error=float(_nanmax(drift)),
+        diverged=res.diverged,
+        sample_rate_hz=float(sc.implementation.sample_rate),
+        delay_s=float(sc.implementation.delay),
+        samples=int(res.t.size - 1),
+        steps_per_sample=int(res.steps_per_sample),
+        duration=float(res.t[-1]),
+        wall_time=float(res.wall_time),
+        reference=sc.reference.kind,
+        warnings=tuple(implementation_warnings(sc)),
+    )
