@@ -141,6 +141,26 @@ def bench_batched(
     }
 
 
+def bench_manifold_flows(cores: int, points: int = 10) -> list[dict]:
+    """The manifold's flows on the one batched loop (``pdav.analysis.manifold.flow``: saddle
+    reduction, samples stored): the paper's saddle points, forward over 0.095 s (the CLI's
+    ``t_forward``), LGVI at h = 1.25e-6 s and RKMK4 at 5e-6 s, on one thread and on one per
+    core. Steps/s count every point's steps over the call's wall time (best of 3)."""
+    from pdav.analysis import manifold as mf
+
+    sc = pdav.Scenario()
+    pts = mf.saddle_points(sc, points)
+    rows = []
+    for integ, h in (("lgvi", 1.25e-6), ("rkmk4", 5e-6)):
+        mf.flow(sc, pts.R, pts.w, 1e-4, h=h, integrator=integ)  # load the kernels
+        n = points * round(0.095 / h)
+        for threads in sorted({1, cores}):
+            wall = best_of(partial(mf.flow, sc, pts.R, pts.w, 0.095, h=h, integrator=integ, threads=threads))
+            rows.append({"integrator": integ, "points": points, "threads": threads, "steps": n,
+                         "wall_s": wall, "steps_per_second": n / wall})  # fmt: skip
+    return rows
+
+
 _FLOP_PRIMS = {
     "add", "sub", "mul", "div", "neg", "max", "min", "abs", "sqrt", "rsqrt", "sin", "cos",
     "atan2", "exp", "log", "pow", "integer_pow", "square", "tan",
@@ -242,7 +262,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=1000, help="steps per trajectory (batched runs)")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    ap.add_argument("--manifold", action="store_true", help="only the manifold flows (bench_manifold_flows)")
     args = ap.parse_args()
+    if args.manifold:
+        for row in bench_manifold_flows(os.cpu_count() or 1):
+            print(json.dumps(row), flush=True)
+        return
     sc = dataclasses.replace(pdav.Scenario(), reference=Reference(segments=(), hold=1.0))
     out: dict = {"machine": platform.processor() or platform.machine(), "jax": jax.__version__,
                  "devices": [str(d) for d in jax.devices()], "h_s": H}  # fmt: skip

@@ -1,12 +1,12 @@
-"""Benchmark: 1,000 backward flows of 0.05 s near the saddle, vmapped, against baselines.
+"""Benchmark: 1,000 backward flows of 0.05 s near the saddle, batched, against baselines.
 
 The points are eq:elocs' with epsilon = varsigma = 1e-9 (not the paper's 1e-6): from 1e-6
 the backward flows leave the saddle at ~13 ms and then escape (|omega| ~ 3e4 rad/s at
 0.045 s, ~4e5 rad/s at 0.05 s, beyond any fixed step of 5e-6 s; pdav refuses such a flow).
 From 1e-9 they leave ~14 ms later and stay resolved over the whole 0.05 s.
 
-pdav integrates all points together (``pdav.analysis.manifold.flow``: one ``lax.scan`` over the
-steps, the points vmapped inside each step, eq:dmet reduced on the fly) with the LGVI and
+pdav integrates all points together (``pdav.analysis.manifold.flow``: pdav's one batched
+Numba loop, a thread per core, eq:dmet reduced on the fly) with the LGVI and
 with RKMK4 at the scenario step h = 5e-6 s (10,000 steps per flow). Baselines measured in
 this same process on a few of the same points and scaled to 1,000:
 

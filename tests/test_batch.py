@@ -183,6 +183,114 @@ def test_stepper_taken_by_name(held, states, settings, result):
     (ratio 4.0, second order); here 400 steps of 5e-6 s.
     """
     lg = batch.batch_flow(held, *states, dataclasses.replace(settings, method="lgvi"))
+    assert dataclasses.replace(settings, method="lgvi").resolved_engine == "numba"
     assert np.abs(lg.R - result.R).max() < 1e-4
     assert np.abs(lg.R - result.R).max() > 1e-9  # a different method, not the same numbers
     assert lg.orthogonality.max() < 1e-13
+    # the JAX engine's LGVI (torque recovered as J omega_dot + omega x J omega) gives the
+    # Numba one's numbers to rounding (400 steps; cf. test_lgvi's stepper-interface bounds)
+    jx = batch.batch_flow(held, *states, dataclasses.replace(settings, method="lgvi", engine="jax"))
+    assert np.abs(jx.R - lg.R).max() < 1e-13
+    assert np.abs(jx.omega - lg.omega).max() < 1e-12 * SPIN
+    np.testing.assert_allclose(jx.d_saddle_min, lg.d_saddle_min, rtol=1e-12)
+    np.testing.assert_array_equal(jx.converged, lg.converged)
+
+
+@pytest.fixture(scope="module")
+def near_saddle(held):
+    """States about the antipodal saddle ``(-e3, -omega_d)`` (eq:anti). A spin error decays
+    at -gamma (the v4 mode) and a transverse rate error grows at the unstable exponent
+    ~2083 1/s, so over 10 ms some flows enter the ball ``d <= 1e-3``, some leave it, some
+    both, some neither."""
+    q = np.tile([0.0, 0.0, -1.0], (6, 1))
+    q[2, :2] = [3e-5, -2e-5]
+    R0 = batch.rotation_from_e3(q)
+    w0 = np.tile([0.0, 0.0, -SPIN], (6, 1))
+    w0[:, 2] += [1.5e-3, 1.5e-3, 1e-5, -3e-3, 0.0, 5e-4]  # spin errors (rad/s)
+    w0[:, 0] += [0.0, 1e-6, 1e-5, 1e-7, 1e-5, 0.0]  # transverse rate errors
+    return R0, w0
+
+
+def test_saddle_reduction_against_the_stored_samples(held, near_saddle):
+    """The manifold's build of the one batched loop: RKMK4 with the saddle reduction and
+    every state stored. The samples are run_chunk's states bit for bit (one RKMK4 text);
+    the reduction equals the one recomputed here in NumPy from the samples, its distances
+    eq:dmet recomputed from the stored R and omega."""
+    from pdav.integrate.compiled import flow_run, pack, run_chunk, threaded_flow_run
+
+    thr, n = 1e-3, 2000
+    packed = pack(pdav.loop_arrays(held))
+    R0, w0 = near_saddle
+    R, w, ired, fred, S, aux_end = flow_run(R0, w0, 0.0, H, thr, n, packed, reduction="saddle", save_every=1)
+    assert S.shape == (6, n + 1, 15)
+    for k in range(6):
+        Rk, wk, _ = run_chunk(0.0, 0, R0[k].reshape(9), w0[k], H, n, 1, *packed)
+        np.testing.assert_array_equal(S[k, 1:, :9], Rk)
+        np.testing.assert_array_equal(S[k, 1:, 9:12], wk)
+        np.testing.assert_array_equal(S[k, 0, :12], np.concatenate([R0[k].ravel(), w0[k]]))
+    np.testing.assert_array_equal(S[:, -1, :9], R.reshape(6, 9))
+    # eq:dmet to the saddle (-q_d, -omega_d) and to the target, q_d = e3, omega_d = spin e3
+    q, ws = S[:, :, [2, 5, 8]], S[:, :, 9:12]
+    w_d = np.array([0.0, 0.0, SPIN])
+    d_anti = (1.0 + q[..., 2]) + np.linalg.norm(ws + w_d, axis=-1)
+    d_des = (1.0 - q[..., 2]) + np.linalg.norm(ws - w_d, axis=-1)
+    np.testing.assert_allclose(S[..., 13], d_anti, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(S[..., 12], d_des, rtol=1e-12)
+    np.testing.assert_array_equal(aux_end, S[:, -1, 12:15])
+    entered = left = 0
+    for k in range(6):
+        d = S[k, :, 13]
+        j = int(np.argmin(d))
+        out_before = np.nonzero(d[:j] > thr)[0]
+        out_after = np.nonzero(d[j + 1 :] > thr)[0]
+        assert fred[k, 0] == d[j] and ired[k, 0] == j  # d_min, i_min
+        assert ired[k, 1] == (out_before[-1] + 1 if out_before.size else 0)  # i_enter
+        assert ired[k, 2] == (j + 1 + out_after[0] if out_after.size else -1)  # i_leave
+        assert fred[k, 1] == np.sqrt(np.sum(ws[k] * ws[k], axis=1)).max()  # max |omega|
+        entered += d[j] <= thr and out_before.size > 0
+        left += d[j] <= thr and out_after.size > 0
+    assert entered >= 2 and left >= 2  # the states exercise every branch of the reduction
+    assert np.all(fred[:, 2] == 0.0)  # RKMK4 has no residual
+    # threads over chunks and slices within a call do not change a bit
+    from pdav.integrate import compiled
+
+    old = compiled.SLICE_STEPS
+    compiled.SLICE_STEPS = 7 * 6  # 7 steps a slice
+    try:
+        out2 = threaded_flow_run(R0, w0, 0.0, H, thr, n, packed, reduction="saddle", save_every=1, threads=2)
+    finally:
+        compiled.SLICE_STEPS = old
+    for a, b in zip((R, w, ired, fred, S, aux_end), out2, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_stop_is_answered_between_slices(held, near_saddle):
+    from pdav.integrate.compiled import SLICE_STEPS, flow_run, pack
+
+    calls = []
+
+    def stop():
+        calls.append(1)
+        return len(calls) >= 2
+
+    R0, w0 = near_saddle
+    with pytest.raises(KeyboardInterrupt):
+        flow_run(R0, w0, 0.0, H, 1e-3, 10 * SLICE_STEPS, pack(pdav.loop_arrays(held)), stop=stop)
+    assert len(calls) == 2  # after the second slice of ten
+
+
+def test_interrupt_in_progress_stops_the_threads(held, states, settings):
+    """Ctrl-C (here raised by the progress callback) propagates out of batch_flow through
+    the thread pool (whose running chunks are then stopped between slices: the slicing is
+    tested by test_stop_is_answered_between_slices), and the engine runs on afterwards."""
+    R0, w0 = states
+    s = dataclasses.replace(settings, chunk_size=2)
+
+    def progress(done, n):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        batch.batch_flow(held, R0, w0, s, threads=2, progress=progress)
+    # and the engine runs normally afterwards
+    again = batch.batch_flow(held, R0[:2], w0[:2], s, threads=2)
+    assert again.converged.shape == (2,)

@@ -238,3 +238,118 @@ def test_plain_field_without_inertia_is_refused():
 
     with pytest.raises(ParameterError, match="inertia"):
         inertia_of(f)
+
+
+# --- the Numba LGVI (pdav.integrate.lgvi_source) pinned to this JAX step ----------------------
+
+
+@jax.jit
+def _jax_step(la, t, R, w, h):
+    R1, w1, aux, res = lgvi_step_torque(la.plant.J, partial(closed_loop_torque, la), t, R, w, h)
+    return R1, w1, res.rotation, res.momentum
+
+
+@jax.jit
+def _jax_dM_dW(la, t, R, w):
+    return jax.jacfwd(lambda v: closed_loop_torque(la, t, R, v)[0])(w)
+
+
+def _inertia(rng) -> tuple:
+    """A physical inertia (kg m^2): moments obeying the triangle inequality, random axes."""
+    a, b = rng.uniform(2e-5, 9e-5, 2)
+    c = rng.uniform(abs(a - b) + 1e-6, a + b - 1e-6)
+    q = np.asarray(so3.expm_so3(jnp.asarray(rng.normal(size=3))))
+    j = q @ np.diag([a, b, c]) @ q.T
+    return tuple(map(tuple, 0.5 * (j + j.T)))
+
+
+def _random_loop(rng):
+    """A random plant and a different controller model (inertia, mass, arm, thrust,
+    propeller torque), random gains, either reference kind with moving segments."""
+    from pdav.model.params import Gains, Plant, Segment
+
+    def plant():
+        return Plant(
+            inertia=_inertia(rng),
+            mass=rng.uniform(0.01, 0.2),
+            arm=rng.uniform(0.0, 0.1),
+            propeller_torque=tuple(rng.uniform(-0.5, 0.5, 3) * 1e-3),
+            thrust=tuple(rng.uniform(-0.5, 0.5, 3)),
+        )
+
+    segs = tuple(
+        Segment(
+            axis=tuple(rng.normal(size=3)), angle_deg=rng.uniform(-120, 120), duration=rng.uniform(0.05, 2.0)
+        )
+        for _ in range(2)
+    )
+    ref = Reference(
+        kind=str(rng.choice(["paper", "consistent"])), spin=rng.uniform(-1500, 1500), hold=0.1, segments=segs
+    )
+    # Lambda / eta and gamma bounded so that h |J^-1 dM/dW| stays well below 1 at h <= 2e-6 s
+    gains = Gains(Lambda=rng.uniform(1e4, 5e7), eta=rng.uniform(1e3, 5e4), gamma=rng.uniform(1.0, 2e3))
+    return loop_arrays(Scenario(plant=plant(), controller_model=plant(), gains=gains, reference=ref))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_numba_step_matches_jax(seed):
+    """The same step from random loops and states: R to 1e-13, omega to 1e-12 relative (a
+    few hundred operations, each rounding once, and the Newton iterates converged to
+    rounding in both), residuals both at rounding (below 1e-13), and dM/dW by central
+    differences equal to forward-mode autodiff (exact for a torque quadratic in omega)."""
+    from pdav.integrate.compiled import lgvi_kernels, pack
+
+    rng = np.random.default_rng(seed)
+    la = _random_loop(rng)
+    packed = tuple(pack(la))
+    R = np.asarray(so3.expm_so3(jnp.asarray(rng.uniform(-3, 3, 3))))
+    w = rng.uniform(-2000.0, 2000.0, 3)
+    t, h = rng.uniform(-0.5, 3.0), rng.choice([-1.0, 1.0]) * rng.uniform(2e-7, 2e-6)
+    k = lgvi_kernels()
+    R1, w1, _, res_f, res_w = k.lgvi_step(t, tuple(R.ravel()), tuple(w), h, packed)
+    R1j, w1j, res_fj, res_wj = _jax_step(la, t, jnp.asarray(R), jnp.asarray(w), h)
+    assert np.abs(np.reshape(R1, (3, 3)) - np.asarray(R1j)).max() < 1e-13
+    assert np.abs(np.asarray(w1) - np.asarray(w1j)).max() <= 1e-12 * np.abs(w1).max()
+    assert max(res_f, res_w, float(res_fj), float(res_wj)) < 1e-13
+    D = np.reshape(k.torque_jacobian(t + h, tuple(np.ravel(R1)), tuple(w1), packed), (3, 3))
+    Dj = np.asarray(_jax_dM_dW(la, t + h, jnp.reshape(jnp.asarray(R1), (3, 3)), jnp.asarray(w1)))
+    assert np.abs(D - Dj).max() <= 1e-9 * np.abs(Dj).max()
+
+
+def test_numba_step_residuals_match_jax_above_rounding():
+    """At h = 3e-4 s the simplified Newton iteration for omega has not converged after its 3
+    sweeps (residual ~1e-8): both steps report the same residual (to 1e-6 relative: it is
+    a difference of nearly equal terms of size |J omega|, so its own rounding is ~1e-16 /
+    1e-8 of it) and the same iterate."""
+    from pdav.integrate.compiled import lgvi_kernels, pack
+
+    la = loop_arrays(Scenario())
+    R, w = np.asarray(so3.expm_so3(jnp.array([0.3, -0.2, 0.1]))), np.array([20.0, -10.0, 900.0])
+    R1, w1, _, res_f, res_w = lgvi_kernels().lgvi_step(
+        0.01, tuple(R.ravel()), tuple(w), 3e-4, tuple(pack(la))
+    )
+    R1j, w1j, res_fj, res_wj = _jax_step(la, 0.01, jnp.asarray(R), jnp.asarray(w), 3e-4)
+    assert 1e-10 < float(res_wj) < 1e-6
+    assert res_w == pytest.approx(float(res_wj), rel=1e-6)
+    assert res_f < 1e-15 and float(res_fj) < 1e-15
+    assert np.abs(np.asarray(w1) - np.asarray(w1j)).max() <= 1e-12 * 900.0
+    assert np.abs(np.reshape(R1, (3, 3)) - np.asarray(R1j)).max() < 1e-13
+
+
+def test_numba_batched_lgvi_matches_jax(la):
+    """The batched loop's LGVI build (the manifold's) against the JAX harness over 200 steps:
+    the same bounds as the stepper-interface test above."""
+    from pdav.integrate.compiled import flow_run, pack
+
+    rng = np.random.default_rng(1)
+    Rs = np.asarray(so3.expm_so3(jnp.asarray(rng.normal(size=(3, 3)) * 0.2)))
+    ws = np.asarray(W0) + rng.normal(size=(3, 3)) * 10.0
+    n = 200
+    R, w, _, fred, _, _ = flow_run(
+        Rs, ws, 0.0, T / n, 1e-3, n, pack(la), integrator="lgvi", reduction="saddle"
+    )
+    for k in range(3):
+        Rk, wk, rk = _lgvi(la, jnp.asarray(Rs[k]), jnp.asarray(ws[k]), T / n, n)
+        assert float(jnp.max(jnp.abs(w[k] - wk))) < 1e-9
+        assert float(jnp.max(jnp.abs(R[k] - Rk))) < 1e-13
+        assert fred[k, 2] < 1e-14 and float(rk) < 1e-14  # max Newton residuals

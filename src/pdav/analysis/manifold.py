@@ -15,9 +15,12 @@ constant (:func:`manifold_scenario`):
   another member of the family of relative equilibria, which has the same stable set.)
 - :func:`focus_points` samples points near the desired focus per eq:deslocs.
 - :func:`flow` integrates many points together, forward or backward (``h < 0``), with the
-  LGVI (:mod:`pdav.integrate.lgvi`) or RKMK4, and reduces the distance metric eq:dmet to
-  the saddle and to the desired equilibrium on the fly at every step (closest approach,
-  when, when the flow enters and leaves the ball ``d < 1e-3``, final distances).
+  LGVI (:mod:`pdav.integrate.lgvi_source`, the Numba form of :mod:`pdav.integrate.lgvi`)
+  or RKMK4, on pdav's one batched loop (:mod:`pdav.integrate.batch_source`, the engine of
+  basin maps and sweeps too) built with the saddle reduction: eq:dmet to the saddle and
+  to the desired equilibrium reduced on the fly at every step (closest approach, when,
+  when the flow enters and leaves the ball ``d < 1e-3``, final distances, max ``|omega|``,
+  max Newton residual) and every ``save_every``-th state stored.
 - :func:`study` runs the paper's three flows: backward ``phi^{-t}`` from the points, the
   forward check ``phi^t`` from the backward-computed points, and the forward flow from
   the points themselves; :func:`observations` puts numbers on the paper's remarks.
@@ -37,28 +40,22 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import partial
 from typing import Any, NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
-from jax import Array
 
 from pdav import so3
 from pdav.analysis.floquet import true_linearization
 from pdav.analysis.linearize import frozen_eigen
 from pdav.errors import IntegrationError, ParameterError
 from pdav.integrate.batch import dmet
-from pdav.integrate.lgvi import closed_loop_torque, lgvi_step_torque
-from pdav.integrate.lie_rk import rkmk4_step
-from pdav.model.closed_loop import LoopArrays, closed_loop_rhs, loop_arrays
+from pdav.model.closed_loop import LoopArrays, loop_arrays
 from pdav.model.equilibria import Equilibrium, equilibrium
 from pdav.model.params import Reference, Scenario, integrator_name
-from pdav.model.reference import reference_state
 
 __all__ = [
     "PAPER_EPSILON",
@@ -322,80 +319,6 @@ class Flow(NamedTuple):
         return self.w[..., 2]
 
 
-def _targets(la: LoopArrays, t: Array):
-    ref = reference_state(la.ref, t)
-    return ref.q_d, ref.omega_d
-
-
-@partial(jax.jit, static_argnames=("n_out", "integrator"))
-def _flow_kernel(la: LoopArrays, R0, w0, h, thr, save_every, n_out: int, integrator: str):
-    """Scan over samples, loop over steps, the N points vmapped inside each step.
-
-    ``save_every`` is traced (a ``fori_loop`` bound), so flows of any length with the same
-    number of samples share one compilation.
-    """
-    J = la.plant.J
-    tq = partial(closed_loop_torque, la)
-
-    def field(t, R, w):
-        return closed_loop_rhs(la, t, R, w), jnp.zeros(())
-
-    def one(t, R, w):
-        if integrator == "lgvi":
-            R1, w1, _, res = lgvi_step_torque(J, tq, t, R, w, h)
-            return R1, w1, jnp.maximum(res.rotation, res.momentum)
-        R1, w1, _ = rkmk4_step(field, t, R, w, h)
-        return R1, w1, jnp.zeros(())
-
-    step_all = jax.vmap(one, in_axes=(None, 0, 0))
-
-    def dist(t, R, w):
-        q_d, w_d = _targets(la, t)
-        q = R[:, :, 2]
-        return dmet(q, w, -q_d, -w_d), dmet(q, w, q_d, w_d)  # eq:anti, eq:des
-
-    b = R0.shape[0]
-    neg = jnp.full((b,), -1, dtype=jnp.int64)
-
-    def reduce(st, i, d):
-        dmin, imin, ienter, ileave, iabove = st
-        above = d > thr
-        new = d < dmin
-        dmin = jnp.where(new, d, dmin)
-        imin = jnp.where(new, i, imin)
-        ienter = jnp.where(new, iabove + 1, ienter)  # inside since the step after the last exit
-        ileave = jnp.where(new, -1, jnp.where((ileave < 0) & above, i, ileave))
-        iabove = jnp.where(above, i, iabove)
-        return (dmin, imin, ienter, ileave, iabove)
-
-    def inner(_, carry):
-        i, R, w, st, rmax, wmax = carry
-        R1, w1, res = step_all(t0 + i * h, R, w)
-        ds, _ = dist(t0 + (i + 1) * h, R1, w1)
-        st = reduce(st, i + 1, ds)
-        wmax = jnp.maximum(wmax, jnp.max(jnp.sqrt(so3.dot(w1, w1))))
-        return (i + 1, R1, w1, st, jnp.maximum(rmax, jnp.max(res)), wmax)
-
-    def outer(carry, _):
-        carry = jax.lax.fori_loop(0, save_every, inner, carry)
-        i, R, w = carry[:3]
-        ds, dd = dist(t0 + i * h, R, w)
-        return carry, (R, w, ds, dd)
-
-    t0 = jnp.asarray(0.0)
-    ds0, dd0 = dist(t0, R0, w0)
-    st0 = reduce((jnp.full((b,), jnp.inf), neg, neg, neg, neg), jnp.asarray(0, jnp.int64), ds0)
-    wmax0 = jnp.max(jnp.sqrt(so3.dot(w0, w0)))
-    init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, st0, jnp.asarray(0.0), wmax0)
-    (_, R, w, st, rmax, wmax), (Rs, ws, dss, dds) = jax.lax.scan(outer, init, None, length=n_out)
-    Rs = jnp.concatenate([R0[None], Rs], axis=0)
-    ws = jnp.concatenate([w0[None], ws], axis=0)
-    dss = jnp.concatenate([ds0[None], dss], axis=0)
-    dds = jnp.concatenate([dd0[None], dds], axis=0)
-    orth = jnp.max(so3.orthogonality_error(R))
-    return Rs, ws, dss, dds, st, rmax, orth, wmax
-
-
 #: Above this rotation per step ``|omega| |h|`` (rad) a flow is refused as unresolved.
 #: Measured on the backward saddle flows to 0.045 s: RKMK4 at 0.16 rad/step is converged
 #: to 4 digits in q, the LGVI at 0.16 is off by 8e-2 and at 0.04 by 5e-3 (docs/manifold.md).
@@ -413,6 +336,7 @@ def flow(
     max_samples: int = 2000,
     threshold: float = LEAVE_DISTANCE,
     check_residual: float = 1e-10,
+    threads: int | None = None,
 ) -> Flow:
     """Flow of the closed loop (constant reference) from ``R0`` (N,3,3), ``w0`` (N,3).
 
@@ -420,7 +344,8 @@ def flow(
     (default: the scenario's integrator step), shortened so that a whole number of steps
     ends exactly at ``duration`` with at most ``max_samples`` stored samples after the
     initial one. Raises :class:`pdav.IntegrationError` if a state stops being finite or an
-    LGVI Newton residual exceeds ``check_residual``.
+    LGVI Newton residual exceeds ``check_residual``. The points are integrated on
+    ``threads`` threads (default one per core); the numbers do not depend on it.
     """
     integrator = integrator_name(integrator, INTEGRATORS)
     if isinstance(model, Scenario):
@@ -442,17 +367,18 @@ def flow(
     save_every = math.ceil(n_min / n_out)
     n_steps = n_out * save_every
     h_eff = math.copysign(abs(duration) / n_steps, duration)
-    Rs, ws, dss, dds, st, rmax, orth, wmax = _flow_kernel(
-        la,
-        jnp.asarray(R0),
-        jnp.asarray(w0),
-        jnp.asarray(h_eff),
-        jnp.asarray(threshold),
-        jnp.asarray(save_every, dtype=jnp.int64),
-        n_out,
-        integrator,
-    )
-    ws = np.asarray(ws)
+    from pdav.integrate.compiled import pack, threaded_flow_run
+
+    Rf, _, ired, fred, S, aux_end = threaded_flow_run(
+        R0, w0, 0.0, h_eff, threshold, n_steps, pack(la),
+        integrator=integrator, reduction="saddle", save_every=save_every, threads=threads,
+    )  # fmt: skip
+    n_pts = R0.shape[0]
+    Rs, ws = S[:, :, :9].reshape(n_pts, n_out + 1, 3, 3), S[:, :, 9:12]
+    dss, dds = S[:, :, 13], S[:, :, 12]  # aux = (d_desired, d_saddle, Psi) at the samples
+    wmax, rmax = fred[:, 1].max(), fred[:, 2].max()
+    g = np.einsum("nji,njk->nik", Rf, Rf) - np.eye(3)
+    orth = np.sqrt(np.sum(g * g, axis=(1, 2))).max()
     if not np.all(np.isfinite(ws)):
         raise IntegrationError(
             f"the {integrator} flow stopped being finite; try a smaller step than {abs(h_eff):g} s"
@@ -470,7 +396,8 @@ def flow(
             f"LGVI Newton iteration did not converge (relative residual {rmax:.3g}); "
             f"use a smaller step than {abs(h_eff):g} s"
         )
-    dmin, imin, ienter, ileave, _ = (np.asarray(a) for a in st)
+    dmin = fred[:, 0]
+    imin, ienter, ileave = ired[:, 0], ired[:, 1], ired[:, 2]
     times = lambda i: np.where(i >= 0, i * h_eff, np.nan) + 0.0  # noqa: E731  (no -0.0)
     inside = dmin <= threshold
     approach = Approach(
@@ -478,16 +405,16 @@ def flow(
         time_of_min_distance=times(imin),
         time_entering_saddle=np.where(inside, times(ienter), np.nan),
         time_leaving_saddle=np.where(inside, times(ileave), np.nan),
-        final_distance_to_saddle=np.asarray(dss)[-1],
-        final_distance_to_desired=np.asarray(dds)[-1],
+        final_distance_to_saddle=aux_end[:, 1],
+        final_distance_to_desired=aux_end[:, 0],
     )
     t = np.arange(n_out + 1) * save_every * h_eff
     return Flow(
         t=t,
-        R=np.swapaxes(np.asarray(Rs), 0, 1),
-        w=np.swapaxes(ws, 0, 1),
-        d_saddle=np.asarray(dss).T,
-        d_desired=np.asarray(dds).T,
+        R=np.ascontiguousarray(Rs),
+        w=np.ascontiguousarray(ws),
+        d_saddle=np.ascontiguousarray(dss),
+        d_desired=np.ascontiguousarray(dds),
         approach=approach,
         h=h_eff,
         integrator=integrator,

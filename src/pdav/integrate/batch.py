@@ -1,10 +1,9 @@
 """Batched closed-loop flows: many initial states integrated together, reduced on the fly.
 
 Thousands to millions of initial states ``(R0, omega0)`` are advanced with the same
-fixed-step Lie-group integrator as the single-trajectory path (``STEPPERS[method]``, by
-default :func:`pdav.integrate.rkmk4_step`), vmapped over a *chunk* of states inside one
-``lax.scan`` over the steps. Nothing is stored per step: each trajectory carries its state
-and a handful of running reductions of the distance metric eq:dmet
+fixed-step Lie-group integrators as the single-trajectory path (``settings.method``:
+RKMK4 or the LGVI). Nothing is stored per step: each trajectory carries its state and a
+handful of running reductions of the distance metric eq:dmet
 
     d((q1, w1), (q2, w2)) = Psi(q1, q2) + |w1 - w2|,  Psi(q1, q2) = 1 - q1 . q2 (eq:psi)
 
@@ -12,17 +11,24 @@ to the desired state ``(q_d(t), omega_d(t))`` and to the antipodal saddle
 ``(-q_d(t), -omega_d(t))`` (eq:anti): the first time the desired distance drops below a
 tolerance, the time after which it stays below it, the closest approach to the saddle and
 when it happened. Memory is therefore bounded by the chunk size, not by the batch or the
-horizon (:func:`memory_per_trajectory` reports what XLA allocates for one chunk).
+horizon.
 
-Why the layout is what it is (measured by ``benchmarks/bench_batch.py``): a single
-trajectory through XLA-CPU costs ~8 us per RKMK4 step, almost all of it the launch
-overhead of a few hundred small kernels; vmapping a chunk of states turns every kernel into
-a loop over the chunk, so the overhead is paid once per chunk and step. The time and
-hence the reference state are shared by the whole chunk (the reference is evaluated once
-per stage, not once per trajectory).
+Two engines give the same numbers to rounding (``FlowSettings.engine``):
 
-The same code runs on a GPU when JAX sees one (arrays go to the default device); all
-arithmetic is float64 on every backend.
+- ``numba`` (the default): pdav's one batched loop (:mod:`pdav.integrate.batch_source`),
+  built by :mod:`pdav.integrate.compiled` with this module's reduction (``flow_*`` of
+  :mod:`pdav.integrate.kernel_source`); :mod:`pdav.analysis.manifold` uses the same loop
+  with its saddle reduction and stored samples. One compiled loop per trajectory with the
+  state in registers; chunks run on threads (the kernel releases the GIL) or Dask workers.
+- ``jax``: the stepper of ``STEPPERS[method]`` vmapped over a chunk inside one
+  ``lax.scan`` (autodiff, GPUs). On the CPU a single trajectory through XLA costs ~8 us
+  per RKMK4 step, almost all of it the launch overhead of a few hundred small kernels;
+  vmapping a chunk turns every kernel into a loop over the chunk, so the overhead is paid
+  once per chunk and step (``benchmarks/bench_batch.py``; :func:`memory_per_trajectory`
+  reports what XLA allocates for one chunk). The same code runs on a GPU when JAX sees
+  one.
+
+All arithmetic is float64 on every backend.
 """
 
 from __future__ import annotations
@@ -64,6 +70,8 @@ __all__ = [
 
 
 ENGINES = ("auto", "numba", "jax")
+#: the steppers the Numba engine has (:data:`pdav.integrate.compiled.INTEGRATORS`)
+NUMBA_METHODS = ("rkmk4", "lgvi")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,9 +89,11 @@ class FlowSettings:
         method: stepper name in :data:`pdav.integrate.STEPPERS`.
         unroll: ``lax.scan`` unroll factor of the step loop (JAX engine).
         t0: start time (s).
-        engine: ``"numba"`` (the compiled CPU kernel of :mod:`pdav.integrate.compiled`: one
-            loop per trajectory, state in registers), ``"jax"`` (vmapped ``lax.scan``: autodiff,
-            GPUs) or ``"auto"`` (Numba for ``rkmk4``, JAX otherwise). Same numbers to rounding.
+        engine: ``"numba"`` (the one batched loop of :mod:`pdav.integrate.batch_source`,
+            compiled by :mod:`pdav.integrate.compiled`: one loop per trajectory, state in
+            registers; ``rkmk4`` and ``lgvi``), ``"jax"`` (vmapped ``lax.scan``: autodiff,
+            GPUs) or ``"auto"`` (Numba for the methods it has, JAX otherwise). Same numbers
+            to rounding.
     """
 
     horizon: float = 0.1
@@ -115,15 +125,17 @@ class FlowSettings:
             raise ParameterError("horizon", self.horizon, f"must be at least one step ({self.step} s)")
         if self.engine not in ENGINES:
             raise ParameterError("engine", self.engine, f"must be one of {list(ENGINES)}")
-        if self.engine == "numba" and self.method != "rkmk4":
-            raise ParameterError("engine", self.engine, "the Numba engine runs rkmk4 only; use engine='jax'")
+        if self.engine == "numba" and self.method not in NUMBA_METHODS:
+            raise ParameterError(
+                "engine", self.engine, f"the Numba engine runs {list(NUMBA_METHODS)} only; use engine='jax'"
+            )
 
     @property
     def resolved_engine(self) -> str:
-        """The engine that runs: ``auto`` is Numba for ``rkmk4`` and JAX otherwise."""
+        """The engine that runs: ``auto`` is Numba for the methods it has, JAX otherwise."""
         if self.engine != "auto":
             return self.engine
-        return "numba" if self.method == "rkmk4" else "jax"
+        return "numba" if self.method in NUMBA_METHODS else "jax"
 
     @property
     def n_steps(self) -> int:
@@ -292,14 +304,27 @@ def _check_states(R0: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return R0, w0
 
 
-def _chunk_task(model, R0: np.ndarray, w0: np.ndarray, settings: FlowSettings) -> list[np.ndarray]:
-    """One chunk, as a picklable task (runs here or on a Dask worker)."""
+def _chunk_task(
+    model, R0: np.ndarray, w0: np.ndarray, settings: FlowSettings, stop: Callable[[], bool] | None = None
+) -> list[np.ndarray]:
+    """One chunk, as a picklable task (runs here or on a Dask worker). ``stop`` (Numba
+    engine): asked between slices of the horizon; true raises :class:`KeyboardInterrupt`."""
     la = _as_loop(model)
     if settings.resolved_engine == "numba":
         from pdav.integrate.compiled import batch_run, pack
 
         s = settings
-        out = batch_run(np.asarray(R0), np.asarray(w0), s.t0, s.step, s.tol, s.n_steps, pack(la))
+        out = batch_run(
+            np.asarray(R0),
+            np.asarray(w0),
+            s.t0,
+            s.step,
+            s.tol,
+            s.n_steps,
+            pack(la),
+            integrator=s.method,
+            stop=stop,
+        )
         return [np.asarray(x) for x in out]
     out = batch_flow_chunk(
         la,
@@ -367,13 +392,42 @@ def batch_flow(
     done = 0
     if threads is None:
         threads = os.cpu_count() or 1
-    for k, raw in run_tasks(client, [task for _, _, task in chunks], threads=threads):
-        start, stop, _ = chunks[k]
-        parts[k] = [x[: stop - start] for x in raw]
-        done += stop - start
-        if progress is not None:
-            progress(done, n)
+    tasks = [task for _, _, task in chunks]
+    local = client is None and threads > 1
+    results = _threaded(tasks, threads) if local else run_tasks(client, tasks, threads=threads)
+    try:
+        for k, raw in results:
+            start, stop, _ = chunks[k]
+            parts[k] = [x[: stop - start] for x in raw]
+            done += stop - start
+            if progress is not None:
+                progress(done, n)
+    finally:
+        results.close()  # after an exception here (Ctrl-C in progress): stops the chunks
     return finish(*(np.concatenate(p) for p in zip(*parts, strict=True)), settings=settings)
+
+
+def _threaded(tasks: list, threads: int):
+    """Run chunk tasks on ``threads`` threads here; yield ``(index, result)`` as they finish.
+
+    An exception in this thread (Ctrl-C, or one raised by ``progress``) sets the tasks'
+    ``stop``, so running Numba chunks end after their current slice instead of running to
+    the horizon, and the tasks not yet started are cancelled.
+    """
+    import threading
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    stop = threading.Event()
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        futs = {pool.submit(task, stop=stop.is_set): i for i, task in enumerate(tasks)}
+        try:
+            for fut in as_completed(futs):
+                yield futs[fut], fut.result()
+        except BaseException:
+            stop.set()
+            for fut in futs:
+                fut.cancel()
+            raise
 
 
 def finish(R, w, first, last_out, dmin, imin, psi_max, d_final, *, settings: FlowSettings) -> BatchResult:

@@ -7,9 +7,19 @@ loop (some 280 kernels a step); the same arithmetic compiled into one loop costs
 for autodiff, vmap over states and GPUs.
 
 Nothing here is an equation: the closed loop comes from :mod:`pdav.model.equations`
-(compiled by :func:`pdav.model.backends.numba_backend`), the RKMK4 loops from
-:mod:`pdav.integrate.kernel_source`, built once per vector field below. Parameters travel
-as the flat arrays of :func:`pdav.model.arrays.pack_loop` (layout: :mod:`pdav.model.layout`).
+(compiled by :func:`pdav.model.backends.numba_backend`), the steps and reductions from
+:mod:`pdav.integrate.kernel_source` (RKMK4) and :mod:`pdav.integrate.lgvi_source` (the
+LGVI), built once per vector field below, and the batched loop from
+:mod:`pdav.integrate.batch_source`, built once per (stepper, field, reduction, sample
+store) by :func:`batch_kernels`:
+
+- :func:`batch_run`: basin maps and sweeps (reduction ``flow``, nothing stored);
+- :func:`flow_run` / :func:`threaded_flow_run`: any build, e.g. the manifold flows
+  (reduction ``saddle``, samples every ``save_every`` steps), split over threads.
+
+Each build compiles on first use and is cached on disk (Numba ``cache=True``; the
+functions' names carry a digest of the sources). Parameters travel as the flat arrays of
+:func:`pdav.model.arrays.pack_loop` (layout: :mod:`pdav.model.layout`).
 """
 
 from __future__ import annotations
@@ -24,12 +34,22 @@ import numpy as np
 
 from pdav import so3_scalar
 from pdav._rebind import build_backend, source_digest
-from pdav.integrate import kernel_source
-from pdav.model import equations
+from pdav.integrate import batch_source, kernel_source, lgvi_source
+from pdav.model import equations, layout
 from pdav.model.arrays import pack_loop
 from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 
-__all__ = ["pack", "run_chunk", "tracking_kernels", "flow_kernels", "batch_run", "diagnostics"]
+__all__ = [
+    "pack",
+    "run_chunk",
+    "tracking_kernels",
+    "batch_kernels",
+    "lgvi_kernels",
+    "flow_run",
+    "threaded_flow_run",
+    "batch_run",
+    "diagnostics",
+]
 
 _NB = numba_backend()
 _jit = nb.njit(**NUMBA_OPTIONS)
@@ -61,17 +81,40 @@ def _max6(a, x):
     )  # fmt: skip
 
 
+#: Source functions inlined into their callers at Numba's IR level (the step and the
+#: reductions run once per step; see pdav.model.backends.NUMBA_INLINE for why).
+_INLINE = frozenset(
+    {
+        "rkmk4_step", "rkmk4_flow_step", "reduce_flow", "flow_load", "flow_reduce", "flow_save",
+        "saddle_load", "saddle_reduce", "saddle_save",
+        "solve3", "unit", "rotation_map", "rotation_jacobian_column", "rotation_jacobian",
+        "solve_rotation", "torque_jacobian_column", "torque_jacobian", "lgvi_flow_step",
+    }
+)  # fmt: skip
+
+
+def _compile(f):
+    return _jit_inline(f) if f.__name__ in _INLINE else _jit(f)
+
+
+def _digest() -> str:
+    return source_digest(
+        so3_scalar, equations, kernel_source, lgvi_source, batch_source, sys.modules[__name__]
+    )
+
+
 def _build(field, n_diag: int, prefix: str) -> types.SimpleNamespace:
+    """:mod:`pdav.integrate.kernel_source` over one vector field (steps, reductions, run_chunk)."""
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(kernel_source)}
-    # threads run chunks side by side (the kernels release the GIL), so the rows of one call
-    # stay on one core: no nested parallelism inside Dask workers or the local thread pool
-    prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=n_diag, prange=range)
+    prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=n_diag)
+    return build_backend(kernel_source, prims, _compile, prefix=f"{prefix}{_digest()}_")
 
-    def compile_fn(f):  # the step and the reductions inlined into the loops (~20 % a step)
-        return _jit_inline(f) if f.__name__ in ("rkmk4_step", "reduce_flow") else _jit(f)
 
-    digest = source_digest(so3_scalar, equations, kernel_source, sys.modules[__name__])
-    return build_backend(kernel_source, prims, compile_fn, prefix=f"{prefix}{digest}_")
+def _lgvi_build(torque, prefix: str) -> types.SimpleNamespace:
+    """:mod:`pdav.integrate.lgvi_source` over one torque field."""
+    prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(lgvi_source)}
+    prims.update(torque=torque, inertia=_inertia)
+    return build_backend(lgvi_source, prims, _compile, prefix=f"{prefix}{_digest()}_")
 
 
 @functools.cache
@@ -81,6 +124,10 @@ def tracking_kernels() -> types.SimpleNamespace:
 
 
 _flow_distances = _NB.flow_distances
+_control_torque = _NB.control_torque
+_external_torque = _NB.external_torque
+_add = _NB.add
+_mat9 = _NB.mat9
 
 
 @_jit_inline
@@ -102,23 +149,82 @@ def _held_flow_field(t, R, w, args):
     return wdot, _flow_distances(R, w, q_d, om_d, psi)
 
 
-@functools.cache
-def flow_kernels() -> types.SimpleNamespace:
-    """Kernels of flows reduced on the fly (basin maps, sweeps): aux ``(d_des, d_saddle, Psi)``."""
-    return _build(_flow_field, 6, "flow_")
+@_jit
+def _flow_torque(t, R, w, args):
+    """The LGVI's applied torque ``u + M_p + S(d e3)(F_p - m g R^T E3)`` (eq:u_1, eq:eom_1;
+    :func:`pdav.integrate.lgvi.closed_loop_torque`) with the aux of :func:`_flow_field`."""
+    plant, model, gains, ref, r_start = args
+    r_d, q_d, q_d_dot, om_d, om_d_dot = _reference(t, ref, r_start)
+    u, err = _control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return _add(u, _external_torque(plant, R)), _flow_distances(R, w, q_d, om_d, err[0])
+
+
+@_jit
+def _held_flow_torque(t, R, w, args):
+    """:func:`_flow_torque` for a reference evaluated once (the args of :func:`_held_flow_field`)."""
+    plant, model, gains, rs = args
+    r_d, q_d, q_d_dot, om_d, om_d_dot = rs
+    u, err = _control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return _add(u, _external_torque(plant, R)), _flow_distances(R, w, q_d, om_d, err[0])
+
+
+@_jit_inline
+def _inertia(args):
+    """The true plant's inertia ``J`` (kg m^2) from the packed plant (the LGVI's ``J``)."""
+    return _mat9(args[0], layout.P_J)
+
+
+#: The reductions of the batched loop: name -> (initial int row, initial float row, what
+#: :func:`batch_run` returns them as). ``flow``: basin maps and sweeps; ``saddle``: the
+#: manifold flows (:mod:`pdav.integrate.kernel_source` has their text).
+REDUCTIONS = {
+    "flow": ((-1, -1, -1), (math.inf, -math.inf)),
+    "saddle": ((-1, -1, -1, -1), (math.inf, 0.0, 0.0)),
+}
+INTEGRATORS = ("rkmk4", "lgvi")
 
 
 @functools.cache
-def held_flow_kernels() -> types.SimpleNamespace:
-    """:func:`flow_kernels` for a constant reference (convergence maps hold ``R_d``)."""
-    return _build(_held_flow_field, 6, "hflow_")
+def batch_kernels(
+    integrator: str = "rkmk4", held: bool = False, reduction: str = "flow"
+) -> types.SimpleNamespace:
+    """The batched loop (:mod:`pdav.integrate.batch_source`) built for one stepper
+    (``"rkmk4"`` or ``"lgvi"``), reference (``held``: evaluated once) and reduction
+    (``"flow"``, without samples, or ``"saddle"``, with samples). Builds compile on first
+    use and are cached on disk."""
+    if integrator not in INTEGRATORS or reduction not in REDUCTIONS:
+        raise ValueError(f"no batched build for {integrator!r}, {reduction!r}")
+    tag = f"{'h' if held else ''}{integrator}_{reduction}_"
+    if integrator == "rkmk4":
+        ks = _build(_held_flow_field if held else _flow_field, 6, "b" + tag)
+        step = ks.rkmk4_flow_step
+    else:
+        torque = _held_flow_torque if held else _flow_torque
+        ks = _build(torque, 6, "b" + tag)  # aux_of and the reductions over the torque field
+        step = _lgvi_build(torque, "l" + tag).lgvi_flow_step
+    prims = {
+        "step": step,
+        "aux_of": ks.aux_of,
+        "red_load": getattr(ks, f"{reduction}_load"),
+        "reduce": getattr(ks, f"{reduction}_reduce"),
+        "red_save": getattr(ks, f"{reduction}_save"),
+        "store": ks.store_state if reduction == "saddle" else ks.store_none,
+        "N_AUX": 3,
+        "prange": range,  # threads run chunks side by side: no nested parallelism
+    }
+    return build_backend(batch_source, prims, _compile, prefix=f"B{tag}{_digest()}_")
+
+
+@functools.cache
+def lgvi_kernels(held: bool = False) -> types.SimpleNamespace:
+    """:mod:`pdav.integrate.lgvi_source` over the closed loop's torque (its step callable
+    from Python with tuples, for tests)."""
+    return _lgvi_build(_held_flow_torque if held else _flow_torque, "lgvi_" if not held else "hlgvi_")
 
 
 def _is_held(ref: np.ndarray) -> bool:
     """True when the reference table describes a constant reference: the paper's kind (the
     consistent one turns ``R_d`` at the spin) with every segment angle zero."""
-    from pdav.model import layout
-
     if ref[layout.REF_CONSISTENT] > 0.5:
         return False
     n = (len(ref) - layout.REF_SEG0) // layout.SEG_STRIDE
@@ -141,45 +247,94 @@ def run_chunk(t0, i0, R0, w0, h, n_samples, sps, plant, model, gains, ref, r_sta
 #: Steps of one trajectory per kernel call of :func:`batch_run` times rows: calls are
 #: sliced to about this many steps (~0.1-0.3 s) so that an interrupt is seen between them.
 SLICE_STEPS = 200_000
+#: The same for the LGVI, whose step costs about 6 RKMK4 steps.
+LGVI_SLICE_STEPS = 40_000
 
 
-def batch_run(
-    R0: np.ndarray, w0: np.ndarray, t0: float, h: float, tol: float, n_steps: int, packed, *, stop=None
-):
-    """Batched flows of the closed loop, reduced on the fly (one core; callers thread chunks).
-
-    ``R0`` (B, 3, 3), ``w0`` (B, 3); ``packed`` from :func:`pack`. Returns ``(R, w, first,
-    last_out, d_min, i_min, psi_max, d_final)`` with step indices as integers (``-1`` for
-    never), as the JAX engine does. The kernel releases the GIL; the horizon is advanced in
-    slices of about :data:`SLICE_STEPS` trajectory-steps, and ``stop()`` (if given) is asked
-    between slices: when it returns true a :class:`KeyboardInterrupt` is raised.
-    """
+def _args(packed, t0: float) -> tuple[bool, tuple]:
     plant, model, gains, ref, r_start = packed
     if _is_held(ref):  # the reference's state, once: the same numbers as evaluating it per step
-        k = held_flow_kernels()
-        args = (plant, model, gains, _reference(float(t0), ref, r_start))
-    else:
-        k = flow_kernels()
-        args = tuple(packed)
+        return True, (plant, model, gains, _reference(float(t0), ref, r_start))
+    return False, tuple(packed)
+
+
+def flow_run(
+    R0: np.ndarray,
+    w0: np.ndarray,
+    t0: float,
+    h: float,
+    par: float,
+    n_steps: int,
+    packed,
+    *,
+    integrator: str = "rkmk4",
+    reduction: str = "flow",
+    save_every: int = 0,
+    stop=None,
+) -> tuple[np.ndarray, ...]:
+    """Batched flows of the closed loop through the one batched loop (one core; callers
+    thread chunks).
+
+    ``R0`` (B, 3, 3), ``w0`` (B, 3), ``n_steps`` steps of ``h`` (s, negative: backward) from
+    ``t0``; ``packed`` from :func:`pack`; ``par`` the reduction's parameter (its tolerance or
+    threshold). ``save_every > 0`` stores the states ``i = 0, save_every, ...`` (``n_steps``
+    a multiple of it) with their aux. Returns ``(R (B, 3, 3), w (B, 3), ired, fred, samples
+    (B, n_steps // save_every + 1, 15): R, w, aux; empty without samples, aux_end (B, 3))``
+    with ``aux = (d_desired, d_saddle, Psi)``. The kernel releases the GIL; the horizon is
+    advanced in slices of about :data:`SLICE_STEPS` trajectory-steps, and ``stop()`` (if
+    given) is asked between slices: when it returns true a :class:`KeyboardInterrupt` is
+    raised.
+    """
+    held, args = _args(packed, t0)
+    k = batch_kernels(integrator, held, reduction)
     b = R0.shape[0]
     R = np.ascontiguousarray(np.asarray(R0, dtype=np.float64).reshape(b, 9)).copy()
     w = np.ascontiguousarray(np.asarray(w0, dtype=np.float64)).copy()
-    ired = np.full((b, 3), -1, dtype=np.int64)
-    fred = np.empty((b, 3))
-    fred[:, 0], fred[:, 1], fred[:, 2] = np.inf, -np.inf, np.nan
-    per_call = max(1, SLICE_STEPS // max(b, 1))
+    i_init, f_init = REDUCTIONS[reduction]
+    ired = np.tile(np.asarray(i_init, dtype=np.int64), (b, 1))
+    fred = np.tile(np.asarray(f_init, dtype=np.float64), (b, 1))
+    if save_every > 0:
+        if n_steps % save_every:
+            raise ValueError("n_steps must be a multiple of save_every")
+        S = np.full((b, n_steps // save_every + 1, 15), np.nan)
+    else:
+        S = np.empty((0, 0, 0))
+    aux_end = np.empty((b, 3))
+    slice_steps = LGVI_SLICE_STEPS if integrator == "lgvi" else SLICE_STEPS
+    per_call = max(1, slice_steps // max(b, 1))
+    t0, h, par, save_every = float(t0), float(h), float(par), int(save_every)
     i = 0
     while i < n_steps:
         n = min(per_call, n_steps - i)
-        k.batch_chunk(R, w, float(t0), int(i), int(n), float(h), float(tol), args, ired, fred)
+        k.batch_chunk(R, w, t0, int(i), int(n), h, args, par, ired, fred, S, save_every)
         i += n
         if stop is not None and stop():
             raise KeyboardInterrupt
-    k.batch_final(R, w, float(t0), int(n_steps), float(h), float(tol), args, ired, fred)
-    return R.reshape(b, 3, 3), w, ired[:, 0], ired[:, 1], fred[:, 0], ired[:, 2], fred[:, 1], fred[:, 2]
+    k.batch_final(R, w, t0, int(n_steps), h, args, par, ired, fred, S, save_every, aux_end)
+    return R.reshape(b, 3, 3), w, ired, fred, S, aux_end
 
 
-_control_torque = _NB.control_torque
+def batch_run(
+    R0: np.ndarray,
+    w0: np.ndarray,
+    t0: float,
+    h: float,
+    tol: float,
+    n_steps: int,
+    packed,
+    *,
+    integrator: str = "rkmk4",
+    stop=None,
+):
+    """Batched flows reduced for basin maps and sweeps (:func:`flow_run`, reduction ``flow``).
+
+    Returns ``(R, w, first, last_out, d_min, i_min, psi_max, d_final)`` with step indices as
+    integers (``-1`` for never), as the JAX engine does.
+    """
+    R, w, ired, fred, _, aux_end = flow_run(
+        R0, w0, t0, h, tol, n_steps, packed, integrator=integrator, stop=stop
+    )
+    return R, w, ired[:, 0], ired[:, 1], fred[:, 0], ired[:, 2], fred[:, 1], aux_end[:, 0]
 
 
 @_jit
@@ -215,3 +370,30 @@ def pack(la) -> tuple[np.ndarray, ...]:
     """Flatten :class:`~pdav.model.closed_loop.LoopArrays` into the kernels' float64 arrays:
     ``(plant, model, gains, ref, r_start)`` (see :func:`pdav.model.arrays.pack_loop`)."""
     return pack_loop(la)
+
+
+def threaded_flow_run(R0: np.ndarray, w0: np.ndarray, *args, threads: int | None = None, **kw):
+    """:func:`flow_run` with the rows split into ``threads`` chunks run side by side (the
+    kernels release the GIL; default one per core), outputs concatenated in row order.
+
+    An exception in the caller's thread (Ctrl-C) sets the chunks' ``stop``: each then ends
+    after its current slice instead of running to the horizon.
+    """
+    import os
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = R0.shape[0]
+    threads = max(1, min(threads or os.cpu_count() or 1, n))
+    if threads == 1:
+        return flow_run(R0, w0, *args, **kw)
+    stop = threading.Event()
+    parts = np.array_split(np.arange(n), threads)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        futs = [pool.submit(flow_run, R0[ix], w0[ix], *args, stop=stop.is_set, **kw) for ix in parts]
+        try:
+            outs = [f.result() for f in futs]
+        except BaseException:
+            stop.set()
+            raise
+    return tuple(np.concatenate(x) for x in zip(*outs, strict=True))

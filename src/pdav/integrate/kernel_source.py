@@ -1,28 +1,50 @@
-"""RKMK4 loops over the one model source, in the same scalar-and-tuple form.
+"""The per-trajectory pieces of pdav's loops, in the scalar-and-tuple form of the model source.
 
 :mod:`pdav.integrate.compiled` builds these with Numba, once per vector field: the names
-``field``, ``diag_zero``, ``diag_max``, ``N_DIAG`` and ``prange`` below are placeholders that
-each build rebinds (the same mechanism as :mod:`pdav.model.backends`), so one text serves
-the single-trajectory kernel with per-step torque maxima and the batched kernel with its
-convergence reductions. ``field(t, R, w, args)`` returns ``(omega_dot, aux)``.
+``field``, ``diag_zero``, ``diag_max`` and ``N_DIAG`` below are placeholders that
+each build rebinds (the same mechanism as :mod:`pdav.model.backends`). ``field(t, R, w,
+args)`` returns ``(omega_dot, aux)`` (an LGVI build binds its torque field, ``(M, aux)``,
+for :func:`aux_of`).
 
-The method is the one of :func:`pdav.integrate.lie_rk.rkmk4_step` (JAX), written for
-registers: the stages use ``R exp(S(u_i))``, the update ``R + R (exp(S(u)) - I)``; a test
-pins the two to rounding.
+- :func:`rkmk4_step`: the method of :func:`pdav.integrate.lie_rk.rkmk4_step` (JAX), written
+  for registers: the stages use ``R exp(S(u_i))``, the update ``R + R (exp(S(u)) - I)``; a
+  test pins the two to rounding. :func:`rkmk4_flow_step` is the same step in the interface
+  of the batched loop (:mod:`pdav.integrate.batch_source`): ``(R1, w1, aux, residual)``.
+- :func:`run_chunk`: the single-trajectory loop with per-step maxima of ``|aux|``.
+- The reductions the batched loop is built with (each an ``*_load`` / ``*_reduce`` /
+  ``*_save`` triple over a tuple in registers; their initial rows are set by the caller):
+  ``flow_*`` for basin maps and sweeps (:func:`reduce_flow`: convergence to the target,
+  closest approach to the saddle, max ``Psi``), ``saddle_*`` for the manifold flows
+  (:func:`saddle_reduce`: closest approach to the saddle with entry and exit of a ball,
+  max ``|omega|``, max integrator residual), and the sample stores ``store_none`` /
+  ``store_state``.
 """
 
 from __future__ import annotations
 
-from math import isfinite
+from math import isfinite, sqrt
 
 import numpy as np
 
-from pdav.model.equations import axpy, dexpinv, expm, mm, scale, times_expm
+from pdav.model.equations import axpy, dexpinv, dot, expm, mm, scale, times_expm
 
-__all__ = ["rkmk4_step", "run_chunk", "reduce_flow", "batch_chunk", "batch_final"]
+__all__ = [
+    "rkmk4_step",
+    "rkmk4_flow_step",
+    "aux_of",
+    "run_chunk",
+    "reduce_flow",
+    "flow_load",
+    "flow_reduce",
+    "flow_save",
+    "saddle_load",
+    "saddle_reduce",
+    "saddle_save",
+    "store_none",
+    "store_state",
+]
 
 N_DIAG = 1
-prange = range  # a build may bind numba.prange; pdav's builds keep range (threads run chunks)
 
 
 def field(t, R, w, args):  # rebound per build
@@ -57,6 +79,17 @@ def rkmk4_step(t, R, w, h, args):
     du = scale(s6, axpy(2.0, k2u, axpy(2.0, k3u, axpy(1.0, k1u, k4u))))
     w1 = axpy(s6, axpy(2.0, k2w, axpy(2.0, k3w, axpy(1.0, k1w, k4w))), w)
     return times_expm(R, du), w1, aux
+
+
+def rkmk4_flow_step(t, R, w, h, args):
+    """:func:`rkmk4_step` for the batched loop: ``(R1, w1, aux, residual)``, no residual (0)."""
+    R1, w1, aux = rkmk4_step(t, R, w, h, args)
+    return R1, w1, aux, 0.0
+
+
+def aux_of(t, R, w, args):
+    """The field's ``aux`` at one state (the reductions' term at the horizon)."""
+    return field(t, R, w, args)[1]
 
 
 def run_chunk(t0, i0, R0, w0, h, n_samples, sps, args):
@@ -107,44 +140,75 @@ def reduce_flow(red, i, aux, tol):
     return first, last_out, dmin, imin, psi_max
 
 
-def batch_chunk(R, w, t0, i0, n_steps, h, tol, args, ired, fred):
-    """Advance every row of ``R`` (B, 9), ``w`` (B, 3) by ``n_steps`` steps of ``h`` from step
-    index ``i0`` (time ``t0 + i h``), in place, updating the reductions in place.
-
-    ``ired`` (B, 3): first step inside ``tol``, last step outside, step of the closest
-    saddle approach (``-1``: never); ``fred`` (B, 3): closest saddle distance, max ``Psi``,
-    and (written by :func:`batch_final`) the final distance. Each trajectory is one loop
-    with its state in registers and nothing stored per step; callers slice long horizons
-    into several calls (an interrupt is then answered between slices).
-    """
-    for b in prange(R.shape[0]):
-        Rb = (R[b, 0], R[b, 1], R[b, 2], R[b, 3], R[b, 4], R[b, 5], R[b, 6], R[b, 7], R[b, 8])
-        wb = (w[b, 0], w[b, 1], w[b, 2])
-        red = (ired[b, 0], ired[b, 1], fred[b, 0], ired[b, 2], fred[b, 1])
-        for i in range(i0, i0 + n_steps):
-            Rb, wb, aux = rkmk4_step(t0 + i * h, Rb, wb, h, args)
-            red = reduce_flow(red, i, aux, tol)
-        for j in range(9):
-            R[b, j] = Rb[j]
-        for j in range(3):
-            w[b, j] = wb[j]
-        ired[b, 0] = red[0]
-        ired[b, 1] = red[1]
-        ired[b, 2] = red[3]
-        fred[b, 0] = red[2]
-        fred[b, 1] = red[4]
+def flow_load(ired, fred, b):
+    """Row ``b`` of the flow reductions: ints ``(first, last_out, i_min)``, floats ``(d_min, Psi_max)``."""
+    return ired[b, 0], ired[b, 1], fred[b, 0], ired[b, 2], fred[b, 1]
 
 
-def batch_final(R, w, t0, i_end, h, tol, args, ired, fred):
-    """The reductions' last term at step ``i_end`` (the horizon) and the final distance."""
-    for b in prange(R.shape[0]):
-        Rb = (R[b, 0], R[b, 1], R[b, 2], R[b, 3], R[b, 4], R[b, 5], R[b, 6], R[b, 7], R[b, 8])
-        wb = (w[b, 0], w[b, 1], w[b, 2])
-        aux = field(t0 + i_end * h, Rb, wb, args)[1]
-        red = reduce_flow((ired[b, 0], ired[b, 1], fred[b, 0], ired[b, 2], fred[b, 1]), i_end, aux, tol)
-        ired[b, 0] = red[0]
-        ired[b, 1] = red[1]
-        ired[b, 2] = red[3]
-        fred[b, 0] = red[2]
-        fred[b, 1] = red[4]
-        fred[b, 2] = aux[0]
+def flow_reduce(red, i, w, aux, res, tol):
+    """:func:`reduce_flow` in the batched loop's interface (``w`` and ``res`` unused)."""
+    return reduce_flow(red, i, aux, tol)
+
+
+def flow_save(ired, fred, b, red):
+    ired[b, 0] = red[0]
+    ired[b, 1] = red[1]
+    ired[b, 2] = red[3]
+    fred[b, 0] = red[2]
+    fred[b, 1] = red[4]
+
+
+def saddle_reduce(red, i, w, aux, res, thr):
+    """The approach to the antipodal saddle at state ``i``: closest eq:dmet distance
+    ``aux[1]`` and its step, the step the flow entered the ball ``d <= thr`` that holds the
+    closest approach (the step after its last exit before it), the first step after the
+    closest approach outside it again (``-1``: not yet), the last step outside; and the
+    running maxima of ``|omega|`` (rad/s) and of the integrator's residual ``res``."""
+    dmin, imin, ienter, ileave, iabove, wmax, rmax = red
+    d = aux[1]
+    above = d > thr
+    if d < dmin:
+        dmin = d
+        imin = i
+        ienter = iabove + 1  # inside since the step after the last exit
+        ileave = -1
+    elif ileave < 0 and above:
+        ileave = i
+    if above:
+        iabove = i
+    wn = sqrt(dot(w, w))
+    if wn > wmax:
+        wmax = wn
+    if res > rmax or res != res:  # a NaN residual is kept: the check refuses the flow
+        rmax = res
+    return dmin, imin, ienter, ileave, iabove, wmax, rmax
+
+
+def saddle_load(ired, fred, b):
+    """Row ``b``: ints ``(i_min, i_enter, i_leave, i_above)``, floats ``(d_min, |w|_max, res_max)``."""
+    return fred[b, 0], ired[b, 0], ired[b, 1], ired[b, 2], ired[b, 3], fred[b, 1], fred[b, 2]
+
+
+def saddle_save(ired, fred, b, red):
+    fred[b, 0] = red[0]
+    ired[b, 0] = red[1]
+    ired[b, 1] = red[2]
+    ired[b, 2] = red[3]
+    ired[b, 3] = red[4]
+    fred[b, 1] = red[5]
+    fred[b, 2] = red[6]
+
+
+def store_none(S, b, k, R, w, aux):
+    """No samples (the batched loop is built without storage)."""
+    return
+
+
+def store_state(S, b, k, R, w, aux):
+    """Sample ``k`` of row ``b``: ``S[b, k] = (R (9, row-major), w (3), aux)``."""
+    for j in range(9):
+        S[b, k, j] = R[j]
+    for j in range(3):
+        S[b, k, 9 + j] = w[j]
+    for j in range(len(aux)):
+        S[b, k, 12 + j] = aux[j]
