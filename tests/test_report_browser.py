@@ -93,7 +93,8 @@ def test_the_text_speaks_of_this_scenario_not_the_papers(report):
     for paper_claim in ("1000 rad/s", "2 s each", "90 deg about", "below 8e-5 %", "within the paper"):
         assert paper_claim not in text, paper_claim
     # every command that shows a result reads this scenario
-    for cmd in re.findall(r"pdav (?:simulate|linearize|frequency|manifold|stability-sweep)[^;]*", text):
+    commands = r"pdav (?:simulate|linearize|frequency|manifold|stability-sweep|sampling|basin)[^;]*"
+    for cmd in re.findall(commands, text):
         assert "--scenario scenario.toml" in cmd, cmd
     # the paper's columns are left out, with the reason
     assert "The paper's printed values are not shown" in text

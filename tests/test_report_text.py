@@ -85,3 +85,24 @@ def test_one_integrator_vocabulary(name):
     assert integrator_name(name) in ("rkmk4", "lgvi")
     with pytest.raises(Exception, match="must be one of"):
         integrator_name("euler")
+
+
+def test_hardware_sections_are_listed_and_read_back(tmp_path):
+    """The "Shown by" commands read scenario.toml: a scenario with [implementation],
+    [actuator] and [sensors] must come back whole (an integer seed stays an integer)."""
+    from pdav.model.implementation import Actuator, Implementation, Sensors
+
+    sc = dataclasses.replace(
+        short_paper(),
+        implementation=Implementation(sample_rate=4000.0, delay=5e-5),
+        actuator=Actuator(torque_limit=(0.3, 0.3, 0.1), bandwidth_hz=1000.0),
+        sensors=Sensors(gyro_noise_density=1e-4, gyro_range=35.0, seed=3),
+    )
+    path = tmp_path / "scenario.toml"
+    path.write_text(scenario_toml(sc))
+    assert load_scenario(path) == sc
+    rows = {(g, name): (v, unit) for g, name, v, unit in parameter_rows(sc)}
+    assert rows[("implementation", "sample rate (zero-order hold)")] == ("4000", "Hz")
+    assert rows[("actuator", "torque limit per axis")] == ("(0.3, 0.3, 0.1)", "N m")
+    assert rows[("sensors", "noise seed")] == ("3", "")
+    assert not any(g in ("implementation", "actuator", "sensors") for g, *_ in parameter_rows(short_paper()))

@@ -343,3 +343,17 @@ def test_noise_effect_is_zero_noise_exact_and_grows_with_the_density(paper):
     assert ne.max_deg[0] == err.max()
     assert ne.rms_deg[1] > ne.rms_deg[0] and ne.psi_spectrum.shape == (2, ne.freq_hz.size)
     assert set(ne.to_xarray().data_vars) == {"max_deg", "rms_deg", "psi_spectrum"}
+
+
+def test_steady_noise_effect_is_zero_without_noise_and_linear_in_the_density(paper):
+    """steady=True: a hold at the desired equilibrium, which the sampled loop keeps exactly
+    without noise (u_e = 0), so the error is 0; with noise the loop responds linearly, so a
+    tenfold density gives a tenfold angle. The angles are below 1e-3 rad, where the
+    nonlinear terms are that small relative to the linear ones: 1e-3 relative is room."""
+    from pdav.analysis.saturation import noise_effect
+
+    ne = noise_effect(_short(paper), [0.0, 1e-4, 1e-3], steps_per_sample=8, steady=True)
+    assert ne.max_deg[0] == 0.0 and ne.rms_deg[0] == 0.0
+    assert ne.rms_deg[2] / ne.rms_deg[1] == pytest.approx(10.0, rel=1e-3)
+    assert np.radians(ne.max_deg[2]) < 1e-3
+    assert ne.hold_s == 0.1

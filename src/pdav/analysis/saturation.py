@@ -9,7 +9,10 @@ a smaller one succeeds (saturation removes authority monotonically); the two run
 bracket the answer are reported, so the assumption can be seen to hold there.
 
 :func:`noise_effect`: the pointing error (max and RMS over the final hold, degrees) for a
-list of gyro noise densities, same seed, everything else as in the scenario.
+list of gyro noise densities, same seed, everything else as in the scenario. With
+``steady=True`` only the hold is simulated, from the desired equilibrium with the reference
+held at ``R_d = I`` (:func:`pdav.analysis.basin.basin_scenario`): the noise alone, without the
+manoeuvre's transient, at a ninth of the cost for the paper's manoeuvre.
 """
 
 from __future__ import annotations
@@ -192,14 +195,24 @@ def noise_effect(
     *,
     sample_rate: float | None = None,
     steps_per_sample: int | None = None,
+    steady: bool = False,
 ) -> NoiseEffect:
-    """Run the manoeuvre once per gyro noise density (other sensor settings kept)."""
+    """Run the manoeuvre once per gyro noise density (other sensor settings kept); with
+    ``steady``, only a hold of ``sc.reference.hold`` s at the desired equilibrium."""
     d = np.asarray(list(densities), dtype=float)
     if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)) or np.any(d < 0.0):
         raise ParameterError("densities", list(densities), "must be a non-empty list of numbers >= 0")
     sc = _sampled(sc, sample_rate)
     base = sc.sensors if sc.sensors is not None else Sensors()
     hold = sc.reference.hold
+    if steady:
+        from pdav.analysis.basin import basin_scenario
+
+        sc = basin_scenario(sc, hold)
+        on_target = dataclasses.replace(
+            sc.initial, rotation_vector=(0.0, 0.0, 0.0), omega=(0.0, 0.0, sc.reference.spin)
+        )
+        sc = dataclasses.replace(sc, initial=on_target)
     from pdav.analysis.metrics import amplitude_spectrum
 
     mx, rms, spec = np.zeros(d.size), np.zeros(d.size), []

@@ -26,7 +26,7 @@ WorkersOption = typer.Option(
 )
 
 
-def parse_spins(text: str | None) -> list[float] | None:
+def parse_spins(text: str | None, option: str = "--spins", unit: str = "rad/s") -> list[float] | None:
     """``"1000,-1000,0"`` -> ``[1000.0, -1000.0, 0.0]`` (rad/s); ``None`` stays ``None``.
 
     Every spin must be finite (``nan`` and ``inf`` parse as floats but are refused)."""
@@ -35,11 +35,11 @@ def parse_spins(text: str | None) -> list[float] | None:
     try:
         spins = [float(s) for s in text.replace(" ", "").split(",") if s]
     except ValueError:
-        raise ParameterError("--spins", text, "must be numbers separated by commas (rad/s)") from None
+        raise ParameterError(option, text, f"must be numbers separated by commas ({unit})") from None
     if not spins:
-        raise ParameterError("--spins", text, "must list at least one spin (rad/s)")
+        raise ParameterError(option, text, f"must list at least one value ({unit})")
     if not all(math.isfinite(s) for s in spins):
-        raise ParameterError("--spins", text, "every spin must be a finite number (rad/s)")
+        raise ParameterError(option, text, f"every value must be a finite number ({unit})")
     return spins
 
 
@@ -62,11 +62,26 @@ def basin_command(
     ),
     scheduler: str = SchedulerOption,
     workers: int | None = WorkersOption,
+    torque_limits: str | None = typer.Option(
+        None,
+        "--torque-limits",
+        help="Run the sampled loop under these torque limits instead, comma separated (N m, every "
+        "axis), or 'auto' (8 from above the largest demand down to a thousandth of it): the "
+        "fraction converged against the limit.",
+    ),
+    sample_rate: float | None = typer.Option(
+        None,
+        "--sample-rate",
+        help="With --torque-limits: controller rate (Hz); default the scenario's, else 4x the critical rate.",
+    ),
     out: Path | None = typer.Option(None, "--out", help="Write basin.nc, CSV, JSON, PNG, HTML here."),
     json_: bool = JsonOption,
 ) -> None:
     """Map convergence to the desired equilibrium over all initial pointing directions."""
     check_out(out)
+    if torque_limits is not None:
+        _torque_basin(scenario, torque_limits, sample_rate, points, horizon, tol, out, json_)
+        return
     from pdav.analysis.summaries import basin_report
     from pdav.integrate.batch import FlowSettings
     from pdav.integrate.cluster import open_client
@@ -132,3 +147,50 @@ def basin_command(
         )
 
     publish(rep, out, write=write, json_file="summary.json", json_=json_, render=render)
+
+
+def _torque_basin(
+    scenario, text: str, sample_rate, points: int, horizon: float, tol: float, out, json_
+) -> None:
+    """``pdav basin --torque-limits``: :func:`pdav.analysis.torque_basin.torque_basin`."""
+    from pdav.analysis.torque_basin import torque_basin
+
+    sc = get_scenario(scenario)
+    if points < 1:
+        raise ParameterError("--points", points, "must be a positive integer")
+    limits = None if text.strip() == "auto" else parse_spins(text, "--torque-limits", "N m")
+    console = Console(stderr=True)
+    with progress_bar(console) as bar:
+        task = bar.add_task("sampled loop", total=None)
+        tb = torque_basin(
+            sc, limits, points, horizon=horizon, tol=tol, sample_rate=sample_rate,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )  # fmt: skip
+
+    def write(stage: Path) -> list[str]:
+        from pdav.io.output import write_netcdf
+        from pdav.plots.implementing import write_torque_basin_figure
+
+        write_netcdf(tb.to_xarray(), stage / "torque_basin.nc")
+        write_torque_basin_figure(tb, stage / "torque_basin.png")
+        return ["torque_basin.nc", "torque_basin.png"]
+
+    def render(con) -> None:
+        rows = [
+            (f"{x:.4g}", f"{f:.3f}", f"{lo:.3f}")
+            for x, f, lo in zip(tb.limit_scale, tb.fraction_converged, tb.fraction_unsaturated, strict=True)
+        ]
+        title = (
+            f"pdav basin --torque-limits: {tb.points.shape[0]} attitudes, {tb.sample_rate_hz:.6g} Hz "
+            f"({tb.rate_source}), {tb.horizon_s:.4g} s"
+        )
+        cols = [("limit (N m)", "right"), ("converged", "right"), ("never saturates", "right")]
+        con.print(table(title, cols, rows))
+        con.print(
+            f"without a limit {tb.fraction_free:.3f} converge; largest demand "
+            f"{float(tb.peak_demand.max()):.4g} N m; "
+            f"converged: eq:dmet below {tb.tol:g} at the last sample; 'never saturates': converges and never "
+            "asks for more than the limit (a lower bound)"
+        )
+
+    publish(tb, out, write=write, json_file="torque_basin.json", json_=json_, render=render)

@@ -67,12 +67,13 @@ def sampling_figure(sw: SamplingSweep) -> Figure:
     if (~ok).any():
         frozen += (
             " and" if frozen else "the frozen model"
-        ) + f" has no stable rate at {int((~ok).sum())} spins"
+        ) + f" has no stable rate at {int((~ok).sum())} spin{'s' if int((~ok).sum()) > 1 else ''}"
     set_caption(
         fig,
         f"The loop needs at least {sw.critical_hz.min():.4g} Hz over the spins shown and "
         f"{sw.critical_hz[k]:.4g} Hz at omega_d = {w[k]:g} rad/s; the exact map and python-control's "
-        f"ZOH agree to {agree:.1e}, {frozen}, and {conf[sw.confirmed]} by simulation.",
+        f"ZOH agree {'to the last digit' if agree == 0.0 else f'to {agree:.1e}'}, {frozen}, and "
+        f"{conf[sw.confirmed]} by simulation.",
     )
     return fig
 

@@ -181,6 +181,35 @@ def parameter_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
             "rad/s",
         ),
     ]
+    return rows + _hardware_rows(sc)
+
+
+def _hardware_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
+    """The optional [implementation], [actuator] and [sensors] sections (docs/implementation.md)."""
+    rows: list[tuple[str, str, str, str]] = []
+    if sc.implementation is not None:
+        rows += [
+            ("implementation", "sample rate (zero-order hold)", _fmt(sc.implementation.sample_rate), "Hz"),
+            ("implementation", "delay", _fmt(sc.implementation.delay), "s"),
+        ]
+    act = sc.actuator
+    if act is not None:
+        for name, v, unit in (
+            ("torque limit per axis", act.torque_limit, "N m"),
+            ("rate limit", act.rate_limit, "N m/s"),
+            ("lag bandwidth", act.bandwidth_hz, "Hz"),
+        ):
+            if v is not None:
+                rows.append(("actuator", name, _vec(v) if isinstance(v, tuple) else _fmt(v), unit))
+    sen = sc.sensors
+    if sen is not None:
+        rows += [
+            ("sensors", "gyro noise density", _fmt(sen.gyro_noise_density), "rad/s/sqrt(Hz)"),
+            ("sensors", "gyro bias", _vec(sen.gyro_bias), "rad/s"),
+            ("sensors", "gyro range", "none" if sen.gyro_range is None else _fmt(sen.gyro_range), "rad/s"),
+            ("sensors", "attitude noise per sample", _fmt(sen.attitude_noise), "rad"),
+            ("sensors", "noise seed", str(sen.seed), ""),
+        ]
     return rows
 
 
@@ -189,7 +218,9 @@ def _toml_value(v) -> str:
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, (int, float)):
+    if isinstance(v, int):
+        return str(v)  # an integer stays one (a seed must be)
+    if isinstance(v, float):
         f = float(v)
         if not math.isfinite(f):
             raise ValueError(f"{v!r} cannot be written to a scenario file")
@@ -205,7 +236,8 @@ def scenario_toml(sc: Scenario) -> str:
 
     d = scenario_to_dict(sc)
     lines = ["# the resolved scenario of this report (pdav reproduce wrote it)"]
-    for section in ("plant", "controller_model", "gains", "reference", "integrator", "initial"):
+    sections = ("plant", "controller_model", "gains", "reference", "integrator", "initial")
+    for section in (*sections, "implementation", "actuator", "sensors"):
         if section not in d:
             continue
         lines.append(f"\n[{section}]")

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from pdav.io.output import atomic_write_text, dumps_json
 from pdav.model.params import Scenario
+from pdav.report.implementing_study import implementing_study
 from pdav.report.model import Figure, Finding, Row, Section, bound, difference
 from pdav.report.scenario_text import Commands, banner, describe_manoeuvre, eq, paper_applies
 
@@ -40,13 +41,15 @@ Progress = Callable[[int, int], None]
 
 #: what each study costs, ``(fixed s, s per simulated s at h = 5 us)``, measured with
 #: `pdav reproduce` on 2 shared cores (16 Dec 2026): simulate 6.9 s at 1.1 s of manoeuvre
-#: and 28.4 s at 4.5 s; frequency 5.0 s and 18.3 s; linearize 17-19 s; manifold 35-47 s.
+#: and 28.4 s at 4.5 s; frequency 5.0 s and 18.3 s; linearize 17-19 s; manifold 35-47 s;
+#: implementing 8.6-9.1 s at 4.5 s (its torque-margin runs grow with the manoeuvre).
 #: The one progress bar weighs the studies by these, so its ETA holds.
 STUDY_COST = {
     "simulate": (1.5, 6.0),
     "linearize": (18.0, 0.0),
     "frequency": (1.0, 3.8),
     "manifold": (42.0, 0.0),
+    "implementing": (8.0, 0.2),
 }
 
 
@@ -758,4 +761,5 @@ STUDIES = {
     "linearize": linearize_study,
     "frequency": frequency_study,
     "manifold": manifold_study,
+    "implementing": implementing_study,
 }
