@@ -43,7 +43,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import partial
+from functools import lru_cache, partial
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
@@ -57,7 +57,8 @@ from jax import Array
 from pdav import so3
 from pdav.errors import ParameterError
 from pdav.integrate.sampled import HoldLayout, actuator_arrays, hold_layout, period_map
-from pdav.model.arrays import gain_arrays, plant_arrays
+from pdav.model.arrays import gain_arrays, pack_gains, pack_plant, plant_arrays
+from pdav.model.backends import numpy_backend
 from pdav.model.control import control_torque
 from pdav.model.equilibria import constant_reference
 from pdav.model.implementation import MAX_DELAY_PERIODS, Actuator, Implementation
@@ -202,13 +203,29 @@ def _chart_map(x: Array, consts, T: Array, f: Array, lay: HoldLayout) -> Array:
     return jnp.concatenate(parts)
 
 
+@lru_cache(maxsize=64)
+def _equilibrium_command(sc: Scenario, spin: float) -> np.ndarray:
+    """``u_e``: eq:u at the spinning equilibrium ``(R = I, omega = spin e3)`` with the
+    constant reference, by the NumPy backend of the one model source (an eager JAX call
+    costs ~50 ms; a sweep asks for it hundreds of times)."""
+    nb = numpy_backend()
+    eye = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    w_e = (0.0, 0.0, float(spin))
+    zero = (0.0, 0.0, 0.0)
+    model = pack_plant(plant_arrays(sc.controller_plant))
+    gains = pack_gains(gain_arrays(sc.gains))
+    u, _ = nb.control_torque(model, gains, eye, w_e, eye, (0.0, 0.0, 1.0), zero, w_e, zero)  # eq:u
+    u_e = np.array([float(c) for c in u])
+    u_e.flags.writeable = False
+    return u_e
+
+
 def _equilibrium_state(pt: LoopPoint, lay: HoldLayout) -> np.ndarray:
     """The fixed point: zero chart offsets, every buffered command and the lag at ``u_e``."""
-    c = _consts(pt)
-    u_e, _ = control_torque(c[1], c[2], jnp.eye(3), c[4] * jnp.asarray(_E3), c[3])
-    parts = [np.zeros(6), np.tile(np.asarray(u_e), lay.n_buffer)]
+    u_e = _equilibrium_command(pt.scenario, pt.spin)
+    parts = [np.zeros(6), np.tile(u_e, lay.n_buffer)]
     if lay.lag:
-        parts.append(np.asarray(u_e))
+        parts.append(u_e)
     return np.concatenate(parts)
 
 
@@ -318,10 +335,19 @@ def _gain(model, gains, ref, spin):
     return jax.jacfwd(u_of)(jnp.zeros(6))
 
 
+@lru_cache(maxsize=64)
+def _controller_gain(sc: Scenario, spin: float) -> np.ndarray:
+    _, model, gains, ref, w, _ = _consts(LoopPoint(sc, spin, 1.0))
+    k = np.array(_gain(model, gains, ref, w))
+    k.flags.writeable = False
+    return k
+
+
 def controller_gain(pt: LoopPoint) -> np.ndarray:
-    """``K = du/d(eta, dw)`` (3x6) of eq:u at the equilibrium, in the body chart (autodiff)."""
-    _, model, gains, ref, spin, _ = _consts(pt)
-    return np.asarray(_gain(model, gains, ref, spin))
+    """``K = du/d(eta, dw)`` (3x6) of eq:u at the equilibrium, in the body chart (autodiff;
+    it does not depend on the sample rate, delay or actuator, so it is kept per scenario
+    and spin)."""
+    return _controller_gain(pt.scenario, pt.spin).copy()
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, dt: float, method: str) -> tuple[np.ndarray, np.ndarray]:
