@@ -21,11 +21,17 @@ not depend on; entries are 10-100 kB).
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import inspect
 import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import jax
 
-__all__ = ["cache_dir"]
+__all__ = ["cache_dir", "jit_traced_cache"]
 
 jax.config.update("jax_enable_x64", True)
 
@@ -49,3 +55,144 @@ _dir = cache_dir()
 if _dir is not None:
     jax.config.update("jax_compilation_cache_dir", _dir)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
+
+
+# --------------------------------------------------------------------------------------
+# Traced programs on disk: a new process skips tracing as well as compiling
+# --------------------------------------------------------------------------------------
+
+#: Sub-folder of :func:`cache_dir` that keeps serialized traced programs (``jax.export``).
+TRACED = "traced"
+
+
+@functools.cache
+def _code_key() -> str:
+    """What a traced program depends on besides its inputs: pdav's source (every module, so
+    a change in any function it calls is seen), JAX's version, the float64 switch and the
+    platform it is lowered for (a CPU program does not run on a GPU)."""
+    import jaxlib
+
+    conf = f"{jax.__version__} {jaxlib.__version__} {jax.config.jax_enable_x64} {jax.default_backend()}"
+    h = hashlib.sha256(conf.encode())
+    root = Path(__file__).resolve().parent
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+@functools.cache
+def _can_serialize() -> bool:
+    """``jax.export`` serialization needs the ``flatbuffers`` package; without it the
+    traced-program cache is off (plain ``jax.jit``)."""
+    try:
+        import flatbuffers  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+#: a traced-program file: this tag, the SHA-256 of the program, the program
+_MAGIC = b"pdav-traced-1\n"
+
+
+def _verified(path: Path) -> bytes:
+    """The program stored at ``path``, after checking it is a regular file (not a link
+    pdav did not make) whose SHA-256 matches the one written with it; else ``ValueError``."""
+    if path.is_symlink() or not path.is_file():
+        raise ValueError(f"{path.name}: not a regular file")
+    blob = path.read_bytes()
+    n = len(_MAGIC)
+    data, digest = blob[n + 32 :], blob[n : n + 32]
+    if blob[:n] != _MAGIC or hashlib.sha256(data).digest() != digest:
+        raise ValueError(f"{path.name}: corrupt (checksum mismatch)")
+    return data
+
+
+class _TracedCache:
+    """:func:`jit_traced_cache` of one function."""
+
+    def __init__(self, fun: Callable[..., Any], static_argnames: tuple[str, ...]) -> None:
+        self._fun = fun
+        self._jit = jax.jit(fun, static_argnames=static_argnames)
+        self._sig = inspect.signature(fun)
+        self._static = static_argnames
+        self._calls: dict[str, Callable[..., Any]] = {}
+        functools.update_wrapper(self, fun)
+
+    def __getattr__(self, name: str) -> Any:  # .lower, .trace, ... of the plain jit
+        if name.startswith("_"):  # not found on the instance (copy/pickle probe before __init__)
+            raise AttributeError(name)
+        return getattr(self._jit, name)
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        folder = cache_dir()
+        if folder is None or not _can_serialize():
+            return self._jit(*args, **kwargs)
+        bound = self._sig.bind(*args, **kwargs)
+        bound.apply_defaults()
+        static = {n: bound.arguments.pop(n) for n in self._static}
+        names = list(bound.arguments)
+        leaves, tree = jax.tree_util.tree_flatten(tuple(bound.arguments.values()))
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):  # inside jit/vmap/grad
+            return self._jit(*args, **kwargs)
+        avals = [jax.api_util.shaped_abstractify(x) for x in leaves]
+        spec = repr((
+            self._fun.__module__, self._fun.__qualname__, sorted(static.items()), str(tree),
+            [(a.shape, str(a.dtype), a.weak_type) for a in avals], _code_key(),
+        ))  # fmt: skip
+        key = hashlib.sha256(spec.encode()).hexdigest()[:32]
+        call = self._calls.get(key)
+        if call is None:
+            call = self._calls[key] = self._load(
+                Path(folder) / TRACED / f"{key}.bin", names, tree, avals, static
+            )
+        return call(*leaves)
+
+    def _load(self, path: Path, names, tree, avals, static) -> Callable[..., Any]:
+        """The traced program from ``path``, or traced now and written there."""
+        from jax import export
+
+        def by_name(ls) -> dict[str, Any]:
+            return dict(zip(names, jax.tree_util.tree_unflatten(tree, ls), strict=True))
+
+        try:
+            exp = export.deserialize(bytearray(_verified(path)))
+        except Exception:  # absent, a link, corrupt, or from an incompatible JAX: trace again
+            fun = self._fun
+            specs = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in avals]
+            try:
+                exp = export.export(jax.jit(lambda *ls: fun(**by_name(ls), **static)))(*specs)
+                data = exp.serialize()
+            except Exception:  # a program export cannot write (a custom pytree result): jit
+                return lambda *ls: self._jit(**by_name(ls), **static)
+            try:  # atomic: a concurrent reader sees no file or the whole file
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_bytes(_MAGIC + hashlib.sha256(data).digest() + bytes(data))
+                os.replace(tmp, path)
+            except OSError:
+                pass  # a read-only cache: this process still uses the program it traced
+        return jax.jit(exp.call)
+
+
+def jit_traced_cache(fun: Callable[..., Any] | None = None, *, static_argnames: tuple[str, ...] = ()):
+    """``jax.jit`` that also keeps the traced program on disk, in ``cache_dir()/traced``.
+
+    The persistent compilation cache above saves XLA's compilation, but every new process
+    still traces the function: for pdav's Jacobians (the model source is scalar code, a few
+    thousand operations under ``jacfwd``) tracing is 0.2-0.7 s a function, most of what
+    ``pdav linearize`` spends after importing JAX. Here the traced program is serialized
+    with ``jax.export`` on the first call and read back in later processes; the program
+    and so its XLA compilation are the same, so the results are bitwise those of ``jax.jit``
+    (a test checks it).
+
+    The key holds the function, its static arguments, the shapes, dtypes and weak types of
+    the other arguments (leaves of their pytrees), JAX's version and a digest of every
+    pdav source file: a stale program is never used. Called with tracers (inside another
+    ``jit``, ``vmap`` or ``grad``), without a cache folder, or without ``flatbuffers``
+    (which serialization needs), it is plain ``jax.jit``.
+    """
+    if fun is None:
+        return functools.partial(jit_traced_cache, static_argnames=tuple(static_argnames))
+    return _TracedCache(fun, tuple(static_argnames))

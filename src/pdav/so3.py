@@ -13,12 +13,12 @@ the paper's ``S`` (appendix, eq. iso), Euler angles are 3-1-3 with
 
 from __future__ import annotations
 
-import functools
-
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
 import jax.numpy as jnp
 from jax import Array
+
+from pdav import so3_array
 
 __all__ = [
     "hat",
@@ -89,34 +89,7 @@ def matTvec(m: Array, v: Array) -> Array:
     return m[..., 0, :] * v[..., 0, None] + m[..., 1, :] * v[..., 1, None] + m[..., 2, :] * v[..., 2, None]
 
 
-def matmul(a: Array, b: Array) -> Array:
-    """``a @ b`` for 3x3 matrices (batched), written out for fusion."""
-    return (
-        a[..., :, 0, None] * b[..., None, 0, :]
-        + a[..., :, 1, None] * b[..., None, 1, :]
-        + a[..., :, 2, None] * b[..., None, 2, :]
-    )
-
-
-@functools.cache
-def _scalar():
-    """:mod:`pdav.so3_scalar` over ``jnp`` (Rodrigues is written there once, eq:expm)."""
-    from pdav import so3_scalar
-    from pdav._rebind import build_backend, jax_primitives
-
-    return build_backend(so3_scalar, jax_primitives())
-
-
-def _vec(v: Array) -> tuple:
-    v = jnp.asarray(v)
-    if not jnp.issubdtype(v.dtype, jnp.floating):  # integers to float64; float32 stays
-        v = v.astype(float)
-    return (v[..., 0], v[..., 1], v[..., 2])
-
-
-def _mat(t: tuple) -> Array:
-    a = jnp.stack(jnp.broadcast_arrays(*t), axis=-1)
-    return a.reshape(a.shape[:-1] + (3, 3))
+matmul = so3_array.matmul  # ``a @ b`` for 3x3 matrices (batched), written out for fusion
 
 
 def rodrigues_coefficients(u: Array) -> tuple[Array, Array]:
@@ -125,12 +98,12 @@ def rodrigues_coefficients(u: Array) -> tuple[Array, Array]:
     Below ``t = 1e-4`` both switch to their Taylor series (error below 1e-17) so the map
     and its derivatives stay finite at ``u = 0`` (:func:`pdav.so3_scalar.rodrigues_ab`).
     """
-    return _scalar().rodrigues_ab(_vec(u))
+    return so3_array.rodrigues_coefficients(u, jnp)
 
 
 def expm_minus_eye(u: Array) -> Array:
     """``exp(S(u)) - I`` by Rodrigues (eq:expm), without forming the identity."""
-    return _mat(_scalar().expm_minus_eye(_vec(u)))
+    return so3_array.expm_minus_eye(u, jnp)
 
 
 def expm_so3(u: Array) -> Array:
@@ -139,8 +112,7 @@ def expm_so3(u: Array) -> Array:
     The paper writes ``exp(eps S(xi)) = I + S(xi) sin eps + S(xi)^2 (1 - cos eps)`` for a
     unit ``xi``; for ``u = eps xi`` this is the same map.
     """
-    u = jnp.asarray(u)
-    return jnp.eye(3, dtype=u.dtype) + expm_minus_eye(u)
+    return so3_array.expm_so3(u, jnp)
 
 
 def times_expm(R: Array, u: Array) -> Array:
@@ -199,10 +171,7 @@ def euler313(r: Array) -> Array:
     ``theta = arccos(R33)`` in ``[0, pi]``; ``phi`` and ``psi`` are undefined where
     ``sin(theta) = 0`` (the pointing axis along ``E3``) and returned as ``atan2(0, 0)``.
     """
-    theta = jnp.arccos(jnp.clip(r[..., 2, 2], -1.0, 1.0))
-    phi = jnp.arctan2(r[..., 0, 2], -r[..., 1, 2])
-    psi = jnp.arctan2(r[..., 2, 0], r[..., 2, 1])
-    return jnp.stack([phi, theta, psi], axis=-1)
+    return so3_array.euler313(r, jnp)  # NumPy in and out: so3_array.euler313(r, numpy)
 
 
 def euler313_rates(angles: Array, omega: Array) -> Array:
@@ -211,20 +180,12 @@ def euler313_rates(angles: Array, omega: Array) -> Array:
     Units: rad/s. ``phi_dot`` and ``psi_dot`` divide by ``sin(theta)`` and are not finite
     when the pointing axis is along ``E3``; the paper notes the same.
     """
-    theta, psi = angles[..., 1], angles[..., 2]
-    w1, w2, w3 = omega[..., 0], omega[..., 1], omega[..., 2]
-    sp, cp = jnp.sin(psi), jnp.cos(psi)
-    st, ct = jnp.sin(theta), jnp.cos(theta)
-    phi_dot = (sp * w1 + cp * w2) / st
-    theta_dot = cp * w1 - sp * w2
-    psi_dot = -ct * phi_dot + w3
-    return jnp.stack([phi_dot, theta_dot, psi_dot], axis=-1)
+    return so3_array.euler313_rates(angles, omega, jnp)
 
 
 def orthogonality_error(r: Array) -> Array:
     """Frobenius norm of ``R^T R - I`` (the SO(3) drift of a numerical ``R``)."""
-    g = matmul(jnp.swapaxes(r, -1, -2), r) - jnp.eye(3)
-    return jnp.sqrt(jnp.sum(g * g, axis=(-2, -1)))
+    return so3_array.orthogonality_error(r, jnp)
 
 
 def sphere_distance(q1: Array, q2: Array) -> Array:

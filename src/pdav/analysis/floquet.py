@@ -36,6 +36,7 @@ from functools import partial
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -125,7 +126,7 @@ def _check_frame(frame: str) -> None:
         raise ParameterError("frame", frame, "must be 'body' or 'inertial'")
 
 
-@partial(jax.jit, static_argnames=("frame",))
+@jit_traced_cache(static_argnames=("frame",))  # jax.jit, traced program on disk (~0.3 s a process)
 def _true_A(eq: Equilibrium, frame: str) -> Array:
     """Jacobian of the closed loop in the time-invariant chart ``frame``, at ``t = 0``."""
     ref, gains = eq.ref_state, eq.gains

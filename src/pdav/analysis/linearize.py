@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -51,7 +52,7 @@ def _outer(a: Array, b: Array) -> Array:
     return a[:, None] * b[None, :]
 
 
-@jax.jit
+@jit_traced_cache  # jax.jit, its traced program kept on disk (tracing it: ~0.2 s a process)
 def paper_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:
     """The matrix ``A`` (6x6) of eq:mat, ``x_dot = A x`` with ``x = (xi, dw)``.
 
@@ -133,7 +134,7 @@ def _omega_rate(R, omega, ref_state, gains, xi, dw):
     return jax.jvp(rhs, (0.0,), (1.0,))[1]
 
 
-@jax.jit
+@jit_traced_cache  # as paper_A (tracing jacfwd through eq:cld: ~0.4 s a process)
 def autodiff_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:
     """The autodiff counterpart of eq:mat: the same 6x6 map ``(xi, dw) -> (xi_dot, dw_dot)``.
 
@@ -180,10 +181,10 @@ def jacobian_check(
     The relative error is taken against the largest entry of ``A`` (its entries span ten
     decades, 1e-4 .. 1e6, so an entrywise ratio would measure rounding of the small ones).
     """
-    ap = paper_A(R, omega, ref_state, gains)
-    ad = autodiff_A(R, omega, ref_state, gains)
-    diff = float(jnp.max(jnp.abs(ap - ad)))
-    scale = float(jnp.max(jnp.abs(ad)))
+    ap = np.asarray(paper_A(R, omega, ref_state, gains))
+    ad = np.asarray(autodiff_A(R, omega, ref_state, gains))
+    diff = float(np.max(np.abs(ap - ad)))  # NumPy: exact operations, no JAX dispatch each
+    scale = float(np.max(np.abs(ad)))
     return JacobianCheck(diff, diff / scale if scale > 0.0 else diff)
 
 

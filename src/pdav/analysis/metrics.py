@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from pdav import so3_array
 from pdav.integrate.simulate import SimulationResult
 
 __all__ = [
@@ -115,12 +116,46 @@ def hann_interpolate(a_minus: float, a0: float, a_plus: float) -> tuple[float, f
     return d, float(a0 * (1.0 - d * d) / np.sinc(d))
 
 
-def _local_floor(a: np.ndarray, idx: np.ndarray, half: int) -> np.ndarray:
-    """Median of ``a`` over ``idx +- half`` bins, the main lobe (``idx +- 2``) left out."""
-    pad = np.pad(np.asarray(a, dtype=float), half, mode="edge")
+def _local_floor(
+    a: np.ndarray, idx: np.ndarray, half: int, *, padded: np.ndarray | None = None
+) -> np.ndarray:
+    """Median of ``a`` over ``idx +- half`` bins, the main lobe (``idx +- 2``) left out.
+
+    ``padded``: ``a`` edge-padded by ``half`` bins, if the caller has it (it is the same
+    for every batch of ``idx``)."""
+    pad = np.pad(np.asarray(a, dtype=float), half, mode="edge") if padded is None else padded
     win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)[idx]
     keep = np.r_[0 : half - 2, half + 3 : 2 * half + 1]
     return np.median(win[:, keep], axis=1)
+
+
+def _strongest_first(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``idx`` by falling ``a[idx]``; equal amplitudes in rising frequency (a stable sort,
+    so the order never depends on the sort's internals)."""
+    return idx[np.argsort(-a[idx], kind="stable")]
+
+
+def _above_floor(a: np.ndarray, idx: np.ndarray, ratio: float, half: int, n: int) -> np.ndarray:
+    """The maxima of ``idx`` (strongest first) standing ``ratio`` times above their local
+    floor, up to the first ``n`` that do.
+
+    The floor (a median over ``2 half`` bins) is what a spectrum's peak search spends its
+    time on: a 45,000-sample signal has ~15,000 local maxima, 0.05 s of medians. Taken
+    strongest first, the search stops once ``n`` have passed: every later one is weaker
+    than those ``n``, so it could neither be among the ``n`` strongest reported nor change
+    the strongest, which sets the ``rel`` threshold. The result equals filtering all.
+    """
+    pad = np.pad(np.asarray(a, dtype=float), half, mode="edge")
+    kept: list[np.ndarray] = []
+    found, start, block = 0, 0, max(4 * n, 16)
+    while start < idx.size and found < n:
+        blk = idx[start : start + block]
+        ok = blk[a[blk] >= ratio * _local_floor(a, blk, half, padded=pad)]
+        kept.append(ok)
+        found += ok.size
+        start += block
+        block *= 2
+    return np.concatenate(kept)[:n] if kept else idx[:0]
 
 
 def find_peaks(
@@ -158,13 +193,12 @@ def find_peaks(
     if max_hz is not None:
         inside &= freqs[1:-1] <= max_hz
     idx = np.where((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & inside)[0] + 1
+    idx = _strongest_first(a, idx)
     if idx.size and floor_ratio is not None:
-        idx = idx[a[idx] >= floor_ratio * _local_floor(a, idx, floor_bins)]
+        idx = _above_floor(a, idx, floor_ratio, floor_bins, n)
     if idx.size == 0:
         return ()
-    top = a[idx].max()
-    idx = idx[a[idx] >= rel * top]
-    idx = idx[np.argsort(a[idx])[::-1]][:n]
+    idx = idx[a[idx] >= rel * a[idx[0]]][:n]  # a[idx[0]]: the strongest line
     peaks = []
     tiny = np.finfo(float).tiny
     for i in idx:
@@ -181,8 +215,10 @@ def find_peaks(
 
 def signals(res: SimulationResult) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The spectral signals as ``name -> (t, x)``; Euler rates only where theta is clear of 0."""
-    rates = res.euler_rates
-    theta = res.euler[:, 1]
+    angles = res.euler  # once (each property read computes it)
+    with np.errstate(divide="ignore", invalid="ignore"):  # as SimulationResult.euler_rates
+        rates = so3_array.euler313_rates(angles, res.omega)
+    theta = angles[:, 1]
     ok = np.sin(theta) > np.sin(np.deg2rad(EULER_MIN_THETA_DEG))
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     if ok.sum() >= 16:

@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -70,6 +71,7 @@ def measurement_window(eqs: list[Equilibrium]) -> SweepWindow:
     return SweepWindow(t0, t0 + length, 0.01 / fastest)
 
 
+@jit_traced_cache(static_argnames=("n_samples", "steps_per_sample"))  # traced once, on disk
 def _batched_flow(R0, w0, ref_states, gains, h, n_samples, steps_per_sample):
     def one(r, w, ref):
         _, R, _, _ = sample_flow(closed_loop_field, (ref, gains), 0.0, r, w, h, n_samples, steps_per_sample)

@@ -7,6 +7,10 @@ and errors at those samples, and the per-step maxima of the paper's metrics.
 
 ``rkmk4`` runs the Numba-compiled fast path (:mod:`pdav.integrate.compiled`);
 ``adaptive`` runs the diffrax Dopri8 reference (:mod:`pdav.integrate.adaptive`).
+
+The ``rkmk4`` path and the sampled diagnostics import no JAX (parameters packed in NumPy by
+:func:`pdav.model.arrays.pack_scenario`, geometry by :mod:`pdav.so3_array` in NumPy):
+importing JAX alone takes 1-1.5 s, most of what ``pdav simulate`` took after its run.
 """
 
 from __future__ import annotations
@@ -16,14 +20,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import pdav._jax  # noqa: F401  (float64 before any JAX use)
-
-import jax.numpy as jnp
 import numpy as np
 
-from pdav import so3
+from pdav import so3_array
 from pdav.errors import IntegrationError
-from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
+from pdav.model.arrays import pack_scenario
 from pdav.model.params import Scenario
 
 __all__ = ["SimulationResult", "simulate", "initial_state", "sample_diagnostics"]
@@ -65,18 +66,18 @@ class SimulationResult:
     @property
     def orthogonality_error(self) -> float:
         """Max over the samples of ``||R^T R - I||_F``."""
-        return float(np.max(np.asarray(so3.orthogonality_error(jnp.asarray(self.R)))))
+        return float(np.max(so3_array.orthogonality_error(np.asarray(self.R))))
 
     @property
     def euler(self) -> np.ndarray:
         """Euler 3-1-3 angles ``(phi, theta, psi)`` (n, 3), rad."""
-        return np.asarray(so3.euler313(jnp.asarray(self.R)))
+        return so3_array.euler313(np.asarray(self.R))
 
     @property
     def euler_rates(self) -> np.ndarray:
         """``(phi_dot, theta_dot, psi_dot)`` by eq:omegaeuler (n, 3), rad/s; NaN/inf at sin(theta)=0."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.asarray(so3.euler313_rates(jnp.asarray(self.euler), jnp.asarray(self.omega)))
+            return so3_array.euler313_rates(self.euler, np.asarray(self.omega))
 
     @property
     def duration(self) -> float:
@@ -85,23 +86,28 @@ class SimulationResult:
 
 def initial_state(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """``(R0, omega0)`` of the scenario; ``omega0`` defaults to ``spin e3``."""
-    R0 = np.asarray(so3.expm_so3(jnp.asarray(sc.initial.rotation_vector)))
+    R0 = so3_array.expm_so3(np.asarray(sc.initial.rotation_vector, dtype=float))
     w0 = sc.initial.omega
     if w0 is None:
         w0 = (0.0, 0.0, sc.reference.spin)
     return R0, np.asarray(w0, dtype=float)
 
 
-def sample_diagnostics(sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray, *, la=None):
+def sample_diagnostics(
+    sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray, *, la=None, packed=None
+):
     """Control torque (N m), ``Psi``, ``e_omega`` (rad/s) and ``q_d`` at sampled states.
 
     Evaluated by the Numba build of the model source (no JAX compilation per call); ``la``:
-    the scenario's :func:`~pdav.model.closed_loop.loop_arrays` if the caller has them.
+    the scenario's :func:`~pdav.model.closed_loop.loop_arrays`, or ``packed``: its
+    :func:`~pdav.model.arrays.pack_scenario`, if the caller has them.
     """
     from pdav.integrate.compiled import diagnostics, pack
+    from pdav.model.arrays import pack_scenario
 
-    la = loop_arrays(sc) if la is None else la
-    return diagnostics(np.asarray(t), np.asarray(R), np.asarray(omega), pack(la))
+    if packed is None:
+        packed = pack_scenario(sc) if la is None else pack(la)
+    return diagnostics(np.asarray(t), np.asarray(R), np.asarray(omega), packed)
 
 
 def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
@@ -109,12 +115,11 @@ def _first_nonfinite(t: np.ndarray, w: np.ndarray) -> float | None:
     return float(t[np.argmax(bad)]) if bad.any() else None
 
 
-def _run_rkmk4(sc: Scenario, la, R0, w0, n_samples: int, progress: Progress | None):
-    from pdav.integrate.compiled import pack, run_chunk
+def _run_rkmk4(sc: Scenario, packed, R0, w0, n_samples: int, progress: Progress | None):
+    from pdav.integrate.compiled import run_chunk
 
     integ = sc.integrator
     h, sps = integ.step, integ.steps_per_sample
-    packed = pack(la)
     # compile (or load from Numba's cache) outside the timed region
     run_chunk(0.0, 0, R0.reshape(9), w0, h, 1, 1, *packed)
     n_chunks = max(1, min(50, n_samples // 200))
@@ -137,6 +142,7 @@ def _run_rkmk4(sc: Scenario, la, R0, w0, n_samples: int, progress: Progress | No
 
 def _run_adaptive(sc: Scenario, la, R0, w0, ts: np.ndarray, progress: Progress | None):
     from pdav.integrate.adaptive import adaptive_flow
+    from pdav.model.closed_loop import closed_loop_rhs
 
     def field(la, t, R, w):
         return closed_loop_rhs(la, t, R, w), None
@@ -164,12 +170,14 @@ def simulate(
     n_samples = int(math.ceil(T / dt_sample - 1e-9))
     t = np.arange(n_samples + 1) * dt_sample
     R0, w0 = initial_state(sc)
-    la = loop_arrays(sc)  # once: the integrator and the diagnostics share it
+    packed = pack_scenario(sc)  # once: the integrator and the diagnostics share it
     if integ.method == "rkmk4":
-        R, w, amax, steps, wall = _run_rkmk4(sc, la, R0, w0, n_samples, progress)
+        R, w, amax, steps, wall = _run_rkmk4(sc, packed, R0, w0, n_samples, progress)
         step = integ.step
     else:
-        R, w, amax, steps, wall = _run_adaptive(sc, la, R0, w0, t[1:], progress)
+        from pdav.model.closed_loop import loop_arrays
+
+        R, w, amax, steps, wall = _run_adaptive(sc, loop_arrays(sc), R0, w0, t[1:], progress)
         step = float("nan")
     R = np.concatenate([R0[None], R])
     w = np.concatenate([w0[None], w])
@@ -181,7 +189,7 @@ def simulate(
             f"the state stopped being finite at t = {when:.6g} s; "
             f"try a smaller integrator step (now {integ.step:g} s) or check the gains"
         )
-    u, psi, e_w, q_d = sample_diagnostics(sc, t, R, w, la=la)
+    u, psi, e_w, q_d = sample_diagnostics(sc, t, R, w, packed=packed)
     sample_max = np.column_stack([np.abs(psi), np.abs(e_w[:, 2]), np.abs(u), np.linalg.norm(u, axis=1)])
     if amax is None:
         amax = sample_max

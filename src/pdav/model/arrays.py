@@ -6,16 +6,17 @@ without the validated dataclasses of :mod:`pdav.model.params` ever meeting a tra
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import pdav._jax  # noqa: F401  (float64 before any JAX use)
-
-import jax.numpy as jnp
 import numpy as np
-from jax import Array
 
 from pdav.model import layout
-from pdav.model.params import Gains, Plant
+from pdav.model.params import Gains, Plant, Scenario
+
+if TYPE_CHECKING:  # JAX is imported where it is used: the NumPy path (xp=np) loads none
+    import pdav._jax  # noqa: F401
+
+    from jax import Array
 
 __all__ = [
     "PlantArrays",
@@ -26,7 +27,16 @@ __all__ = [
     "pack_gains",
     "pack_reference",
     "pack_loop",
+    "pack_scenario",
 ]
+
+
+def _jnp() -> Any:
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
+    return jnp
 
 
 class PlantArrays(NamedTuple):
@@ -45,21 +55,25 @@ class GainArrays(NamedTuple):
     gamma: Array
 
 
-def plant_arrays(p: Plant) -> PlantArrays:
+def plant_arrays(p: Plant, xp: Any = None) -> PlantArrays:
+    """The plant as JAX arrays (NumPy arrays for ``xp=numpy``: no JAX is imported)."""
+    xp = _jnp() if xp is None else xp
     j = np.asarray(p.inertia)
     return PlantArrays(
-        J=jnp.asarray(j),
-        J_inv=jnp.asarray(np.linalg.inv(j)),
-        m=jnp.asarray(p.mass),
-        d=jnp.asarray(p.arm),
-        g=jnp.asarray(p.gravity),
-        M_p=jnp.asarray(p.propeller_torque),
-        F_p=jnp.asarray(p.thrust),
+        J=xp.asarray(j),
+        J_inv=xp.asarray(np.linalg.inv(j)),
+        m=xp.asarray(p.mass),
+        d=xp.asarray(p.arm),
+        g=xp.asarray(p.gravity),
+        M_p=xp.asarray(p.propeller_torque),
+        F_p=xp.asarray(p.thrust),
     )
 
 
-def gain_arrays(g: Gains) -> GainArrays:
-    return GainArrays(jnp.asarray(g.Lambda), jnp.asarray(g.eta), jnp.asarray(g.gamma))
+def gain_arrays(g: Gains, xp: Any = None) -> GainArrays:
+    """The gains as JAX arrays (NumPy arrays for ``xp=numpy``)."""
+    xp = _jnp() if xp is None else xp
+    return GainArrays(xp.asarray(g.Lambda), xp.asarray(g.eta), xp.asarray(g.gamma))
 
 
 def pack_plant(p: PlantArrays) -> np.ndarray:
@@ -102,3 +116,14 @@ def pack_loop(la) -> tuple[np.ndarray, ...]:
     """``(plant, model, gains, ref, r_start)`` of a :class:`~pdav.model.closed_loop.LoopArrays`."""
     table, r_start = pack_reference(la.ref)
     return pack_plant(la.plant), pack_plant(la.model), pack_gains(la.gains), table, r_start
+
+
+def pack_scenario(sc: Scenario) -> tuple[np.ndarray, ...]:
+    """``pack_loop(loop_arrays(sc))`` built in NumPy alone, for the compiled kernels of a
+    command that needs no JAX (``pdav simulate``: importing JAX costs 1-1.5 s). The fields
+    are those of :func:`pdav.model.closed_loop.loop_arrays` (a test checks the two agree)."""
+    from pdav.model.reference import reference_arrays
+
+    table, r_start = pack_reference(reference_arrays(sc.reference, xp=np))
+    plant, model = pack_plant(plant_arrays(sc.plant, np)), pack_plant(plant_arrays(sc.controller_plant, np))
+    return plant, model, pack_gains(gain_arrays(sc.gains, np)), table, r_start

@@ -18,16 +18,17 @@ Two kinds (docs/design.md item 3):
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import pdav._jax  # noqa: F401  (float64 before any JAX use)
-
-import jax.numpy as jnp
 import numpy as np
-from jax import Array
 
-from pdav import so3
+from pdav import so3_array
 from pdav.model.params import Reference
+
+if TYPE_CHECKING:  # JAX is imported where it is used: the NumPy path (xp=np) loads none
+    import pdav._jax  # noqa: F401
+
+    from jax import Array
 
 __all__ = ["ReferenceArrays", "ReferenceState", "reference_arrays", "reference_state", "min_snap"]
 
@@ -59,13 +60,21 @@ class ReferenceState(NamedTuple):
 def min_snap(tau: Array) -> tuple[Array, Array, Array]:
     """Minimum-snap profile and its first two derivatives in ``tau``, ``tau`` clipped to [0, 1]
     (:func:`pdav.model.equations.min_snap`)."""
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
     from pdav.model.backends import jax_backend
 
     return jax_backend().min_snap(jnp.asarray(tau, dtype=float))
 
 
-def reference_arrays(ref: Reference) -> ReferenceArrays:
-    """Precompute the per-segment constants of ``ref`` (in NumPy, once)."""
+def reference_arrays(ref: Reference, xp: Any = None) -> ReferenceArrays:
+    """Precompute the per-segment constants of ``ref`` (in NumPy, once).
+
+    The fields are JAX arrays, or NumPy arrays for ``xp=numpy`` (no JAX is imported then;
+    the values are the same, computed in NumPy either way).
+    """
     segs = ref.segments
     if not segs:  # a pure hold: one zero-angle segment keeps the arrays non-empty
         axes = np.array([[1.0, 0.0, 0.0]])
@@ -85,17 +94,21 @@ def reference_arrays(ref: Reference) -> ReferenceArrays:
         c.append(ck)
         psi_before.append(acc)
         acc += ck * angles[k]
-        r = np.asarray(so3.expm_so3(jnp.asarray(axes[k] * angles[k]))) @ r
+        r = so3_array.expm_so3(axes[k] * angles[k]) @ r
+    if xp is None:
+        import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+        import jax.numpy as xp
     return ReferenceArrays(
-        axes=jnp.asarray(axes),
-        angles=jnp.asarray(angles),
-        t0=jnp.asarray(t0),
-        durations=jnp.asarray(durations),
-        r_start=jnp.asarray(np.array(r_start)),
-        c=jnp.asarray(c),
-        psi_before=jnp.asarray(psi_before),
-        spin=jnp.asarray(float(ref.spin)),
-        consistent=jnp.asarray(1.0 if ref.kind == "consistent" else 0.0),
+        axes=xp.asarray(axes),
+        angles=xp.asarray(angles),
+        t0=xp.asarray(t0),
+        durations=xp.asarray(durations),
+        r_start=xp.asarray(np.array(r_start)),
+        c=xp.asarray(c),
+        psi_before=xp.asarray(psi_before),
+        spin=xp.asarray(float(ref.spin)),
+        consistent=xp.asarray(1.0 if ref.kind == "consistent" else 0.0),
     )
 
 
@@ -104,6 +117,10 @@ def reference_state(ra: ReferenceArrays, t: Array) -> ReferenceState:
 
     The equations are :func:`pdav.model.equations.reference` (the one model source).
     """
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
     from pdav.model.backends import jax_backend
     from pdav.model.jax_tuples import flat_reference, from_mat, from_vec
 
