@@ -20,18 +20,32 @@ def reproduce_command(
 ) -> None:
     """Run every study of the paper and write OUT/report.html, summary.json, figures and data."""
     check_out(out)
+    from pdav.analysis.campaign import is_campaign
     from pdav.report import reproduce
     from pdav.report.studies import STUDIES, study_weights
 
-    sc = get_scenario(scenario)
+    studies = dict(STUDIES)
+    if is_campaign(scenario):  # a scenario with [dispersions]: its Monte Carlo section too
+        from pdav.analysis.campaign import load_campaign
+        from pdav.report.montecarlo_study import campaign_study
+
+        camp = load_campaign(scenario)
+        sc = camp.base
+        studies["montecarlo"] = campaign_study(camp, str(scenario))
+    else:
+        sc = get_scenario(scenario)
     console = Console(stderr=True)
     # one bar for the whole reproduction, in percent of the expected work: each study
     # weighs what it costs (measured, pdav.report.studies.STUDY_COST), so the ETA holds
     w = study_weights(sc)
-    w = {name: w.get(name, 1.0) for name in STUDIES}
-    scale = 100.0 / sum(w.values())
+    w = {name: w.get(name, 1.0) for name in studies}
+    if "montecarlo" in studies:
+        from pdav.report.montecarlo_study import COST_PER_SIMULATED_S
+
+        w["montecarlo"] = COST_PER_SIMULATED_S * camp.settings.samples * camp.duration
+    scale = 100.0 / max(sum(w.values()), 1e-9)
     start_at, at = {}, 0.0
-    for name in STUDIES:
+    for name in studies:
         start_at[name] = at
         at += w[name] * scale
     progress = progress_bar(console, "%", transient=False)
@@ -50,5 +64,5 @@ def reproduce_command(
             progress.console.print(f"{name}: {how}")
             progress.update(task, completed=start_at[name] + w[name] * scale)
 
-        res = reproduce(sc, out, on_start=start, on_step=step, on_done=done, use_cache=not no_cache)
+        res = reproduce(sc, out, studies, on_start=start, on_step=step, on_done=done, use_cache=not no_cache)
     console.print(f"wrote {res.out / 'report.html'} and {res.out / 'summary.json'}")

@@ -262,14 +262,15 @@ def reproduce(
     cached: dict[str, bool] = {}
     seconds: dict[str, float] = {}
     code = code_digest()
-    keys = {study_key(sc, name, code) for name in studies}
+    # a study may carry a cache_salt: what else its numbers depend on (a campaign's digest)
+    keys = {study_key(sc, name + getattr(study, "cache_salt", ""), code) for name, study in studies.items()}
     _check_cache_folder(out)
     with staged_output(out) as stage:
         for name, study in studies.items():
             if on_start:
                 on_start(name)
             tic = time.perf_counter()
-            key = study_key(sc, name, code)
+            key = study_key(sc, name + getattr(study, "cache_salt", ""), code)
             sec = _load_cached(out / CACHE / key, stage, name) if use_cache else None
             cached[name] = sec is not None
             if sec is None:

@@ -1,0 +1,102 @@
+"""The "Monte Carlo robustness" study of ``pdav reproduce`` (issue 16; not in the paper).
+
+Present when the report's scenario file holds ``[dispersions]`` (a campaign,
+``docs/montecarlo.md``): the probability that a vehicle drawn from the dispersions meets the
+``[specification]``, its Wilson interval, the pass rate of each criterion, the worst samples
+(each a scenario file in the report folder) and the parameters that explain the failures.
+Every sentence is built from the campaign's result.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+from pdav.report.model import Finding, Row, Section
+
+__all__ = ["montecarlo_study", "campaign_study", "COST_PER_SIMULATED_S"]
+
+#: seconds of wall time per sample and simulated second, for the progress bar's weights
+#: (the default campaign: 256 samples of 4.5 s in ~37 s of CPU on 2 shared cores)
+COST_PER_SIMULATED_S = 0.035
+
+
+def montecarlo_study(
+    campaign, sc, out: Path, progress=None, *, campaign_file: str = "campaign.toml"
+) -> Section:
+    """Run ``campaign`` (a :class:`pdav.analysis.campaign.Campaign`) into ``out``."""
+    from pdav.analysis.montecarlo import run_montecarlo, worst_scenario_toml
+    from pdav.io.output import atomic_write_text, write_netcdf
+    from pdav.plots.montecarlo import write_montecarlo_figures
+    from pdav.report.studies import SCENARIO_FILE, _captioned
+
+    res = run_montecarlo(campaign, None, progress=progress)
+    write_netcdf(res.to_xarray(), out / "montecarlo.nc")
+    # flat names: the report's cache keeps a study's top-level files
+    worst = []
+    for j in res.worst_indices():
+        name = f"montecarlo_worst_{int(res.index[j]):05d}.toml"
+        atomic_write_text(out / name, worst_scenario_toml(res, int(j)))
+        worst.append(name)
+    write_montecarlo_figures(res, out)
+    d = res.to_dict()
+    lo, hi = res.confidence_interval
+    n, k = res.samples, int(res.passed.sum())
+    cmd = f"pdav montecarlo --scenario {campaign_file} --samples {n} --seed {campaign.settings.seed}"
+    rows = [Row(q, "-", v) for q, v in res.summary_rows()]
+    findings = []
+    rates = res.pass_rates
+    if rates:
+        worst_crit = min(rates, key=rates.get)
+        if rates[worst_crit] < 1.0:
+            findings.append(
+                Finding(
+                    f"The criterion that fails most often is {worst_crit}: it passes in "
+                    f"{rates[worst_crit]:.1%} of the {n} drawn vehicles.",
+                    "per-criterion pass rates of the campaign",
+                    cmd,
+                )
+            )
+    ranking = d.get("sensitivity", {}).get("ranking", [])
+    if ranking:
+        top = ranking[0]
+        findings.append(
+            Finding(
+                f"The dispersed parameter that explains the failures best is {top['parameter']} "
+                f"(Spearman rho {top['rho']:+.2f} with the utilisation, p = {top['p_value']:.2g}).",
+                "rank correlation of each dispersed parameter with the largest metric/limit ratio",
+                cmd,
+            )
+        )
+    intro = (
+        f"{n} vehicles drawn from the scenario's dispersions (seed {campaign.settings.seed}) fly its "
+        f"manoeuvre; {k} meet the specification: P = {res.probability:.3f}, 95 % Wilson interval "
+        f"[{lo:.3f}, {hi:.3f}]. The worst samples are written as scenario files "
+        f"(montecarlo_worst_*.toml) that "
+        f"reproduce them; the other sections read {SCENARIO_FILE}, this one the campaign {campaign_file}."
+    )
+    figures = [
+        _captioned(out, "montecarlo_metrics.png", "not in the paper", "each metric against its limit"),
+        _captioned(
+            out, "montecarlo_sensitivity.png", "not in the paper", "the two most sensitive parameters"
+        ),
+    ]
+    return Section(
+        key="montecarlo",
+        title="Monte Carlo robustness (beyond the paper)",
+        intro=intro,
+        summary=d,
+        rows=rows,
+        figures=figures,
+        findings=findings,
+        files=["montecarlo.nc", *worst],
+    )
+
+
+def campaign_study(campaign, campaign_file: str = "campaign.toml"):
+    """The study callable for :func:`pdav.report.reproduce`, keyed in the cache by the
+    campaign's digest (its dispersions, specification and settings), not only the scenario."""
+    study = functools.partial(montecarlo_study, campaign, campaign_file=campaign_file)
+    s = campaign.settings
+    study.cache_salt = f"{campaign.digest()}|{s.samples}|{s.worst}"  # the digest leaves the count out
+    return study
