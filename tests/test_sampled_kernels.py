@@ -174,3 +174,34 @@ def test_fast_path_converges_to_the_adaptive_reference_at_fourth_order(paper):
     ]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 3.7) & (orders < 4.3)), orders
+
+
+def test_pdav_simulate_runs_the_sampled_loop_of_a_scenario_with_hardware(tmp_path):
+    """`pdav simulate` on a scenario with [implementation] reports the sampled loop (its
+    numbers those of simulate_sampled), and writes its data and figure with --out."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from pdav.analysis.sampled_summary import sampled_summary
+    from pdav.cli import app
+    from pdav.cli.simulate import apply_overrides
+    from pdav.io.scenario import load_scenario
+
+    f = tmp_path / "hw.toml"
+    f.write_text("[implementation]\nsample_rate = 3000.0\ndelay = 1e-4\n[actuator]\nbandwidth_hz = 900.0\n")
+    out = tmp_path / "out"
+    argv = ["simulate", "--scenario", str(f), "--segment-duration", "0.2", "--json", "--out", str(out)]
+    r = CliRunner().invoke(app, argv)
+    assert r.exit_code == 0, r.output
+    got = json.loads(r.stdout)
+    sc = apply_overrides(load_scenario(f), segment_duration=0.2)
+    want = sampled_summary(simulate_sampled(sc)).to_dict()
+    assert got["loop"] == "sampled" and got["sample_rate_hz"] == 3000.0
+    for k in ("max_pointing_error_percent", "max_spin_error", "max_torque_components", "samples"):
+        assert got[k] == want[k], k
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "sampled.nc",
+        "sampled_run.png",
+        "summary.json",
+    ]

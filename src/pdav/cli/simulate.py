@@ -63,6 +63,8 @@ def simulate_command(
     from pdav.integrate.simulate import simulate
 
     sc = apply_overrides(get_scenario(scenario), reference, segment_duration, step)
+    if sc.implementation is not None:  # the scenario's hardware: the sampled loop
+        return _sampled(sc, out, json_)
     console = Console(stderr=True)
     with progress_bar(console, "s") as bar:
         task = bar.add_task("integrating", total=sc.reference.duration)
@@ -94,5 +96,42 @@ def simulate_command(
                 peaks = ", ".join(f"{p.hz:.2f}" for p in s.peaks[:3]) or "none above the floor"
                 rows.append((f"strongest lines of {name} (Hz)", f"{peaks} (bin {s.resolution_hz:.3f})"))
         con.print(table("pdav simulate", ["metric", ("value", "right")], rows))
+
+    publish(summary, out, write=write, json_file="summary.json", json_=json_, render=render)
+
+
+def _sampled(sc: Scenario, out: Path | None, json_: bool) -> None:
+    """``pdav simulate`` on a scenario with ``[implementation]``: the sampled loop
+    (zero-order hold, delay, actuator, gyro; docs/implementation.md), its metrics at the
+    sample instants."""
+    from pdav.analysis.sampled_summary import sampled_summary
+    from pdav.integrate.sampled import simulate_sampled
+
+    res = simulate_sampled(sc)
+    summary = sampled_summary(res)
+
+    def write(stage: Path) -> list[str]:
+        from pdav.plots.sampled_run import write_sampled_run_figure
+
+        write_netcdf(res.to_xarray(), stage / "sampled.nc")
+        return ["sampled.nc", write_sampled_run_figure(res, stage).name]
+
+    def render(con) -> None:
+        s = summary
+        rows = [
+            ("loop", f"sampled at {s.sample_rate_hz:g} Hz, delay {s.delay_s:g} s"),
+            ("max pointing error Psi% (%)", f"{s.max_pointing_error_percent:.6g}"),
+            ("final pointing error Psi% (%)", f"{s.final_pointing_error_percent:.6g}"),
+            ("max spin error |e_omega3| (rad/s)", f"{s.max_spin_error:.6g}"),
+            ("max torque on the body |tau| (N m)", f"{s.max_torque:.6g}"),
+            ("max |tau1|, |tau2|, |tau3| (N m)", ", ".join(f"{c:.4g}" for c in s.max_torque_components)),
+            ("max |u1|, |u2|, |u3| commanded (N m)", ", ".join(f"{c:.4g}" for c in s.max_command_components)),
+            ("diverged", "YES" if s.diverged else "no"),
+            ("SO(3) drift max |R^T R - I|", f"{s.orthogonality_error:.3g}"),
+            ("samples x RKMK4 steps each", f"{s.samples} x {s.steps_per_sample}"),
+            ("duration (s)", f"{s.duration:g}"),
+            ("wall time (s)", f"{s.wall_time:.3g}"),
+        ]
+        con.print(table("pdav simulate (sampled loop)", ["metric", ("value", "right")], rows))
 
     publish(summary, out, write=write, json_file="summary.json", json_=json_, render=render)
