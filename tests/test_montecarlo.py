@@ -393,3 +393,22 @@ def test_default_campaign_is_the_paper_on_hardware(tmp_path):
     f = tmp_path / "c.toml"
     f.write_text('[dispersions]\n"plant.mass" = { distribution = "normal", std = 1e-3, apply = "offset" }\n')
     assert is_campaign(f) and load_scenario(f) == parse_scenario({})  # the tables leave it alone
+
+
+def test_cli_flags_a_gyro_range_below_the_spin(tmp_path):
+    """Every command that reads a scenario flags a saturating gyro: montecarlo too."""
+    f = tmp_path / "gyro.toml"
+    f.write_text(
+        "[campaign]\nsamples = 2\nduration = 0.01\n[implementation]\nsample_rate = 4000.0\n"
+        "[sensors]\ngyro_range = 35.0\n"
+        '[dispersions]\n"plant.mass" = { distribution = "normal", std = 0.02, apply = "relative" }\n'
+        "[specification]\nmax_torque = 1.0\n"
+    )
+    p = subprocess.run(
+        [*PDAV, "montecarlo", "--scenario", str(f), "--out", str(tmp_path / "out"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "gyro_range = 35 rad/s" in p.stderr and "saturates" in p.stderr

@@ -105,14 +105,19 @@ def get_scenario(path: Path | None) -> Scenario:
     """The scenario file (default: the paper's), with its hardware warnings raised loudly
     (a gyro range below the spin: :func:`pdav.model.implementation.implementation_warnings`);
     the CLI prints each as one line when the command ends."""
+    sc = load_scenario(path)
+    warn_hardware(sc)
+    return sc
+
+
+def warn_hardware(sc: Scenario) -> None:
+    """Raise the scenario's hardware warnings (one line each, printed when the command ends)."""
     import warnings
 
     from pdav.model.implementation import implementation_warnings
 
-    sc = load_scenario(path)
     for line in implementation_warnings(sc):
-        warnings.warn(line, stacklevel=2)
-    return sc
+        warnings.warn(line, stacklevel=3)
 
 
 def progress_bar(console: Console, unit: str | None = None, *, transient: bool = True) -> Progress:

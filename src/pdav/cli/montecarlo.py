@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from pdav.cli._app import JsonOption, app, check_out, progress_bar
+from pdav.cli._app import JsonOption, app, check_out, progress_bar, warn_hardware
 from pdav.cli._output import publish, table
 from pdav.cli.basin import WorkersOption
 
@@ -44,6 +44,7 @@ def montecarlo_command(
     from pdav.integrate.cluster import open_client
 
     camp = load_campaign(scenario)
+    warn_hardware(camp.base)
     kw = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
     camp = camp.with_settings(**kw) if kw else camp
     console = Console(stderr=True)

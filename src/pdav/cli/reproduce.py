@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from pdav.cli._app import ScenarioOption, app, check_out, get_scenario, progress_bar
+from pdav.cli._app import ScenarioOption, app, check_out, get_scenario, progress_bar, warn_hardware
 
 __all__ = ["reproduce_command"]
 
@@ -31,6 +31,7 @@ def reproduce_command(
 
         camp = load_campaign(scenario)
         sc = camp.base
+        warn_hardware(sc)
         studies["montecarlo"] = campaign_study(camp, str(scenario))
     else:
         sc = get_scenario(scenario)
