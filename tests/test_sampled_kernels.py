@@ -40,6 +40,7 @@ def _records(r):
         "e_omega": r.e_omega,
         "u": r.u,
         "torque": r.torque,
+        "torque_peak": r.torque_peak,
         "omega_meas": r.omega_meas,
     }
 
@@ -79,6 +80,7 @@ def test_numba_kernel_equals_the_jax_form(paper, case):
         b = _records(ref)[name]
         assert a.shape == b.shape, name
         assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), name
+    assert np.all(fast.torque_peak >= np.abs(fast.torque))
     if case == "everything":  # the limits are active, so the test covers them
         assert np.max(np.abs(fast.torque)) == pytest.approx(0.7)
         assert np.max(np.abs(fast.omega_meas[:, 2])) == pytest.approx(1000.1)
@@ -205,3 +207,15 @@ def test_pdav_simulate_runs_the_sampled_loop_of_a_scenario_with_hardware(tmp_pat
         "sampled_run.png",
         "summary.json",
     ]
+
+
+def test_torque_peak_sees_the_extreme_between_samples(paper):
+    """With a delay the held command switches at t_k + f: without an actuator lag the
+    torque there is the newer command, so the per-period peak is max(|u_{k-1}|, |u_k|) and
+    exceeds the torque recorded at t_k wherever the command grows."""
+    sc = dataclasses.replace(paper, implementation=Implementation(2000.0, delay=2e-4))
+    r = simulate_sampled(sc, duration=0.05)
+    u_prev = np.vstack([np.zeros((1, 3)), r.u[:-1]])  # in force on [t_k, t_k + f)
+    np.testing.assert_array_equal(r.torque, u_prev)
+    np.testing.assert_array_equal(r.torque_peak, np.maximum(np.abs(u_prev), np.abs(r.u)))
+    assert np.max(r.torque_peak - np.abs(r.torque)) > 0.0

@@ -160,7 +160,7 @@ def evaluate_scenarios(
         b = simulate_sampled_batch(
             scenarios, duration=duration, steps_per_sample=steps_per_sample, progress=progress
         )
-        tau = _worst(b.torque, 1) if b.torque.shape[1] else np.zeros((len(scenarios), 3))
+        tau = _worst(b.torque_peak, 1) if b.torque.shape[1] else np.zeros((len(scenarios), 3))
         return _metrics(
             b.t, b.Psi, b.e_omega[:, :, 2], tau, b.orthogonality, specification, diverged=b.diverged
         )

@@ -25,8 +25,10 @@ __all__ = ["SampledSummary", "sampled_summary"]
 class SampledSummary:
     """Maxima over the sample instants of a sampled run (SI units; Psi% in %).
 
-    ``max_torque``/``max_torque_components``: the torque on the body (N m), after the
-    actuator; ``max_command_components``: the commands ``u_k`` (N m); ``final_pointing_error_percent``
+    ``max_torque``: the largest ``|tau|`` of the torque on the body (N m, after the actuator)
+    at the sample instants; ``max_torque_components``: the largest ``|tau_i|`` over every
+    instant (also between samples, where a delay switches the command);
+    ``max_command_components``: the commands ``u_k`` (N m); ``final_pointing_error_percent``
     at the end; ``orthogonality_error``: ``max |R^T R - I|`` over the samples; ``diverged``:
     the state stopped being finite or ``Psi`` reached 1 (90 degrees off).
     """
@@ -67,14 +69,13 @@ def sampled_summary(res: SampledResult) -> SampledSummary:
     sc = res.scenario
     R = res.R
     drift = np.linalg.norm(np.einsum("kji,kjl->kil", R, R) - np.eye(3), axis=(1, 2))
-    tau = np.abs(res.torque)
     return SampledSummary(
         loop="sampled",
         max_pointing_error_percent=float(100.0 * _nanmax(res.Psi) / 2.0),  # Psi% = 100 Psi / 2
         final_pointing_error_percent=float(100.0 * res.Psi[-1] / 2.0),
         max_spin_error=float(_nanmax(np.abs(res.e_omega[:, 2]))),
         max_torque=float(_nanmax(np.linalg.norm(res.torque, axis=1))),
-        max_torque_components=tuple(float(v) for v in np.atleast_1d(_nanmax(tau, axis=0))),
+        max_torque_components=tuple(float(v) for v in np.atleast_1d(_nanmax(res.torque_peak, axis=0))),
         max_command_components=tuple(float(v) for v in np.atleast_1d(_nanmax(np.abs(res.u), axis=0))),
         orthogonality_error=float(_nanmax(drift)),
         diverged=res.diverged,

@@ -221,6 +221,9 @@ class SampledResult:
         Psi: (n+1,) eq:psi of the true state. e_omega: (n+1, 3) rad/s, true eq:eo.
         u: (n, 3) N m, the command ``u_k`` computed at ``t_k``.
         torque: (n, 3) N m, the torque on the body at ``t_k`` (after actuator and delay).
+        torque_peak: (n, 3) N m, the largest ``|torque|`` per axis over ``[t_k, t_{k+1}]``
+        (at ``t_k``, ``t_k + f`` or ``t_{k+1}``: the actuator moves monotonically toward
+        each held command).
         omega_meas: (n, 3) rad/s, the gyro reading at ``t_k``.
         steps_per_sample, wall_time (s, compilation excluded).
     """
@@ -233,6 +236,7 @@ class SampledResult:
     e_omega: np.ndarray
     u: np.ndarray
     torque: np.ndarray
+    torque_peak: np.ndarray
     omega_meas: np.ndarray
     steps_per_sample: int
     wall_time: float
@@ -253,7 +257,7 @@ class SampledResult:
             "steps_per_sample": self.steps_per_sample,
             "max_Psi": float(psi.max()) if psi.size else math.nan,
             "final_Psi": float(self.Psi[-1]),
-            "max_abs_torque": np.abs(self.torque).max(axis=0) if self.torque.size else np.zeros(3),
+            "max_abs_torque": self.torque_peak.max(axis=0) if self.torque.size else np.zeros(3),
             "diverged": self.diverged,
             "wall_time_s": self.wall_time,
         }
@@ -269,6 +273,7 @@ class SampledResult:
                 "R": (("t", "row", "col"), self.R),
                 "u": (("t_cmd", "axis"), self.u),
                 "torque": (("t_cmd", "axis"), self.torque),
+                "torque_peak": (("t_cmd", "axis"), self.torque_peak),
                 "omega_meas": (("t_cmd", "axis"), self.omega_meas),
             },
             coords={"t": self.t, "t_cmd": self.t[:n], "axis": ax},
@@ -294,7 +299,17 @@ def _run(la, act, sens, R0, w0, noise, T, f, lay: HoldLayout, n_samples: int):  
         tau0 = jax_backend().clip(actuator_state(z, c0, 0.0, act, lay), act.limit)
         err = errors(R, w, ref, la.gains)
         R1, w1, z1, buf1 = period_map(la.plant, R, w, z, buf, u, T, f, act, lay)  # noqa: N806
-        return (k + 1, R1, w1, z1, buf1), (R, w, err.Psi, err.e_omega, u, tau0, w_m)
+        # the largest |torque| over the period: at t_k, t_k + f and t_{k+1} (the actuator
+        # moves monotonically toward each held command)
+        clip = jax_backend().clip
+        peak = jnp.abs(tau0)
+        c_last = c0
+        if lay.split:
+            c_last = buf[1] if lay.n_buffer > 1 else u
+            z_f = actuator_state(z, c0, f, act, lay)
+            peak = jnp.maximum(peak, jnp.abs(clip(actuator_state(z_f, c_last, 0.0, act, lay), act.limit)))
+        peak = jnp.maximum(peak, jnp.abs(clip(actuator_state(z1, c_last, 0.0, act, lay), act.limit)))
+        return (k + 1, R1, w1, z1, buf1), (R, w, err.Psi, err.e_omega, u, tau0, peak, w_m)
 
     init = (jnp.asarray(0.0), R0, w0, jnp.zeros(3), jnp.zeros((lay.n_buffer, 3)))
     (k, R, w, z, _), out = jax.lax.scan(sample, init, noise, length=n_samples)  # noqa: N806
@@ -341,10 +356,10 @@ def simulate_sampled(
 
         row = pack_run(sc, n, m)
         tic = time.perf_counter()
-        R, w, psi, e_w, u, tau, w_m, _ = (x[0] for x in run_packed([row], n, workers=1))
+        R, w, psi, e_w, u, tau, tpk, w_m, _ = (x[0] for x in run_packed([row], n, workers=1))
         wall = time.perf_counter() - tic
         return SampledResult(sc, np.arange(n + 1) * impl.period, R.reshape(n + 1, 3, 3), w, psi, e_w,
-                             u, tau, w_m, m, wall)  # fmt: skip
+                             u, tau, tpk, w_m, m, wall)  # fmt: skip
     return _simulate_jax(sc, n, m, lay)
 
 
@@ -369,7 +384,7 @@ def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResul
     out, last = compiled(*args)
     jax.block_until_ready(last)
     wall = time.perf_counter() - tic
-    R, w, psi, e_w, u, tau, w_m = (np.asarray(x) for x in out)
+    R, w, psi, e_w, u, tau, tpk, w_m = (np.asarray(x) for x in out)
     R_n, w_n, psi_n, e_n = (np.asarray(x) for x in last)
     return SampledResult(
         scenario=sc,
@@ -380,6 +395,7 @@ def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResul
         e_omega=np.concatenate([e_w, e_n[None]]),
         u=u,
         torque=tau,
+        torque_peak=tpk,
         omega_meas=w_m,
         steps_per_sample=m,
         wall_time=wall,

@@ -31,7 +31,8 @@ class SampledBatch:
         Psi: (B, n+1) eq:psi of the true state. e_omega: (B, n+1, 3) rad/s, eq:eo.
         omega: (B, n+1, 3) rad/s, the true body rate. q: (B, n+1, 3) pointing axis ``R e3``.
         u: (B, n, 3) N m, the commands ``u_k``. torque: (B, n, 3) N m, the torque on the
-        body at ``t_k`` (after delay and actuator).
+        body at ``t_k`` (after delay and actuator). torque_peak: (B, n, 3) N m, the largest
+        ``|torque|`` per axis over each period ``[t_k, t_{k+1}]``.
         orthogonality: (B,) ``max |R^T R - I|_F`` at the end of each run.
         steps_per_sample: RKMK4 steps per period. wall_time: s, compilation excluded.
     """
@@ -43,6 +44,7 @@ class SampledBatch:
     q: np.ndarray
     u: np.ndarray
     torque: np.ndarray
+    torque_peak: np.ndarray
     orthogonality: np.ndarray
     steps_per_sample: int
     wall_time: float
@@ -64,6 +66,7 @@ class SampledBatch:
                 "q": (("run", "t", "axis"), self.q, {"long_name": "pointing axis R e3"}),
                 "u": (("run", "t_cmd", "axis"), self.u, {"units": "N m"}),
                 "torque": (("run", "t_cmd", "axis"), self.torque, {"units": "N m"}),
+                "torque_peak": (("run", "t_cmd", "axis"), self.torque_peak, {"units": "N m"}),
             },
             coords={"t": self.t, "t_cmd": self.t[:n], "axis": ax},
             attrs={"steps_per_sample": self.steps_per_sample},
@@ -120,7 +123,7 @@ def simulate_sampled_batch(
     n = int(math.ceil(T_total * fs - 1e-9))
     rows = [pack_run(sc, n, m) for sc in scenarios]
     tic = time.perf_counter()
-    R, w, psi, e_w, u, tau, _, _ = run_packed(rows, n, workers=workers, progress=progress)
+    R, w, psi, e_w, u, tau, tpk, _, _ = run_packed(rows, n, workers=workers, progress=progress)
     wall = time.perf_counter() - tic
     b = len(rows)
     R_end = R[:, -1].reshape(b, 3, 3)
@@ -134,6 +137,7 @@ def simulate_sampled_batch(
         q=R[:, :, 2::3],
         u=u,
         torque=tau,
+        torque_peak=tpk,
         orthogonality=orth,
         steps_per_sample=m,
         wall_time=wall,

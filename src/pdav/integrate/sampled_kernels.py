@@ -24,10 +24,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numba as nb
 import numpy as np
 
-from pdav import so3_scalar
+from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import kernel_source, sampled_source
-from pdav.model import equations
+from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
 from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 from pdav.model.implementation import Sensors, noise_samples
@@ -51,7 +51,10 @@ def _held_field(s, R, w, args):
 @functools.cache
 def sampled_kernels() -> types.SimpleNamespace:
     """The compiled sample loop (:func:`~pdav.integrate.sampled_source.sampled_run`, ``_rows``)."""
-    digest = source_digest(so3_scalar, equations, kernel_source, sampled_source, sys.modules[__name__])
+    # every module whose text reaches the compiled code: Numba's cache checks only the caller's file
+    digest = source_digest(
+        so3_scalar, equations, layout, backends, _rebind, kernel_source, sampled_source, sys.modules[__name__]
+    )
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(kernel_source)}
     prims.update(field=_held_field)
 
@@ -133,6 +136,7 @@ def _run_rows(rows: Sequence[PackedRun], n: int) -> tuple[np.ndarray, ...]:
         np.empty((b, n, 3)),
         np.empty((b, n, 3)),
         np.empty((b, n, 3)),
+        np.empty((b, n, 3)),
     )
     done = np.zeros(b, dtype=np.int64)
     sampled_kernels().sampled_rows(*ins, *outs, done)
@@ -148,7 +152,7 @@ def run_packed(
 ) -> tuple[np.ndarray, ...]:
     """Run packed rows on ``workers`` threads (default: the CPUs this process may use).
 
-    Returns ``(R, w, Psi, e_omega, u, torque, omega_meas, done)`` stacked over the rows in
+    Returns ``(R, w, Psi, e_omega, u, torque, torque_peak, omega_meas, done)`` stacked over the rows in
     their order. Rows are grouped by the shapes of their arrays (a reference with more
     segments has a longer table); ``progress(k)`` gets the number of rows finished.
     """
@@ -165,6 +169,7 @@ def run_packed(
         tasks += [idx[j : j + per] for j in range(0, len(idx), per)]
     results: list = [None] * b
     finished = 0
+    sampled_kernels()  # built here, once: not by each pool thread at its first call
     if len(tasks) == 1 or workers <= 1:
         pool_map = map
         pool = None
@@ -183,7 +188,7 @@ def run_packed(
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-    return tuple(np.stack([r[k] for r in results]) for k in range(8))
+    return tuple(np.stack([r[k] for r in results]) for k in range(9))
 
 
 def run_sampled(scenarios: Sequence[Scenario], n: int, steps: int, **kw) -> tuple[np.ndarray, ...]:

@@ -71,10 +71,10 @@ def simulate_sampled_adaptive(sc: Scenario, *, duration: float, rtol: float = 1e
     prims.update(numpy_primitives(), hold=_adaptive_hold(rtol, atol))
     loop = build_backend(sampled_source, prims).sampled_run
     o_R, o_w, o_psi, o_ew = np.empty((n + 1, 9)), np.empty((n + 1, 3)), np.empty(n + 1), np.empty((n + 1, 3))
-    o_u, o_tau, o_wm = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    o_u, o_tau, o_tpk, o_wm = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     tic = time.perf_counter()
     loop(row.R0, row.w0, row.plant, row.model, row.gains, row.ref, row.r_start, row.act, row.sens, row.lay,
-         row.timing, row.noise, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_wm)  # fmt: skip
+         row.timing, row.noise, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_tpk, o_wm)  # fmt: skip
     wall = time.perf_counter() - tic
     t = np.arange(n + 1) * sc.implementation.period
-    return SampledResult(sc, t, o_R.reshape(n + 1, 3, 3), o_w, o_psi, o_ew, o_u, o_tau, o_wm, 0, wall)
+    return SampledResult(sc, t, o_R.reshape(n + 1, 3, 3), o_w, o_psi, o_ew, o_u, o_tau, o_tpk, o_wm, 0, wall)

@@ -72,6 +72,7 @@ def sampled_run(
     o_ew,
     o_u,
     o_tau,
+    o_tpk,
     o_wm,
 ):
     """One run of the sampled loop over ``noise.shape[0]`` periods, written into the outputs.
@@ -79,7 +80,9 @@ def sampled_run(
     At each ``t_k = k T`` (``k = 0..n``): ``o_R`` (n+1, 9) and ``o_w`` (n+1, 3) the true state,
     ``o_psi`` (n+1,) and ``o_ew`` (n+1, 3) eq:psi and eq:eo against the reference at
     ``t_k``; for ``k < n``: ``o_u`` the command eq:u computed from the measured state,
-    ``o_tau`` the torque on the body at ``t_k``, ``o_wm`` the gyro reading. A run whose
+    ``o_tau`` the torque on the body at ``t_k``, ``o_tpk`` the largest ``|torque|`` per axis
+    over ``[t_k, t_{k+1}]`` (the actuator moves monotonically toward each held command, so
+    the extremes are at ``t_k``, ``t_k + f`` and ``t_{k+1}``), ``o_wm`` the gyro reading. A run whose
     state stops being finite is filled with NaN from there on. Returns the samples done.
     """
     n = noise.shape[0]
@@ -94,7 +97,7 @@ def sampled_run(
     w_b, rate = act[0], act[1]
     for k in range(n + 1):
         if not (isfinite(w[0]) and isfinite(w[1]) and isfinite(w[2])):
-            fill_nan(k, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_wm)
+            fill_nan(k, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_tpk, o_wm)
             return k
         r_d, q_d, q_d_dot, om_d, om_d_dot = reference(k * T, ref, r_start)
         err = errors(R, w, r_d, q_d, q_d_dot, om_d, om_d_dot, gains)
@@ -120,22 +123,32 @@ def sampled_run(
         if split:
             R, w, z = hold(R, w, z, c0, f, m1, plant, act, lag, slew)
             c1 = (buf[1, 0], buf[1, 1], buf[1, 2])
+            for j in range(3):  # at t_k + f the next command takes over
+                tau_f = clip(actuator_axis(z[j], c1[j], 0.0, w_b, rate, lag, slew), act[2 + j])
+                o_tpk[k, j] = max(abs(o_tau[k, j]), abs(tau_f))
             R, w, z = hold(R, w, z, c1, T - f, m2, plant, act, lag, slew)
         else:
+            c1 = c0
+            for j in range(3):
+                o_tpk[k, j] = abs(o_tau[k, j])
             R, w, z = hold(R, w, z, c0, T, m2, plant, act, lag, slew)
+        for j in range(3):  # and at the period's end, before the next sample's command
+            tau_end = clip(actuator_axis(z[j], c1[j], 0.0, w_b, rate, lag, slew), act[2 + j])
+            o_tpk[k, j] = max(o_tpk[k, j], abs(tau_end))
         for i in range(nbuf):
             for j in range(3):
                 buf[i, j] = buf[i + 1, j]
     return n
 
 
-def fill_nan(k, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_wm):
+def fill_nan(k, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_tpk, o_wm):
     o_R[k:] = nan
     o_w[k:] = nan
     o_psi[k:] = nan
     o_ew[k:] = nan
     o_u[k:] = nan
     o_tau[k:] = nan
+    o_tpk[k:] = nan
     o_wm[k:] = nan
 
 
@@ -158,6 +171,7 @@ def sampled_rows(
     o_ew,
     o_u,
     o_tau,
+    o_tpk,
     o_wm,
     done,
 ):
@@ -183,5 +197,6 @@ def sampled_rows(
             o_ew[b],
             o_u[b],
             o_tau[b],
+            o_tpk[b],
             o_wm[b],
         )
