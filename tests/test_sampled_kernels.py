@@ -219,3 +219,36 @@ def test_torque_peak_sees_the_extreme_between_samples(paper):
     np.testing.assert_array_equal(r.torque, u_prev)
     np.testing.assert_array_equal(r.torque_peak, np.maximum(np.abs(u_prev), np.abs(r.u)))
     assert np.max(r.torque_peak - np.abs(r.torque)) > 0.0
+
+
+@pytest.mark.parametrize("kind", ["lag", "slew", "lag+slew"])
+def test_actuator_closed_form_solves_its_differential_equation(kind):
+    """actuator_axis (the one source every engine evaluates) against scipy's DOP853 on
+    z' = clip(w_b (c - z), +-rate) itself, from random states and commands, through the
+    slew-to-lag corner: to 1e-9 of the command's scale (the integrator's tolerance is
+    1e-12; the corner is a kink in z', which DOP853 resolves by step rejection)."""
+    from scipy.integrate import solve_ivp
+
+    from pdav.model.backends import numpy_backend
+
+    nb = numpy_backend()
+    lag, slew = "lag" in kind, "slew" in kind
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        w_b = rng.uniform(50.0, 5000.0) if lag else np.inf
+        rate = rng.uniform(1.0, 200.0) if slew else np.inf
+        z0, c = rng.uniform(-1.0, 1.0, 2)
+        dur = rng.uniform(1e-4, 3e-2)
+
+        if not lag:  # a pure slew: z' = +-rate until z reaches c (after that z' is 0)
+            dur = min(dur, abs(c - z0) / rate)
+
+        def rhs(s, z, w_b=w_b, rate=rate, c=c, z0=z0):
+            v = w_b * (c - z[0]) if lag else np.sign(c - z0) * np.inf
+            return [np.clip(v, -rate, rate)]
+
+        sol = solve_ivp(rhs, (0.0, dur), [z0], method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
+        for s in np.linspace(0.0, dur, 7):
+            want = sol.sol(s)[0]
+            got = float(nb.actuator_axis(z0, c, s, w_b, rate, lag, slew))
+            assert abs(got - want) <= 1e-9 * max(abs(c), abs(z0), 1e-3), (kind, s, got, want)

@@ -6,7 +6,8 @@ the one model source, with its ``hold`` (the plant under a held command) replace
 ``scipy.integrate.solve_ivp`` (DOP853, tight tolerances) on the vector-space chart ``(R,
 omega)`` of eq:eom. Nothing of pdav's RKMK4 is used, so comparing it with the compiled
 fast path checks the integration of the held intervals (the steps landing on the sample
-and delay instants, the actuator's corners inside a step) independently. Slow (pure
+and delay instants, saturation inside a step) independently; the actuator's closed form,
+which both share, is checked against its differential equation by a test of its own. Slow (pure
 Python, ~ms per sample): for tests and spot checks.
 """
 

@@ -20,12 +20,13 @@ namespaces, not global state that anything mutates.
 from __future__ import annotations
 
 import functools
+import sys
 import types
 from typing import Any
 
-from pdav import so3_scalar
+from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
-from pdav.model import equations
+from pdav.model import equations, layout
 
 __all__ = [
     "numba_backend",
@@ -82,7 +83,9 @@ def numba_backend() -> types.SimpleNamespace:
     """The source compiled by Numba (scalars and tuples; flat float64 parameter arrays)."""
     import numba as nb
 
-    prefix = f"nb_{source_digest(so3_scalar, equations)}_"
+    # Numba's cache checks only a function's own file: the digest covers every text that
+    # reaches the compiled code (the layout's offsets are folded in as constants)
+    prefix = f"nb_{source_digest(so3_scalar, equations, layout, _rebind, sys.modules[__name__])}_"
     jit, jit_inline = nb.njit(**NUMBA_OPTIONS), nb.njit(**NUMBA_OPTIONS, inline="always")
 
     def compile_fn(f):
