@@ -20,6 +20,9 @@ __all__ = ["montecarlo_study", "campaign_study", "COST_PER_SIMULATED_S"]
 #: (the default campaign: 256 samples of 4.5 s in ~37 s of CPU on 2 shared cores)
 COST_PER_SIMULATED_S = 0.035
 
+#: the p value below which the report names a parameter as explaining the failures
+SIGNIFICANCE = 0.05
+
 
 def montecarlo_study(
     campaign, sc, out: Path, progress=None, *, campaign_file: str = "campaign.toml"
@@ -58,12 +61,23 @@ def montecarlo_study(
                 )
             )
     ranking = d.get("sensitivity", {}).get("ranking", [])
-    if ranking:
-        top = ranking[0]
+    significant = [r for r in ranking if r["p_value"] < SIGNIFICANCE]
+    if k < n and significant:
+        top = significant[0]
         findings.append(
             Finding(
-                f"The dispersed parameter that explains the failures best is {top['parameter']} "
+                f"Of the dispersed parameters, {top['parameter']} explains the failures best "
                 f"(Spearman rho {top['rho']:+.2f} with the utilisation, p = {top['p_value']:.2g}).",
+                "rank correlation of each dispersed parameter with the largest metric/limit ratio",
+                cmd,
+            )
+        )
+    elif k < n and ranking:
+        findings.append(
+            Finding(
+                f"No dispersed parameter is significantly rank-correlated with the utilisation "
+                f"(every p >= {SIGNIFICANCE:g} over {n} samples): the failures are not explained "
+                "by one parameter; more samples would narrow this down.",
                 "rank correlation of each dispersed parameter with the largest metric/limit ratio",
                 cmd,
             )
