@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from pdav._version import code_digest
 from pdav.errors import ParameterError, PdavError, ScenarioError
 from pdav.io.scenario import parse_scenario, scenario_data, scenario_digest
 from pdav.model.dispersions import (
@@ -105,7 +106,8 @@ class Campaign:
     def digest(self) -> str:
         """SHA-256 of everything that changes a sample's numbers; the sample count, the
         number of worst samples and the file names are left out (a longer campaign
-        reuses the chunks of a shorter one)."""
+        reuses the chunks of a shorter one); pdav's code digest is in
+        (:func:`pdav._version.code_digest`)."""
         s = self.settings
         blob = json.dumps(
             {
@@ -119,6 +121,8 @@ class Campaign:
                 "steps_per_sample": self.steps_per_sample,
                 "chunk_samples": s.chunk_samples,
                 "model": s.model,
+                # pdav's code and libraries: a chunk computed by other code is not reused
+                "code": code_digest(),
             },
             sort_keys=True,
             default=str,

@@ -145,6 +145,7 @@ def evaluate_scenarios(
     steps_per_sample: int | None,
     specification: Specification,
     progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
 ) -> SampleMetrics:
     """Run every scenario for ``duration`` s and return its metrics.
 
@@ -152,13 +153,18 @@ def evaluate_scenarios(
     :func:`~pdav.integrate.sampled_batch.simulate_sampled_batch` call, metrics at the
     sample instants (the applied torque is held between them). Without: the continuous
     loop (:func:`~pdav.integrate.simulate.simulate`) per scenario, with ``Psi``,
-    ``|e_omega3|`` and torque maxima over every integration step.
+    ``|e_omega3|`` and torque maxima over every integration step. ``workers``: threads of
+    the sampled batch (default: the CPUs this process may use; 1 inside a Dask task).
     """
     if scenarios[0].implementation is not None:
         from pdav.integrate.sampled_batch import simulate_sampled_batch
 
         b = simulate_sampled_batch(
-            scenarios, duration=duration, steps_per_sample=steps_per_sample, progress=progress
+            scenarios,
+            duration=duration,
+            steps_per_sample=steps_per_sample,
+            progress=progress,
+            workers=workers,
         )
         tau = _worst(b.torque_peak, 1) if b.torque.shape[1] else np.zeros((len(scenarios), 3))
         return _metrics(
@@ -263,7 +269,10 @@ _METRIC_VARS = (
 
 
 def _run_chunk(
-    camp: Campaign, indices: tuple[int, ...], progress: Callable[[int], None] | None = None
+    camp: Campaign,
+    indices: tuple[int, ...],
+    progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
 ) -> dict:
     """Draw and run the samples ``indices`` (a picklable Dask task); plain arrays back."""
     drawn = [draw_sample(camp, i) for i in indices]
@@ -273,6 +282,7 @@ def _run_chunk(
         steps_per_sample=camp.steps_per_sample,
         specification=camp.specification,
         progress=progress,
+        workers=workers,
     )
     out = {name: np.asarray(getattr(m, name), dtype=float) for name in _METRIC_VARS}
     out["torque"] = np.asarray(m.torque, dtype=float)
@@ -538,10 +548,12 @@ def run_montecarlo(
     *,
     client: object | None = None,
     progress: Callable[[int, int], None] | None = None,
+    workers: int | None = None,
 ) -> MonteCarloResult:
     """Run (or resume) a campaign; ``out``: the folder whose ``chunks/`` keeps finished
     chunks (``None``: keep nothing). ``client``: a Dask client (``None``: this process).
-    ``progress(done, total)`` counts samples."""
+    ``progress(done, total)`` counts samples. ``workers``: threads in this process (default:
+    its CPUs); a Dask task runs on one thread (the cluster's workers are the parallelism)."""
     from pdav.integrate.cluster import run_tasks
     from pdav.io.output import claim_output, write_netcdf
 
@@ -596,9 +608,9 @@ def run_montecarlo(
         for k in pending:
             base_done = done
             cb = None if progress is None else (lambda i, b=base_done: progress(b + i, N))
-            store(k, _run_chunk(camp, groups[k], cb))
-    else:
-        tasks = [partial(_run_chunk, camp, groups[k]) for k in pending]
+            store(k, _run_chunk(camp, groups[k], cb, workers))
+    else:  # one thread a task: the cluster's workers, not nested pools, use the cores
+        tasks = [partial(_run_chunk, camp, groups[k], None, 1) for k in pending]
         for j, rows in run_tasks(client, tasks):
             store(pending[j], rows)
     order = range(len(groups))

@@ -51,7 +51,11 @@ def montecarlo_command(
     with open_client(scheduler, n_workers=workers) as client, progress_bar(console) as bar:
         task = bar.add_task("monte carlo (samples)", total=camp.settings.samples)
         res = run_montecarlo(
-            camp, out, client=client, progress=lambda d, n: bar.update(task, completed=d, total=n)
+            camp,
+            out,
+            client=client,
+            progress=lambda d, n: bar.update(task, completed=d, total=n),
+            workers=workers if client is None else None,
         )
 
     def render(con) -> None:

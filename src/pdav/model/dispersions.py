@@ -429,4 +429,5 @@ def noise_seed(seed: int, index: int) -> int:
     """The sensor noise seed of sample ``index`` (a non-negative integer for
     :class:`pdav.model.implementation.Sensors`), from its own child sequence."""
     ss = np.random.SeedSequence(seed, spawn_key=(index, 1))
-    return int(ss.generate_state(1, np.uint64)[0])
+    # 63 bits: a worst sample's scenario file must hold it as a TOML integer (int64)
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))

@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from pdav._version import code_digest
 from pdav.errors import PdavError
 from pdav.io.output import (
     atomic_write_text,
@@ -52,28 +53,6 @@ class ReproduceResult:
     sections: list[Section]
     cached: dict[str, bool]  # study name -> reused from the cache
     seconds: dict[str, float]
-
-
-def code_digest() -> str:
-    """A hash of pdav's own source and the versions of the libraries that compute results.
-
-    The version number alone would let an edited (for example editable-installed) pdav
-    serve results its current code would not produce.
-    """
-    from importlib.metadata import PackageNotFoundError, version
-
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parents[1]
-    for p in sorted(root.rglob("*")):
-        if p.suffix in (".py", ".toml") and "__pycache__" not in p.parts:
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
-    for lib in ("numpy", "scipy", "jax", "jaxlib", "diffrax", "numba", "matplotlib", "plotly"):
-        try:
-            h.update(f"{lib}={version(lib)}".encode())
-        except PackageNotFoundError:
-            h.update(f"{lib}=missing".encode())
-    return h.hexdigest()
 
 
 def study_key(sc: Scenario, name: str, code: str | None = None) -> str:
@@ -236,6 +215,100 @@ def _show_every_png(sec: Section, stage: Path, written: set[str]) -> Section:
     return dataclasses.replace(sec, figures=[*sec.figures, *figs])
 
 
+def _move_up(folder: Path, stage: Path, name: str) -> set[str]:
+    """Move what study ``name`` wrote into its private ``folder`` up into ``stage``; the
+    names of the plain files moved. Two studies writing the same name is an error."""
+    written: set[str] = set()
+    for entry in sorted(folder.iterdir()):
+        dst = stage / entry.name
+        if dst.exists() or dst.is_symlink():
+            raise PdavError(f"study {name} wrote {entry.name[:80]}, which another study wrote too")
+        plain = entry.is_file() and not entry.is_symlink()
+        os.replace(entry, dst)
+        if plain:
+            written.add(entry.name)
+    folder.rmdir()
+    return written
+
+
+def _reproduce_parallel(
+    sc, out, stage, studies, key_of, workers, weights, use_cache, cached, seconds, on_start, on_done, on_step
+) -> dict[str, Section]:
+    """The studies of :func:`reproduce` in worker processes: the cached ones are restored
+    first (here, verified as always), the rest computed in the workers, largest first."""
+    import threading
+
+    from pdav.report.workers import picklable, run_in_workers
+
+    by_name: dict[str, Section] = {}
+    todo: list[str] = []
+    for name in studies:
+        tic = time.perf_counter()
+        sec = _load_cached(out / CACHE / key_of[name], stage, name) if use_cache else None
+        cached[name] = sec is not None
+        if sec is None:
+            todo.append(name)
+            continue
+        seconds[name] = time.perf_counter() - tic
+        by_name[name] = sec
+        if on_start:  # once per study, as in-process: computed ones when they begin
+            on_start(name)
+        if on_done:
+            on_done(name, True, seconds[name])
+    if weights is None:
+        from pdav.report.studies import study_weights
+
+        weights = study_weights(sc)
+    todo.sort(key=lambda n: -weights.get(n, 1.0))  # largest first: the workers end together
+    here = [n for n in todo if not picklable(studies[n])]
+    away = [n for n in todo if n not in here]
+    started: set[str] = set()
+    lock = threading.Lock()
+    begun: dict[str, float] = {}
+
+    def start(name: str) -> None:
+        with lock:
+            if name in started:
+                return
+            started.add(name)
+            begun[name] = time.perf_counter()
+            if on_start:
+                on_start(name)
+
+    def finish(name: str, sec: Section, written: set[str]) -> None:
+        sec = _show_every_png(sec, stage, written)
+        _store_cache(stage / CACHE / key_of[name], stage, sec, written)
+        by_name[name] = sec
+        seconds[name] = time.perf_counter() - begun[name]
+        if on_done:
+            on_done(name, False, seconds[name])
+
+    def run_here() -> None:
+        for name in here:
+            start(name)
+            before = _files(stage)
+            sec = _run_study(studies[name], name, sc, stage, on_step)
+            finish(name, sec, _files(stage) - before)
+
+    def pooled(name: str, sec: Section) -> None:
+        start(name)  # where its first message was still on its way
+        finish(name, sec, _move_up(stage / f".study-{name}", stage, name))
+
+    if len(away) < 2:  # nothing to share out
+        here, away = todo, []
+    if not away:
+        run_here()
+        return by_name
+    folders = []
+    for name in away:
+        check_plain_name(name, "study name")
+        (stage / f".study-{name}").mkdir()
+        folders.append((name, studies[name], stage / f".study-{name}"))
+    n = max(1, workers - 1) if here else workers
+    run_in_workers(folders, sc, n, on_step, pooled, on_begin=start, meanwhile=run_here)
+    return by_name
+
+
 def reproduce(
     sc: Scenario,
     out: str | Path,
@@ -245,6 +318,8 @@ def reproduce(
     on_done: Callable[[str, bool, float], None] | None = None,
     on_step: Callable[[str, int, int], None] | None = None,
     use_cache: bool = True,
+    workers: int = 1,
+    weights: dict[str, float] | None = None,
 ) -> ReproduceResult:
     """Run ``studies`` (default: all of :data:`pdav.report.studies.STUDIES`) into ``out``.
 
@@ -252,6 +327,13 @@ def reproduce(
     (those taking a ``progress`` argument). The resolved scenario is written beside the
     report as ``scenario.toml`` (the "Shown by" commands read it); every PNG a study
     writes is shown in the report, with the caption it carries.
+
+    ``workers`` > 1: the studies not reused from the cache run in that many spawned
+    processes (:mod:`pdav.report.workers`), the largest first by ``weights`` (expected
+    seconds; default :func:`pdav.report.studies.study_weights`); a study that cannot be
+    sent to a process (a closure) runs here meanwhile. ``on_start`` then comes when a
+    study begins in its worker, ``on_step`` at most every 0.2 s. The cache is read,
+    verified and written here, as with ``workers=1``.
     """
     from pdav._version import __version__
     from pdav.report.studies import STUDIES
@@ -263,25 +345,35 @@ def reproduce(
     seconds: dict[str, float] = {}
     code = code_digest()
     # a study may carry a cache_salt: what else its numbers depend on (a campaign's digest)
-    keys = {study_key(sc, name + getattr(study, "cache_salt", ""), code) for name, study in studies.items()}
+    key_of = {n: study_key(sc, n + getattr(study, "cache_salt", ""), code) for n, study in studies.items()}
+    keys = set(key_of.values())
     _check_cache_folder(out)
     with staged_output(out) as stage:
-        for name, study in studies.items():
-            if on_start:
-                on_start(name)
-            tic = time.perf_counter()
-            key = study_key(sc, name + getattr(study, "cache_salt", ""), code)
-            sec = _load_cached(out / CACHE / key, stage, name) if use_cache else None
-            cached[name] = sec is not None
-            if sec is None:
-                before = _files(stage)
-                sec = _run_study(study, name, sc, stage, on_step)
-                sec = _show_every_png(sec, stage, _files(stage) - before)
-                _store_cache(stage / CACHE / key, stage, sec, _files(stage) - before)
-            seconds[name] = time.perf_counter() - tic
-            sections.append(sec)
-            if on_done:
-                on_done(name, cached[name], seconds[name])
+        if workers > 1 and len(studies) > 1:
+            by_name = _reproduce_parallel(
+                sc, out, stage, studies, key_of, workers, weights, use_cache, cached, seconds,
+                on_start, on_done, on_step,
+            )  # fmt: skip
+            sections = [by_name[name] for name in studies]
+            cached = {name: cached[name] for name in studies}
+            seconds = {name: seconds[name] for name in studies}
+        else:
+            for name, study in studies.items():
+                if on_start:
+                    on_start(name)
+                tic = time.perf_counter()
+                key = key_of[name]
+                sec = _load_cached(out / CACHE / key, stage, name) if use_cache else None
+                cached[name] = sec is not None
+                if sec is None:
+                    before = _files(stage)
+                    sec = _run_study(study, name, sc, stage, on_step)
+                    sec = _show_every_png(sec, stage, _files(stage) - before)
+                    _store_cache(stage / CACHE / key, stage, sec, _files(stage) - before)
+                seconds[name] = time.perf_counter() - tic
+                sections.append(sec)
+                if on_done:
+                    on_done(name, cached[name], seconds[name])
         summary = {s.key: s.summary for s in sections}
         summary["pdav_version"] = __version__
         summary["scenario"] = scenario_to_dict(sc)
