@@ -145,3 +145,18 @@ def test_cli_writes_the_map_and_its_figure(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["limits_n_m"] == [[1000.0] * 3, [0.001] * 3] and d["samples"] == 100
     assert {p.name for p in out.iterdir()} >= {"torque_basin.nc", "torque_basin.png", "torque_basin.json"}
+
+
+def test_slicing_the_points_changes_nothing(maps, monkeypatch):
+    """The points run in slices (bounded memory); every run is independent, so slices of 3
+    give the map of one batch bit for bit."""
+    import pdav.analysis.torque_basin as tb
+
+    _, coarse, _ = maps
+    monkeypatch.setattr(tb, "SLICE_POINTS", 3)
+    again = torque_basin(
+        paper_scenario(), [HUGE, *MID, TINY], POINTS, horizon=HORIZON, tol=TOL, sample_rate=25000.0,
+        steps_per_sample=8,
+    )  # fmt: skip
+    for name in ("d_final", "d_final_free", "peak_demand", "converged"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(coarse, name), err_msg=name)

@@ -47,6 +47,10 @@ from pdav.model.params import Scenario
 
 __all__ = ["TorqueBasin", "torque_basin", "RATE_FACTOR", "limit_vectors", "auto_limits", "sampled_steps"]
 
+#: points run in one batch call: bounds the memory (every run's record, ~25 floats a
+#: sample) to ~50 MB at the default horizon and rate
+SLICE_POINTS = 256
+
 #: without an ``[implementation]``, the sample rate is this many times the critical ZOH rate
 RATE_FACTOR = 4.0
 
@@ -298,7 +302,7 @@ def torque_basin(
     q_d, om_d = np.asarray(ref.q_d), np.asarray(ref.omega_d)
     total = ((n_limits if lim is None else lim.shape[0]) + 1) * n_points
 
-    def run(row: np.ndarray | None, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def run(row: np.ndarray | None, k: int) -> tuple[np.ndarray, np.ndarray]:
         tl = None if row is None or np.all(np.isinf(row)) else tuple(float(x) for x in np.minimum(row, 1e300))
         s = dataclasses.replace(base, actuator=dataclasses.replace(act, torque_limit=tl))
         scs = [
@@ -307,13 +311,18 @@ def torque_basin(
             )
             for r, w in zip(rotvec, w0, strict=True)
         ]
-        tick = None if progress is None else (lambda j: progress(k * n_points + j, total))
-        b = simulate_sampled_batch(scs, duration=t_end, steps_per_sample=m, progress=tick)
-        q_end = b.q[:, -1, :]
-        psi = 1.0 - q_end @ q_d  # eq:psi
-        d = psi + np.linalg.norm(b.omega[:, -1, :] - om_d, axis=1)  # eq:dmet
-        d = np.where(np.isfinite(d), d, np.nan)
-        return d, np.abs(b.u).max(axis=1)
+        ds, peaks = [], []
+        # slices of points: a batch keeps every run's whole record, only its end is used here
+        for j0 in range(0, n_points, SLICE_POINTS):
+            part = scs[j0 : j0 + SLICE_POINTS]
+            tick = None if progress is None else (lambda j, j0=j0: progress(k * n_points + j0 + j, total))
+            b = simulate_sampled_batch(part, duration=t_end, steps_per_sample=m, progress=tick)
+            q_end = b.q[:, -1, :]
+            psi = 1.0 - q_end @ q_d  # eq:psi
+            d = psi + np.linalg.norm(b.omega[:, -1, :] - om_d, axis=1)  # eq:dmet
+            ds.append(np.where(np.isfinite(d), d, np.nan))
+            peaks.append(np.abs(b.u).max(axis=1))
+        return np.concatenate(ds), np.concatenate(peaks)
 
     d_free, peak = run(None, 0)
     if lim is None:

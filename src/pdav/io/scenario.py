@@ -227,6 +227,9 @@ def scenario_digest(sc: Scenario) -> str:
     return hashlib.sha256(blob).hexdigest()
 
 
+# Written by hand: the standard library reads TOML (tomllib) but does not write it, and the
+# few value kinds of a scenario file (numbers, strings, booleans, flat lists, tables) do
+# not justify a dependency; a test round-trips every section through tomllib.
 def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
