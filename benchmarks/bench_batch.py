@@ -244,6 +244,55 @@ def cpu_peak() -> dict:
             "peak_gflops": per_core * cores, "assumption": "2 FMA units per core"}  # fmt: skip
 
 
+def bench_identity_build(sc, n_traj: int = 64, n_steps: int = 2000, rounds: int = 5) -> dict:
+    """The batched RKMK4 kernel's builds for the reference held at R_d = I, A/B in
+    interleaved rounds, timed in CPU seconds of this thread (``time.thread_time``: other
+    processes' load does not enter): the strict held build (the reference's state passed
+    as numbers) against the identity build the engine runs (its state as constants,
+    ``compiled.IDENTITY_FASTMATH``, one array for the plant and its perfect model). Also
+    their largest difference in the final states."""
+    from pdav.integrate import compiled
+    from pdav.model.arrays import pack_scenario
+
+    R0, w0 = states(n_traj)
+    packed = pack_scenario(sc)
+    build, iargs = compiled._args(packed, 0.0)
+    assert build.get("identity"), "the benchmark scenario must hold R_d = I"
+    rs = compiled._reference(0.0, packed[3], packed[4])
+    runs = {
+        "held_strict": (compiled.batch_kernels("rkmk4", True, "flow"), (*packed[:3], rs)),
+        "identity": (compiled.batch_kernels("rkmk4", reduction="flow", **build), iargs),
+    }
+
+    def once(k, args, n):
+        R, w = np.ascontiguousarray(R0.reshape(-1, 9)).copy(), w0.copy()
+        ired = np.full((n_traj, 3), -1, dtype=np.int64)
+        fred = np.tile([np.inf, -np.inf], (n_traj, 1))
+        t = time.thread_time()
+        k.batch_chunk(R, w, 0.0, 0, n, H, args, 1e-3, ired, fred, np.empty((0, 0, 0)), 0)
+        return n_traj * n / (time.thread_time() - t), R, w
+
+    for k, a in runs.values():
+        once(k, a, 2)  # compile or load from the cache
+    rates: dict = {name: [] for name in runs}
+    final = {}
+    for _ in range(rounds):
+        for name, (k, a) in runs.items():
+            r, R, w = once(k, a, n_steps)
+            rates[name].append(r)
+            final[name] = (R, w)
+    med = {name: float(np.median(r)) for name, r in rates.items()}
+    (Ra, wa), (Rb, wb) = final["held_strict"], final["identity"]
+    return {
+        "steps_per_cpu_second": med,
+        "speedup": med["identity"] / med["held_strict"],
+        "max_abs_diff_R": float(np.abs(Ra - Rb).max()),
+        "max_abs_diff_omega": float(np.abs(wa - wb).max()),
+        "trajectories": n_traj,
+        "steps": n_steps,
+    }
+
+
 def _numba_flops() -> int:
     """Floating-point operations of one step of the Numba batch kernel (count_flops.py)."""
     import subprocess
@@ -287,6 +336,8 @@ def main() -> None:
         nrows.append(bench_batched(sc, 256, 256 * cores * 4, 4 * n, threads=threads, engine="numba"))
         print("numba batched", nrows[-1], flush=True)
     out["numba_engine"] = nrows
+    out["identity_build"] = bench_identity_build(sc)
+    print("identity build", out["identity_build"], flush=True)
     rows = []
     for chunk in (8, 64, 256, 512, 1024, 2048):
         rows.append(bench_batched(sc, chunk, chunk, n, threads=1))

@@ -69,18 +69,36 @@ def single(held, states):
 def test_matches_single_trajectory_path(held, states, settings, result, single):
     """Same vector field, same stepper, same step: batching must not change the arithmetic.
 
-    The Numba batch (the default engine) equals the Numba single-trajectory kernel bit for
-    bit (one RKMK4 text, :mod:`pdav.integrate.kernel_source`); the JAX batch equals the JAX
-    single path to a few ulps (XLA may fuse a vmapped loop differently).
+    The strict held build of the Numba batch equals the Numba single-trajectory kernel bit
+    for bit (one RKMK4 text, :mod:`pdav.integrate.kernel_source`). The default engine runs
+    this R_d = I reference (and perfect model) on the identity build, whose FMA contraction
+    (``compiled.IDENTITY_FASTMATH``) rounds each fused product once instead of twice: at most
+    half an ulp per operation and step, so over N_STEPS steps of this converging flow
+    (no amplification: these states are far from the saddle) at most N_STEPS ulps of the
+    state's scale. The JAX batch equals the JAX single path to a few ulps (XLA may fuse a
+    vmapped loop differently).
     """
+    from pdav.integrate import compiled
     from pdav.integrate.compiled import pack, run_chunk
 
     assert settings.resolved_engine == "numba"
     packed = pack(pdav.loop_arrays(held))
+    build, args = compiled._args(packed, 0.0)
+    assert build == {"held": True, "identity": True, "same_model": True}
+    strict = compiled.batch_kernels("rkmk4", True, "flow")
+    R0s, w0s = states
+    Rs, ws = np.ascontiguousarray(R0s.reshape(-1, 9)).copy(), w0s.copy()
+    ired, fred = np.full((8, 3), -1, dtype=np.int64), np.tile([np.inf, -np.inf], (8, 1))
+    rs = compiled._reference(0.0, packed[3], packed[4])
+    strict.batch_chunk(
+        Rs, ws, 0.0, 0, N_STEPS, H, (*packed[:3], rs), 1e-2, ired, fred, np.empty((0, 0, 0)), 0
+    )
     for k, (R0, w0) in enumerate(zip(*states, strict=True)):
         R, w, _ = run_chunk(0.0, 0, R0.reshape(9), w0, H, 1, N_STEPS, *packed)
-        np.testing.assert_array_equal(result.R[k], R[-1].reshape(3, 3))
-        np.testing.assert_array_equal(result.omega[k], w[-1])
+        np.testing.assert_array_equal(Rs[k], R[-1])
+        np.testing.assert_array_equal(ws[k], w[-1])
+        assert close_ulps(result.R[k], R[-1].reshape(3, 3), ulps=N_STEPS)
+        assert close_ulps(result.omega[k], w[-1], ulps=N_STEPS)
     jx = batch.batch_flow(held, *states, dataclasses.replace(settings, engine="jax"))
     for k, (_, R, w) in enumerate(single):
         assert close_ulps(jx.R[k], R[-1])
@@ -89,6 +107,27 @@ def test_matches_single_trajectory_path(held, states, settings, result, single):
     # registers, R + R (exp(S(u)) - I) in JAX); 400 steps keep them within 1e-13
     assert np.abs(jx.R - result.R).max() < 1e-13
     assert np.abs(jx.omega - result.omega).max() < 1e-13 * SPIN
+
+
+def test_identity_build_with_a_mismatched_model(held, states, settings):
+    """A controller model unlike the plant (mass and arm 10 % off) takes the identity build
+    with two arrays (``same_model`` off); against the single-trajectory kernel the bound
+    of test_matches_single_trajectory_path (FMA rounding, N_STEPS ulps) holds, while the
+    model's error makes the final states differ from the perfect model's by far more."""
+    from pdav.integrate import compiled
+    from pdav.integrate.compiled import pack, run_chunk
+
+    off = dataclasses.replace(held.plant, mass=held.plant.mass * 1.1, arm=held.plant.arm * 0.9)
+    sc = dataclasses.replace(held, controller_model=off)
+    packed = pack(pdav.loop_arrays(sc))
+    assert compiled._args(packed, 0.0)[0] == {"held": True, "identity": True}
+    res = batch.batch_flow(sc, *states, settings)
+    perfect = batch.batch_flow(held, *states, settings)
+    for k, (R0, w0) in enumerate(zip(*states, strict=True)):
+        R, w, _ = run_chunk(0.0, 0, R0.reshape(9), w0, H, 1, N_STEPS, *packed)
+        assert close_ulps(res.R[k], R[-1].reshape(3, 3), ulps=N_STEPS)
+        assert close_ulps(res.omega[k], w[-1], ulps=N_STEPS)
+    assert np.abs(res.omega - perfect.omega).max() > 1e3 * N_STEPS * np.spacing(SPIN)
 
 
 def test_chunk_composition_does_not_change_numbers(held, states, settings, result):

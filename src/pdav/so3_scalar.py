@@ -145,13 +145,20 @@ def rodrigues_ab(u):
     one integration step, and that error has one sign, so it would accumulate in ``R``.
     Below ``SERIES_T2`` both come from their series, and the angle is replaced by a safe 1
     so that the unused side of ``select`` stays finite (and so do derivatives at ``u = 0``).
+
+    One division per call (``1/t``), products elsewhere: both sides of ``select`` are
+    evaluated on every backend, and six divisions per call were a fifth of an RKMK4 step's
+    time in the batched kernel. In the series a product by ``1/6`` for the division by 6
+    changes a term below 2e-9 in its last bit, which reaches ``a`` or ``b`` only at a tie of
+    their rounding; ``x * (1/t)`` for ``x / t`` moves ``a`` and ``b`` by about an ulp.
     """
     t2 = dot(u, u)
     small = t2 < SERIES_T2
     t = sqrt(select(small, 1.0, t2))
-    sh = sin(0.5 * t) / t
-    a = select(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, sin(t) / t)
-    b = select(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * sh * sh)
+    r = 1.0 / t
+    sh = sin(0.5 * t) * r
+    a = select(small, 1.0 - t2 * (1.0 / 6.0) + t2 * t2 * (1.0 / 120.0), sin(t) * r)
+    b = select(small, 0.5 - t2 * (1.0 / 24.0) + t2 * t2 * (1.0 / 720.0), 2.0 * sh * sh)
     return a, b
 
 

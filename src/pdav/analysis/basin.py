@@ -139,9 +139,13 @@ def convergence_map(
     bsc = basin_scenario(sc, settings.t0 + settings.horizon, keep_reference)
     R0, w0 = basin_states(points, spins)
     res = batch_flow(bsc, R0, w0, settings, client=client, progress=progress)
-    from pdav.model.reference import reference_arrays, reference_state
+    from pdav.model.arrays import pack_reference
+    from pdav.model.backends import numpy_backend
+    from pdav.model.reference import reference_arrays
 
-    q_d0 = np.asarray(reference_state(reference_arrays(bsc.reference), settings.t0).q_d)
+    # eq:des at t0 from the one model source in NumPy (the map's path imports no JAX)
+    table, r_start = pack_reference(reference_arrays(bsc.reference, xp=np))
+    q_d0 = np.asarray(numpy_backend().reference(float(settings.t0), table, r_start)[1], dtype=float)
     shape = (n_points, len(spins))
     dims = ("point", "spin")
     diverged = ~(

@@ -12,13 +12,21 @@ from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenar
 from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
 
-__all__ = ["basin_command", "parse_spins", "SchedulerOption", "WorkersOption"]
+__all__ = ["basin_command", "parse_spins", "SchedulerOption", "BasinSchedulerOption", "WorkersOption"]
 
 SchedulerOption = typer.Option(
     "local",
     "--scheduler",
     help="'local' (start a LocalCluster, the default), 'none' (this process, no Dask) "
     "or the address of a running Dask scheduler (tcp://host:8786).",
+)
+
+BasinSchedulerOption = typer.Option(
+    "none",
+    "--scheduler",
+    help="'none' (this process, one thread per core: the default; no process start-up), "
+    "'local' (start a LocalCluster of worker processes) or the address of a running Dask "
+    "scheduler (tcp://host:8786). Same map on each.",
 )
 
 WorkersOption = typer.Option(
@@ -60,7 +68,7 @@ def basin_command(
     keep_reference: bool = typer.Option(
         False, "--keep-reference", help="Use the scenario's reference instead of holding R_d = I."
     ),
-    scheduler: str = SchedulerOption,
+    scheduler: str = BasinSchedulerOption,
     workers: int | None = WorkersOption,
     torque_limits: str | None = typer.Option(
         None,

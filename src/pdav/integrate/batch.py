@@ -28,32 +28,35 @@ Two engines give the same numbers to rounding (``FlowSettings.engine``):
   reports what XLA allocates for one chunk). The same code runs on a GPU when JAX sees
   one.
 
-All arithmetic is float64 on every backend.
+All arithmetic is float64 on every backend. The Numba engine's path imports no JAX (its
+parameters come from :func:`pdav.model.arrays.pack_scenario`, its geometry from
+:mod:`pdav.so3_array`; importing JAX costs about 1 s): JAX is imported where the JAX engine,
+:class:`~pdav.model.closed_loop.LoopArrays` or the JAX helpers are used.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 from collections.abc import Callable
 from functools import partial
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import pdav._jax  # noqa: F401  (float64 before any JAX use)
-
-import jax
-import jax.numpy as jnp
 import numpy as np
-from jax import Array
 
-from pdav import so3
+from pdav import so3_array
 from pdav.errors import ParameterError
-from pdav.integrate import STEPPERS
 from pdav.model.backends import jax_backend
-from pdav.model.closed_loop import LoopArrays, loop_arrays
-from pdav.model.jax_tuples import flat_gains, flat_plant, flat_reference, from_vec, mat, vec
 from pdav.model.params import Scenario
+
+if TYPE_CHECKING:  # JAX is imported where it is used (see the module docstring)
+    import pdav._jax  # noqa: F401  (float64 before any JAX use; so in each function below)
+
+    from jax import Array
+
+    from pdav.model.closed_loop import LoopArrays
 
 __all__ = [
     "FlowSettings",
@@ -61,7 +64,7 @@ __all__ = [
     "dmet",
     "flow_field",
     "batch_flow",
-    "batch_flow_chunk",
+    "batch_flow_chunk",  # noqa: F822  (module __getattr__: jitted on first use)
     "chunk_tasks",
     "finish",
     "memory_per_trajectory",
@@ -70,6 +73,15 @@ __all__ = [
 
 
 ENGINES = ("auto", "numba", "jax")
+
+
+def _steppers() -> dict:
+    """:data:`pdav.integrate.STEPPERS` (JAX), imported when a method is looked up there."""
+    from pdav.integrate import STEPPERS
+
+    return STEPPERS
+
+
 #: the steppers the Numba engine has (:data:`pdav.integrate.compiled.INTEGRATORS`)
 NUMBA_METHODS = ("rkmk4", "lgvi")
 
@@ -117,9 +129,9 @@ class FlowSettings:
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ParameterError(name, v, "must be a positive integer")
-        if self.method not in STEPPERS:
+        if self.method not in NUMBA_METHODS and self.method not in _steppers():
             raise ParameterError(
-                "method", self.method, f"must be one of {sorted(STEPPERS)} (pdav.integrate.STEPPERS)"
+                "method", self.method, f"must be one of {sorted(_steppers())} (pdav.integrate.STEPPERS)"
             )
         if self.n_steps < 1:
             raise ParameterError("horizon", self.horizon, f"must be at least one step ({self.step} s)")
@@ -178,6 +190,8 @@ def dmet(q1: Array, w1: Array, q2: Array, w2: Array) -> Array:
     ``q`` unit vectors, ``w`` body rates (rad/s); the sum mixes units as the paper does.
     :func:`pdav.model.equations.dmet` over JAX arrays (trailing axis 3).
     """
+    from pdav.model.jax_tuples import vec
+
     return jax_backend().dmet(vec(q1), vec(w1), vec(q2), vec(w2))
 
 
@@ -191,6 +205,12 @@ def flow_field(la: LoopArrays, t: Array, R: Array, omega: Array) -> tuple[Array,
     The signature is the one :func:`pdav.integrate.sample_flow` takes, so the batched
     engine and the single-trajectory path integrate exactly the same vector field.
     """
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
+    from pdav.model.jax_tuples import flat_gains, flat_plant, flat_reference, from_vec, mat, vec
+
     jb = jax_backend()
     table, r_start = flat_reference(la.ref)
     Rt, wt = mat(R), vec(omega)
@@ -222,10 +242,12 @@ def rotation_from_e3(q: np.ndarray) -> np.ndarray:
     s = np.linalg.norm(axis, axis=1)
     theta = np.arctan2(s, q[:, 2])
     k = np.where(s[:, None] > 1e-300, axis / np.where(s > 1e-300, s, 1.0)[:, None], [1.0, 0.0, 0.0])
-    return np.asarray(so3.expm_so3(jnp.asarray(k * theta[:, None])))
+    return so3_array.expm_so3(k * theta[:, None])  # NumPy form of the one source: pdav.so3's numbers
 
 
 def _reduce(carry, i, aux, tol):
+    import jax.numpy as jnp
+
     first, last_out, dmin, imin, psi_max = carry
     d_des, d_anti, psi = aux[..., 0], aux[..., 1], aux[..., 2]
     inside = d_des < tol
@@ -241,8 +263,7 @@ def _reduce(carry, i, aux, tol):
     )
 
 
-@partial(jax.jit, static_argnames=("n_steps", "method", "unroll"))
-def batch_flow_chunk(
+def _batch_flow_chunk(
     la: LoopArrays,
     R0: Array,
     w0: Array,
@@ -259,7 +280,10 @@ def batch_flow_chunk(
     step indices as integers (``-1`` for "never"); :func:`batch_flow` turns them into
     times. One compilation serves every chunk of the same shape.
     """
-    stepper = STEPPERS[method]
+    import jax
+    import jax.numpy as jnp
+
+    stepper = _steppers()[method]
     f = partial(flow_field, la)
 
     def one(t, R, w):
@@ -283,8 +307,32 @@ def batch_flow_chunk(
     return R, w, first, last_out, dmin, imin, psi_max, aux[:, 0]
 
 
+@functools.cache
+def _jitted_chunk():
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax
+
+    f = jax.jit(_batch_flow_chunk, static_argnames=("n_steps", "method", "unroll"))
+    return functools.wraps(_batch_flow_chunk)(f)
+
+
+def __getattr__(name: str) -> Any:
+    """``batch_flow_chunk``: :func:`_batch_flow_chunk` under ``jax.jit``, and ``STEPPERS``
+    (:data:`pdav.integrate.STEPPERS`): JAX is imported then."""
+    if name == "batch_flow_chunk":
+        return _jitted_chunk()
+    if name == "STEPPERS":
+        return _steppers()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def _as_loop(model: Scenario | LoopArrays) -> LoopArrays:
-    return loop_arrays(model) if isinstance(model, Scenario) else model
+    if isinstance(model, Scenario):
+        from pdav.model.closed_loop import loop_arrays
+
+        return loop_arrays(model)
+    return model
 
 
 def _check_states(R0: np.ndarray, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -309,9 +357,9 @@ def _chunk_task(
 ) -> list[np.ndarray]:
     """One chunk, as a picklable task (runs here or on a Dask worker). ``stop`` (Numba
     engine): asked between slices of the horizon; true raises :class:`KeyboardInterrupt`."""
-    la = _as_loop(model)
     if settings.resolved_engine == "numba":
         from pdav.integrate.compiled import batch_run, pack
+        from pdav.model.arrays import pack_scenario
 
         s = settings
         out = batch_run(
@@ -321,13 +369,17 @@ def _chunk_task(
             s.step,
             s.tol,
             s.n_steps,
-            pack(la),
+            pack_scenario(model) if isinstance(model, Scenario) else pack(model),
             integrator=s.method,
             stop=stop,
         )
         return [np.asarray(x) for x in out]
-    out = batch_flow_chunk(
-        la,
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
+    out = _jitted_chunk()(
+        _as_loop(model),
         jnp.asarray(R0),
         jnp.asarray(w0),
         jnp.asarray(settings.t0),
@@ -343,21 +395,29 @@ def _chunk_task(
 def chunk_tasks(
     model: Scenario | LoopArrays, R0: np.ndarray, omega0: np.ndarray, settings: FlowSettings
 ) -> list[tuple[int, int, Callable[[], list[np.ndarray]]]]:
-    """Split a batch into ``(start, stop, task)`` of ``settings.chunk_size`` states each.
+    """Split a batch into ``(start, stop, task)`` of at most ``settings.chunk_size`` states.
 
-    The last chunk is padded by repeating its last state, so every chunk has the same
-    shape (one compilation) and each trajectory's numbers do not depend on its chunk.
+    JAX engine: chunks of ``chunk_size``, the last padded by repeating its last state, so
+    every chunk has the same shape (one compilation). Numba engine: as many chunks, of
+    sizes that differ by one at most and no padding (a compiled loop takes any length; with
+    a chunk count that is a multiple of the threads, every thread gets the same work).
+    Either way each trajectory's numbers do not depend on its chunk.
     """
     R0, omega0 = _check_states(R0, omega0)
-    if isinstance(model, LoopArrays):  # plain NumPy travels to workers without a device
+    if not isinstance(model, Scenario):  # LoopArrays: plain NumPy travels to workers without a device
+        import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+        import jax
+
         model = jax.tree_util.tree_map(np.asarray, model)
     n, b = R0.shape[0], settings.chunk_size
-    out = []
-    for start in range(0, n, b):
-        stop = min(start + b, n)
-        idx = np.minimum(np.arange(start, start + b), stop - 1)
-        out.append((start, stop, partial(_chunk_task, model, R0[idx], omega0[idx], settings)))
-    return out
+    if settings.resolved_engine == "numba":
+        edges = [n * k // -(-n // b) for k in range(-(-n // b) + 1)]  # ceil(n / b) near-equal chunks
+        spans = [(lo, hi, np.arange(lo, hi)) for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+    else:
+        ends = [(lo, min(lo + b, n)) for lo in range(0, n, b)]
+        spans = [(lo, hi, np.minimum(np.arange(lo, lo + b), hi - 1)) for lo, hi in ends]
+    return [(lo, hi, partial(_chunk_task, model, R0[idx], omega0[idx], settings)) for lo, hi, idx in spans]
 
 
 def batch_flow(
@@ -462,21 +522,29 @@ def memory_per_trajectory(
     the horizon, since nothing is stored per step. Returns ``{"bytes_per_trajectory",
     "chunk_bytes", "chunk_size"}``.
     """
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
     la = _as_loop(model)
     b = settings.chunk_size
     R0 = jnp.broadcast_to(jnp.eye(3), (b, 3, 3))
     w0 = jnp.zeros((b, 3))
-    compiled = batch_flow_chunk.lower(
-        la,
-        R0,
-        w0,
-        jnp.asarray(settings.t0),
-        jnp.asarray(settings.step),
-        jnp.asarray(settings.tol),
-        n_steps=settings.n_steps,
-        method=settings.method,
-        unroll=settings.unroll,
-    ).compile()
+    compiled = (
+        _jitted_chunk()
+        .lower(
+            la,
+            R0,
+            w0,
+            jnp.asarray(settings.t0),
+            jnp.asarray(settings.step),
+            jnp.asarray(settings.tol),
+            n_steps=settings.n_steps,
+            method=settings.method,
+            unroll=settings.unroll,
+        )
+        .compile()
+    )
     m = compiled.memory_analysis()
     total = float(
         m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes

@@ -32,12 +32,12 @@ import types
 import numba as nb
 import numpy as np
 
-from pdav import so3_scalar
+from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import batch_source, kernel_source, lgvi_source
-from pdav.model import equations, layout
+from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
-from pdav.model.backends import NUMBA_OPTIONS, numba_backend
+from pdav.model.backends import NUMBA_INLINE, NUMBA_OPTIONS, numba_backend, numba_primitives
 
 __all__ = [
     "pack",
@@ -98,9 +98,11 @@ def _compile(f):
 
 
 def _digest() -> str:
+    # every text that reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
-        so3_scalar, equations, kernel_source, lgvi_source, batch_source, sys.modules[__name__]
-    )
+        so3_scalar, equations, layout, backends, _rebind, kernel_source, lgvi_source, batch_source,
+        sys.modules[__name__],
+    )  # fmt: skip
 
 
 def _build(field, n_diag: int, prefix: str) -> types.SimpleNamespace:
@@ -174,6 +176,78 @@ def _inertia(args):
     return _mat9(args[0], layout.P_J)
 
 
+#: Fastmath flags of the batched RKMK4 builds for a reference held at ``R_d = I`` (the basin
+#: maps' setting), per reduction; applied to the model's arithmetic and the step, not to the
+#: reductions. ``nnan`` and ``nsz`` let LLVM drop the products with the reference's zeros
+#: (``0 x`` is ``0`` only for a finite ``x`` and when the sign of a zero does not matter):
+#: every finite result stays the same bit for bit (1.17x faster a step). ``contract`` lets
+#: it fuse products and sums (FMA, 1.13x more): the states then differ from the other builds
+#: by rounding, so only the ``flow`` reduction (basin maps, sweeps: tests/test_batch.py
+#: bounds the difference) has it; the manifold's ``saddle`` flows, which amplify rounding at
+#: the saddle's unstable exponent, stay equal to the single-trajectory kernel bit for bit.
+IDENTITY_FASTMATH = {
+    "flow": frozenset({"nnan", "nsz", "contract"}),
+    "saddle": frozenset({"nnan", "nsz"}),
+}
+#: Functions of the identity builds compiled without fastmath: the reductions and sample
+#: stores (their comparisons see the NaN of a diverged flow as the other builds do).
+_STRICT = frozenset(
+    {
+        "reduce_flow", "flow_load", "flow_reduce", "flow_save", "saddle_load", "saddle_reduce",
+        "saddle_save", "store_none", "store_state", "run_chunk",
+    }
+)  # fmt: skip
+
+
+def _identity_flow_field(t, R, w, args):
+    """:func:`_held_flow_field` for the reference held at ``R_d = I``, ``omega_d = spin e3``
+    (eq:des): its state is written as constants (``args = (plant, model, gains, spin)``),
+    so the compiler drops what multiplies its zeros (see :data:`IDENTITY_FASTMATH`).
+    ``closed_loop_at`` and ``flow_distances`` are bound per build (:func:`_identity_build`)."""
+    plant, model, gains, spin = args
+    r_d = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    q_d = (0.0, 0.0, 1.0)
+    zero = (0.0, 0.0, 0.0)
+    om_d = (0.0, 0.0, spin)
+    wdot, psi, _, _ = closed_loop_at(R, w, plant, model, gains, r_d, q_d, zero, om_d, zero)  # noqa: F821
+    return wdot, flow_distances(R, w, q_d, om_d, psi)  # noqa: F821
+
+
+def _identity_same_flow_field(t, R, w, args):
+    """:func:`_identity_flow_field` when the controller's model is the plant (the paper's
+    setting; ``args = (plant, gains, spin)``): one array for both, so the compiler forms
+    their common terms (``f`` of eq:u, eq:eom_1) once. ``identity_field`` is bound per build."""
+    plant, gains, spin = args
+    return identity_field(t, R, w, (plant, plant, gains, spin))  # noqa: F821
+
+
+@functools.cache
+def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> types.SimpleNamespace:
+    """:mod:`pdav.integrate.kernel_source` over :func:`_identity_flow_field` (or, with
+    ``same_model``, :func:`_identity_same_flow_field`), the model source and the steps
+    compiled with fastmath ``flags`` (the reductions without)."""
+    opts = {**NUMBA_OPTIONS, "fastmath": set(flags)}
+    jit, jit_inline = nb.njit(**opts), nb.njit(**opts, inline="always")
+
+    def compile_fast(f):
+        if f.__name__ in _STRICT:
+            return _compile(f)
+        return jit_inline(f) if f.__name__ in _INLINE | NUMBA_INLINE else jit(f)
+
+    tag = "".join(sorted(x[:2] for x in flags))
+    model = build_backend(equations, numba_primitives(), compile_fast, prefix=f"nbf{tag}_{_digest()}_")
+    field = None
+    for src in (_identity_flow_field, _identity_same_flow_field)[: 1 + same_model]:
+        g = dict(globals(), closed_loop_at=model.closed_loop_at, flow_distances=model.flow_distances)
+        g["identity_field"] = field  # the same-model field calls the first
+        f = types.FunctionType(src.__code__, g, src.__name__, src.__defaults__, src.__closure__)
+        f.__qualname__ = f"{prefix}{tag}_{_digest()}{src.__name__}"
+        field = jit_inline(f)
+    prims = {n: getattr(model, n) for n in equations.__all__ if n in vars(kernel_source)}
+    prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=6)
+    return build_backend(kernel_source, prims, compile_fast, prefix=f"{prefix}{tag}_{_digest()}_")
+
+
 #: The reductions of the batched loop: name -> (initial int row, initial float row, what
 #: :func:`batch_run` returns them as). ``flow``: basin maps and sweeps; ``saddle``: the
 #: manifold flows (:mod:`pdav.integrate.kernel_source` has their text).
@@ -186,16 +260,26 @@ INTEGRATORS = ("rkmk4", "lgvi")
 
 @functools.cache
 def batch_kernels(
-    integrator: str = "rkmk4", held: bool = False, reduction: str = "flow"
+    integrator: str = "rkmk4",
+    held: bool = False,
+    reduction: str = "flow",
+    identity: bool = False,
+    same_model: bool = False,
 ) -> types.SimpleNamespace:
     """The batched loop (:mod:`pdav.integrate.batch_source`) built for one stepper
-    (``"rkmk4"`` or ``"lgvi"``), reference (``held``: evaluated once) and reduction
-    (``"flow"``, without samples, or ``"saddle"``, with samples). Builds compile on first
-    use and are cached on disk."""
-    if integrator not in INTEGRATORS or reduction not in REDUCTIONS:
-        raise ValueError(f"no batched build for {integrator!r}, {reduction!r}")
-    tag = f"{'h' if held else ''}{integrator}_{reduction}_"
-    if integrator == "rkmk4":
+    (``"rkmk4"`` or ``"lgvi"``), reference (``held``: evaluated once; ``identity``: RKMK4
+    only, held at ``R_d = I``, the args of :func:`_identity_flow_field`, or with
+    ``same_model`` those of :func:`_identity_same_flow_field`) and reduction (``"flow"``,
+    without samples, or ``"saddle"``, with samples). Builds compile on first use and are
+    cached on disk."""
+    if integrator not in INTEGRATORS or reduction not in REDUCTIONS or (identity and integrator != "rkmk4"):
+        raise ValueError(f"no batched build for {integrator!r}, {reduction!r}, identity={identity}")
+    tag = f"{('is' if same_model else 'i') if identity else 'h' if held else ''}{integrator}_{reduction}_"
+    if identity:  # the flags in the name too: Numba's cache key is the name, not the options
+        tag += "".join(sorted(x[:2] for x in IDENTITY_FASTMATH[reduction])) + "_"
+        ks = _identity_build(IDENTITY_FASTMATH[reduction], "b" + tag, same_model)
+        step = ks.rkmk4_flow_step
+    elif integrator == "rkmk4":
         ks = _build(_held_flow_field if held else _flow_field, 6, "b" + tag)
         step = ks.rkmk4_flow_step
     else:
@@ -251,11 +335,24 @@ SLICE_STEPS = 200_000
 LGVI_SLICE_STEPS = 40_000
 
 
-def _args(packed, t0: float) -> tuple[bool, tuple]:
+#: ``(R_d, q_d, q_d_dot)`` of the reference held at ``R_d = I`` (eq:des)
+_IDENTITY = ((1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+
+
+def _args(packed, t0: float, integrator: str = "rkmk4") -> tuple[dict, tuple]:
+    """The build (``batch_kernels`` keywords) and its args for the reference of ``packed``."""
     plant, model, gains, ref, r_start = packed
-    if _is_held(ref):  # the reference's state, once: the same numbers as evaluating it per step
-        return True, (plant, model, gains, _reference(float(t0), ref, r_start))
-    return False, tuple(packed)
+    if not _is_held(ref):
+        return {"held": False}, tuple(packed)
+    # the reference's state, once: the same numbers as evaluating it per step
+    rs = _reference(float(t0), ref, r_start)
+    r_d, q_d, q_d_dot, om_d, om_d_dot = rs
+    zero = _IDENTITY[2]
+    if integrator == "rkmk4" and (r_d, q_d, q_d_dot, om_d_dot) == (*_IDENTITY, zero) and om_d[:2] == zero[:2]:
+        if np.array_equal(plant, model):  # a perfect controller model (the paper's)
+            return {"held": True, "identity": True, "same_model": True}, (plant, gains, float(om_d[2]))
+        return {"held": True, "identity": True}, (plant, model, gains, float(om_d[2]))
+    return {"held": True}, (plant, model, gains, rs)
 
 
 def flow_run(
@@ -285,8 +382,8 @@ def flow_run(
     given) is asked between slices: when it returns true a :class:`KeyboardInterrupt` is
     raised.
     """
-    held, args = _args(packed, t0)
-    k = batch_kernels(integrator, held, reduction)
+    build, args = _args(packed, t0, integrator)
+    k = batch_kernels(integrator, reduction=reduction, **build)
     b = R0.shape[0]
     R = np.ascontiguousarray(np.asarray(R0, dtype=np.float64).reshape(b, 9)).copy()
     w = np.ascontiguousarray(np.asarray(w0, dtype=np.float64)).copy()
