@@ -83,6 +83,22 @@ def test_simulate_and_its_metrics_import_no_jax():
     assert res.stdout.split(maxsplit=1)[1].strip() == "[]", res.stdout
 
 
+def test_the_sampled_loop_and_its_summary_import_no_jax():
+    """`pdav simulate` on a scenario with [implementation] runs the Numba kernel: no JAX."""
+    code = (
+        "import sys, dataclasses; from pdav.integrate.sampled_loop import simulate_sampled; "
+        "from pdav.analysis.sampled_summary import sampled_summary; "
+        "from pdav.io.scenario import paper_scenario; "
+        "from pdav.model.implementation import Implementation, Actuator; "
+        "sc = dataclasses.replace(paper_scenario(), implementation=Implementation(2000.0, delay=1e-4), "
+        "actuator=Actuator(bandwidth_hz=500.0)); s = sampled_summary(simulate_sampled(sc, duration=0.05)); "
+        "print(s.samples, sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'diffrax')))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split(maxsplit=1)[1].strip() == "[]", res.stdout
+
+
 def _peaks_filtering_every_maximum(f, a, n, rel, floor_ratio, floor_bins=100):
     """The search before the early stop: the floor of every local maximum, then the
     ``rel`` threshold, then the ``n`` strongest, refined as find_peaks refines them."""

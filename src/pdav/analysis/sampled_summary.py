@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from pdav.integrate.sampled import SampledResult
+from pdav.integrate.sampled_loop import SampledResult
 from pdav.model.implementation import implementation_warnings
 
 __all__ = ["SampledSummary", "sampled_summary"]

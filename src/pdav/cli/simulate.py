@@ -105,7 +105,7 @@ def _sampled(sc: Scenario, out: Path | None, json_: bool) -> None:
     (zero-order hold, delay, actuator, gyro; docs/implementation.md), its metrics at the
     sample instants."""
     from pdav.analysis.sampled_summary import sampled_summary
-    from pdav.integrate.sampled import simulate_sampled
+    from pdav.integrate.sampled_loop import simulate_sampled
 
     res = simulate_sampled(sc)
     summary = sampled_summary(res)

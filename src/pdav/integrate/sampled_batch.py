@@ -113,8 +113,8 @@ def simulate_sampled_batch(
     kernel of :mod:`pdav.integrate.sampled_kernels`, one loop per run with its state in
     registers, on ``workers`` threads (default: the CPUs this process may use).
     """
-    from pdav.integrate.sampled import default_steps_per_sample
     from pdav.integrate.sampled_kernels import pack_run, run_packed
+    from pdav.integrate.sampled_loop import default_steps_per_sample
 
     fs, T_total = _common(scenarios, duration)
     m = default_steps_per_sample(scenarios[0]) if steps_per_sample is None else int(steps_per_sample)

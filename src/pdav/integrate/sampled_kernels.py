@@ -28,7 +28,6 @@ from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import kernel_source, sampled_source
 from pdav.model import backends, equations, layout
-from pdav.model.arrays import pack_loop
 from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 from pdav.model.implementation import Sensors, noise_samples
 from pdav.model.params import Scenario
@@ -77,9 +76,9 @@ class PackedRun(types.SimpleNamespace):
 
 def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
     """Pack the sampled loop of ``sc`` for ``n`` periods of ``steps`` RKMK4 steps each."""
-    from pdav.integrate.sampled import hold_layout
+    from pdav.integrate.sampled_loop import hold_layout
     from pdav.integrate.simulate import initial_state
-    from pdav.model.closed_loop import loop_arrays
+    from pdav.model.arrays import pack_scenario
 
     impl = sc.implementation
     act = sc.actuator
@@ -104,7 +103,7 @@ def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
     )
     lay_arr = np.array([lay.lag, lay.rate, lay.n_buffer, lay.split, lay.m1, lay.m2], dtype=np.int64)
     R0, w0 = initial_state(sc)
-    plant, model, gains, ref, r_start = pack_loop(loop_arrays(sc))
+    plant, model, gains, ref, r_start = pack_scenario(sc)  # NumPy: no JAX on this path
     return PackedRun(
         R0=np.asarray(R0, dtype=float).reshape(9),
         w0=np.asarray(w0, dtype=float),

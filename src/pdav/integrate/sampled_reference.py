@@ -57,8 +57,8 @@ def simulate_sampled_adaptive(sc: Scenario, *, duration: float, rtol: float = 1e
     ``atol`` on ``R`` and ``omega`` in rad/s). Returns a
     :class:`~pdav.integrate.sampled.SampledResult` like :func:`~pdav.integrate.sampled.simulate_sampled`
     (``steps_per_sample`` is 0: the steps are the integrator's own)."""
-    from pdav.integrate.sampled import SampledResult
     from pdav.integrate.sampled_kernels import pack_run
+    from pdav.integrate.sampled_loop import SampledResult
 
     if sc.implementation is None:
         raise ParameterError(

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from pdav.integrate.sampled import SampledResult
+from pdav.integrate.sampled_loop import SampledResult
 from pdav.plots._common import save_png, set_caption
 
 __all__ = ["sampled_run_figure", "write_sampled_run_figure"]

@@ -1,0 +1,215 @@
+"""The sampled PDAV loop without JAX: its layout, its result, and ``simulate_sampled``.
+
+What a run of the sampled loop needs before any engine: the static shape of one sample
+period (:class:`HoldLayout`), the steps per period, the result type, and the entry point
+:func:`simulate_sampled`, which runs the Numba kernel of
+:mod:`pdav.integrate.sampled_kernels` (the default) or the JAX ``lax.scan`` of
+:mod:`pdav.integrate.sampled` (imported only when asked: importing JAX costs 1-1.5 s, so
+``pdav simulate`` on a scenario with hardware imports none). Semantics:
+``docs/implementation.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from pdav.errors import ParameterError
+from pdav.model.implementation import Actuator, Implementation
+from pdav.model.params import Scenario
+
+__all__ = [
+    "HoldLayout",
+    "hold_layout",
+    "default_steps_per_sample",
+    "SampledEngine",
+    "SAMPLED_ENGINES",
+    "SampledResult",
+    "simulate_sampled",
+]
+
+
+class HoldLayout(NamedTuple):
+    """The static shape of one sample period (hashable: a jit static argument).
+
+    ``lag``/``rate``: whether the actuator has a lag / a rate limit; ``n_buffer``: commands
+    in flight, ``ceil(delay / T)``; ``split``: whether the delay's fraction ``f`` of a
+    period is nonzero (two sub-intervals); ``m1``, ``m2``: RKMK4 steps on ``[0, f)`` and on
+    ``[f, T)`` (``m1 = 0`` without a split).
+    """
+
+    lag: bool
+    rate: bool
+    n_buffer: int
+    split: bool
+    m1: int
+    m2: int
+
+    @property
+    def memory(self) -> bool:
+        """Whether the actuator has a state ``z``."""
+        return self.lag or self.rate
+
+
+def hold_layout(
+    impl: Implementation, act: Actuator | None, steps: int, *, lag: bool | None = None
+) -> HoldLayout:
+    """The :class:`HoldLayout` for ``impl`` and ``act`` with ``steps`` RKMK4 steps per period.
+
+    The steps are shared between the two sub-intervals in proportion to their lengths (at
+    least one each), so the step is about ``T / steps`` throughout.
+    """
+    if steps < 1:
+        raise ParameterError("steps per sample", steps, "must be a positive integer")
+    n, f = impl.delay_periods
+    split = f > 0.0
+    n_buffer = n + 1 if split else n
+    has_lag = (act is not None and act.bandwidth_hz is not None) if lag is None else lag
+    has_rate = act is not None and act.rate_limit is not None
+    if split:
+        m1 = min(steps - 1, max(1, round(steps * f / impl.period))) if steps > 1 else 1
+        m2 = max(1, steps - m1)
+    else:
+        m1, m2 = 0, steps
+    return HoldLayout(has_lag, has_rate, n_buffer, split, m1, m2)
+
+
+#: Engines of :func:`simulate_sampled`.
+SampledEngine = Literal["numba", "jax"]
+SAMPLED_ENGINES: tuple[str, ...] = ("numba", "jax")
+
+
+def default_steps_per_sample(sc: Scenario) -> int:
+    """RKMK4 steps per sample period: ``ceil(T / integrator.step)``, at least 4."""
+    return max(4, math.ceil(sc.implementation.period / sc.integrator.step - 1e-9))
+
+
+@dataclass(frozen=True)
+class SampledResult:
+    """A run of the sampled loop, recorded at the sample instants ``t_k = k T``.
+
+    Attributes:
+        t: (n+1,) s. R: (n+1, 3, 3). omega: (n+1, 3) rad/s, true body rate.
+        Psi: (n+1,) eq:psi of the true state. e_omega: (n+1, 3) rad/s, true eq:eo.
+        u: (n, 3) N m, the command ``u_k`` computed at ``t_k``.
+        torque: (n, 3) N m, the torque on the body at ``t_k`` (after actuator and delay).
+        torque_peak: (n, 3) N m, the largest ``|torque|`` per axis over ``[t_k, t_{k+1}]``
+        (at ``t_k``, ``t_k + f`` or ``t_{k+1}``: the actuator moves monotonically toward
+        each held command).
+        omega_meas: (n, 3) rad/s, the gyro reading at ``t_k``.
+        steps_per_sample, wall_time (s, compilation excluded).
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    Psi: np.ndarray
+    e_omega: np.ndarray
+    u: np.ndarray
+    torque: np.ndarray
+    torque_peak: np.ndarray
+    omega_meas: np.ndarray
+    steps_per_sample: int
+    wall_time: float
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the state stopped being finite or the pointing error reached ``Psi >= 1``
+        (90 degrees off)."""
+        return bool(not np.all(np.isfinite(self.Psi)) or np.nanmax(self.Psi) >= 1.0)
+
+    def to_dict(self) -> dict:
+        """Summary numbers (JSON-ready)."""
+        psi = self.Psi[np.isfinite(self.Psi)]
+        return {
+            "samples": int(self.t.size - 1),
+            "sample_rate_hz": float(self.scenario.implementation.sample_rate),
+            "duration_s": float(self.t[-1]),
+            "steps_per_sample": self.steps_per_sample,
+            "max_Psi": float(psi.max()) if psi.size else math.nan,
+            "final_Psi": float(self.Psi[-1]),
+            "max_abs_torque": self.torque_peak.max(axis=0) if self.torque.size else np.zeros(3),
+            "diverged": self.diverged,
+            "wall_time_s": self.wall_time,
+        }
+
+    def to_xarray(self):
+        import xarray as xr
+
+        n = self.u.shape[0]
+        ax = ["x", "y", "z"]
+        return xr.Dataset(
+            {
+                "Psi": (("t",), self.Psi),
+                "omega": (("t", "axis"), self.omega),
+                "e_omega": (("t", "axis"), self.e_omega),
+                "R": (("t", "row", "col"), self.R),
+                "u": (("t_cmd", "axis"), self.u),
+                "torque": (("t_cmd", "axis"), self.torque),
+                "torque_peak": (("t_cmd", "axis"), self.torque_peak),
+                "omega_meas": (("t_cmd", "axis"), self.omega_meas),
+            },
+            coords={"t": self.t, "t_cmd": self.t[:n], "axis": ax},
+            attrs={"sample_rate_hz": float(self.scenario.implementation.sample_rate),
+                   "delay_s": float(self.scenario.implementation.delay),
+                   "steps_per_sample": self.steps_per_sample},
+        )  # fmt: skip
+
+
+def simulate_sampled(
+    sc: Scenario,
+    *,
+    duration: float | None = None,
+    steps_per_sample: int | None = None,
+    sample_rate: float | None = None,
+    engine: SampledEngine = "numba",
+) -> SampledResult:
+    """Simulate the sampled loop of ``sc`` over ``duration`` s (default: the reference).
+
+    ``steps_per_sample`` RKMK4 steps per period (default :func:`default_steps_per_sample`);
+    ``sample_rate`` (Hz) overrides the scenario's. The run starts with no command in flight
+    and the actuator at rest (``z = 0``). ``engine``: ``"numba"`` (the compiled kernel of
+    :mod:`pdav.integrate.sampled_kernels`, fast) or ``"jax"`` (the ``lax.scan`` of
+    :mod:`pdav.integrate.sampled`, the form that :mod:`pdav.analysis.sampling`
+    differentiates); the two agree to rounding.
+    Raises :class:`ParameterError` without an ``[implementation]`` section.
+    """
+    impl = sc.implementation
+    if impl is None:
+        raise ParameterError(
+            "[implementation]", None, "the sampled loop needs a sample_rate (add the section)"
+        )
+    if engine not in SAMPLED_ENGINES:
+        raise ParameterError("engine", engine, f"must be one of {', '.join(SAMPLED_ENGINES)}")
+    if sample_rate is not None:
+        impl = Implementation(sample_rate=sample_rate, delay=impl.delay)
+        sc = _with_implementation(sc, impl)
+    T_total = sc.reference.duration if duration is None else float(duration)
+    if not (math.isfinite(T_total) and T_total > 0.0):
+        raise ParameterError("duration", duration, "must be positive and finite (s)")
+    m = default_steps_per_sample(sc) if steps_per_sample is None else int(steps_per_sample)
+    lay = hold_layout(impl, sc.actuator, m)
+    n = int(math.ceil(T_total * impl.sample_rate - 1e-9))
+    if engine == "numba":
+        from pdav.integrate.sampled_kernels import pack_run, run_packed
+
+        row = pack_run(sc, n, m)
+        tic = time.perf_counter()
+        R, w, psi, e_w, u, tau, tpk, w_m, _ = (x[0] for x in run_packed([row], n, workers=1))
+        wall = time.perf_counter() - tic
+        return SampledResult(sc, np.arange(n + 1) * impl.period, R.reshape(n + 1, 3, 3), w, psi, e_w,
+                             u, tau, tpk, w_m, m, wall)  # fmt: skip
+    from pdav.integrate.sampled import _simulate_jax
+
+    return _simulate_jax(sc, n, m, lay)
+
+
+def _with_implementation(sc: Scenario, impl: Implementation) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(sc, implementation=impl)
