@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import typer
@@ -23,6 +24,7 @@ def reproduce_command(
     from pdav.analysis.campaign import is_campaign
     from pdav.report import reproduce
     from pdav.report.studies import STUDIES, study_weights
+    from pdav.report.workers import report_workers
 
     studies = dict(STUDIES)
     if is_campaign(scenario):  # a scenario with [dispersions]: its Monte Carlo section too
@@ -45,25 +47,48 @@ def reproduce_command(
 
         w["montecarlo"] = COST_PER_SIMULATED_S * camp.settings.samples * camp.duration
     scale = 100.0 / max(sum(w.values()), 1e-9)
-    start_at, at = {}, 0.0
-    for name in studies:
-        start_at[name] = at
-        at += w[name] * scale
+    # the share of each study done; studies may run two at a time (pdav.report.workers),
+    # so the bar shows the sum of the shares, whatever their order
+    share = dict.fromkeys(studies, 0.0)
+    running: list[str] = []
+    lock = threading.Lock()  # the callbacks come from the workers' queue thread too
+    workers = report_workers()
     progress = progress_bar(console, "%", transient=False)
     with progress:
         task = progress.add_task("reproducing", total=100.0)
 
+        def show() -> None:  # under the lock
+            done_pct = sum(share[n] * w[n] for n in studies) * scale
+            progress.update(task, description=", ".join(running) or "report", completed=done_pct)
+
         def start(name: str) -> None:
-            progress.update(task, description=name, completed=start_at[name])
+            with lock:
+                running.append(name)
+                show()
 
         def step(name: str, done: int, total: int) -> None:
-            frac = min(max(done / total, 0.0), 1.0) if total else 0.0
-            progress.update(task, completed=start_at[name] + frac * w[name] * scale)
+            with lock:
+                share[name] = min(max(done / total, 0.0), 1.0) if total else 0.0
+                show()
 
         def done(name: str, cached: bool, seconds: float) -> None:
             how = "reused from cache" if cached else f"computed in {seconds:.1f} s"
             progress.console.print(f"{name}: {how}")
-            progress.update(task, completed=start_at[name] + w[name] * scale)
+            with lock:
+                share[name] = 1.0
+                if name in running:
+                    running.remove(name)
+                show()
 
-        res = reproduce(sc, out, studies, on_start=start, on_step=step, on_done=done, use_cache=not no_cache)
+        res = reproduce(
+            sc,
+            out,
+            studies,
+            on_start=start,
+            on_step=step,
+            on_done=done,
+            use_cache=not no_cache,
+            workers=workers,
+            weights=w,
+        )
     console.print(f"wrote {res.out / 'report.html'} and {res.out / 'summary.json'}")

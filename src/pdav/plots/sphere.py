@@ -23,6 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import path as mpath  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
@@ -95,32 +96,81 @@ def _draw_sphere(ax, elev: float, azim: float) -> None:
     for lon in np.deg2rad(np.arange(0, 180, 30)):
         for s in (1.0, -1.0):
             lines.append(np.stack([s * np.cos(b) * np.cos(lon), s * np.cos(b) * np.sin(lon), np.sin(b)], -1))
+    segs = []
     for pts in lines:
         xy, depth = project(pts, elev, azim)
-        seg = _segments(xy)[(depth[:-1] >= 0.0) & (depth[1:] >= 0.0)]
-        ax.add_collection(LineCollection(seg, colors="0.8", linewidths=0.4, zorder=1))
+        segs.append(_segments(xy)[(depth[:-1] >= 0.0) & (depth[1:] >= 0.0)])
+    # one collection, the lines in the order they were drawn one collection each
+    ax.add_collection(
+        _segment_collection(np.concatenate(segs), colors="0.8", linewidths=0.4, zorder=1), autolim=False
+    )
+
+
+def _segment_collection(seg: np.ndarray, **kwargs) -> LineCollection:
+    """A :class:`LineCollection` of the segments ``seg`` (M, 2, 2), built without
+    :class:`~matplotlib.path.Path`'s per-segment checks.
+
+    The sphere figures draw about 4e5 two-point segments (one per sample, so that each has
+    its own colour); the checked constructor costs about 8 us a segment, a third of the
+    manifold figures' time. The paths made here equal the checked constructor's (same
+    vertices, no codes, the same simplification settings, copied from one checked path),
+    so the picture is the same. Both the constructor and ``_paths`` are matplotlib's
+    internals (stable since 2.x); where the constructor is missing, the checked one is used.
+    """
+    lc = LineCollection([], **kwargs)
+    if len(seg) == 0:
+        return lc
+    seg = np.ascontiguousarray(seg, dtype=float)
+    first = mpath.Path(seg[0])
+    fast = getattr(mpath.Path, "_fast_from_codes_and_verts", None)
+    if fast is None:
+        lc.set_segments(seg)
+    else:
+        # LineCollection.set_paths is set_segments, which would check each path again
+        lc._paths = [first, *(fast(v, None, first) for v in seg[1:])]
+        lc.stale = True
+    return lc
 
 
 def _draw_paths(ax, q: np.ndarray, spin: np.ndarray, elev: float, azim: float, norm, cmap) -> None:
-    """Paths ``q`` (N, n, 3) coloured by ``spin`` (N, n); far-side parts faded and dashed."""
+    """Paths ``q`` (N, n, 3) coloured by ``spin`` (N, n); far-side parts faded and dashed.
+
+    One collection for the far-side parts of every path and one for the near-side parts,
+    each path's segments in order after the previous path's (the order separate
+    collections per path were drawn in: far sides below near sides by zorder, then by path).
+    """
     cm = plt.get_cmap(cmap)
+    back, back_c, near, near_c, starts = [], [], [], [], []
     for k in range(q.shape[0]):
         xy, depth = project(q[k], elev, azim)
         seg = _segments(xy)
         colour = cm(norm(0.5 * (spin[k, :-1] + spin[k, 1:])))
         front = (depth[:-1] >= 0.0) & (depth[1:] >= 0.0)
-        ax.add_collection(
-            LineCollection(
-                seg[~front],
-                colors=colour[~front],
-                linewidths=0.8,
-                alpha=0.3,
-                linestyles=(0, (2, 2)),
-                zorder=2,
-            )
-        )
-        ax.add_collection(LineCollection(seg[front], colors=colour[front], linewidths=1.4, zorder=3))
-        xy0, d0 = project(q[k, 0], elev, azim)
+        back.append(seg[~front])
+        back_c.append(colour[~front])
+        near.append(seg[front])
+        near_c.append(colour[front])
+        starts.append(project(q[k, 0], elev, azim))
+    if not starts:
+        return
+    # autolim=False: every panel sets its limits itself, so the data extents (a pass over
+    # every segment) are not needed
+    ax.add_collection(
+        _segment_collection(
+            np.concatenate(back),
+            colors=np.concatenate(back_c),
+            linewidths=0.8,
+            alpha=0.3,
+            linestyles=(0, (2, 2)),
+            zorder=2,
+        ),
+        autolim=False,
+    )
+    ax.add_collection(
+        _segment_collection(np.concatenate(near), colors=np.concatenate(near_c), linewidths=1.4, zorder=3),
+        autolim=False,
+    )
+    for xy0, d0 in starts:
         ax.plot(*xy0, "o", ms=3, color="k", alpha=1.0 if d0 >= 0 else 0.3, zorder=4)
 
 

@@ -236,6 +236,43 @@ def _reproduce_parallel(
 ) -> dict[str, Section]:
     """The studies of :func:`reproduce` in worker processes: the cached ones are restored
     first (here, verified as always), the rest computed in the workers, largest first."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    # the page's PNGs of each finished study are made here meanwhile (render_report then
+    # only looks them up): the page is otherwise 1.5 s of work after the last study
+    ahead = ThreadPoolExecutor(1, thread_name_prefix="pdav-page-png")
+    from pdav.report.html import plotlyjs_payload
+
+    ahead.submit(plotlyjs_payload)
+    try:
+        by_name = _run_parallel(
+            sc, out, stage, studies, key_of, workers, weights, use_cache, cached, seconds,
+            on_start, on_done, on_step, lambda sec: ahead.submit(_prepare_pngs, stage, sec),
+        )  # fmt: skip
+    except BaseException:
+        ahead.shutdown(wait=True, cancel_futures=True)
+        raise
+    ahead.shutdown(wait=True)
+    return by_name
+
+
+def _prepare_pngs(stage: Path, sec: Section) -> None:
+    from pdav.report.html import prepare_page_pngs
+
+    paths = []
+    for f in sec.figures:
+        try:
+            if f.path.endswith(".png"):
+                paths.append(stage / check_plain_name(f.path, "report figure"))
+        except PdavError:  # render_report says so
+            pass
+    prepare_page_pngs(paths)
+
+
+def _run_parallel(
+    sc, out, stage, studies, key_of, workers, weights, use_cache, cached, seconds, on_start, on_done, on_step,
+    ahead,
+) -> dict[str, Section]:  # fmt: skip
     import threading
 
     from pdav.report.workers import picklable, run_in_workers
@@ -251,6 +288,7 @@ def _reproduce_parallel(
             continue
         seconds[name] = time.perf_counter() - tic
         by_name[name] = sec
+        ahead(sec)
         if on_start:  # once per study, as in-process: computed ones when they begin
             on_start(name)
         if on_done:
@@ -279,6 +317,7 @@ def _reproduce_parallel(
         sec = _show_every_png(sec, stage, written)
         _store_cache(stage / CACHE / key_of[name], stage, sec, written)
         by_name[name] = sec
+        ahead(sec)
         seconds[name] = time.perf_counter() - begun[name]
         if on_done:
             on_done(name, False, seconds[name])

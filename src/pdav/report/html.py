@@ -14,6 +14,7 @@ Content-Security-Policy (no ``'unsafe-inline'`` for scripts).
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import html
 import json
@@ -67,7 +68,39 @@ _LOADER = (
 )
 
 
+#: page PNGs made ahead (:func:`prepare_page_pngs`), by path and the file's identity
+_PAGE_PNGS: dict[tuple[str, int, int, int], bytes] = {}
+
+
+def _identity(path: Path) -> tuple[str, int, int, int]:
+    st = path.stat()
+    return (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def prepare_page_pngs(paths) -> None:
+    """Make the page versions of the PNGs ``paths`` now (``pdav reproduce`` does so while
+    other studies still run) so that :func:`render_report` only looks them up; an entry is
+    used only for the same file (path, inode, size and modification time unchanged)."""
+    for p in paths:
+        p = Path(p)
+        try:
+            key = _identity(p)
+        except OSError:
+            continue
+        if key not in _PAGE_PNGS:
+            _PAGE_PNGS[key] = _make_page_png(p)
+
+
 def _page_png(path: Path) -> bytes:
+    """The PNG as embedded in the page (:func:`_make_page_png`), made ahead or now."""
+    try:
+        made = _PAGE_PNGS.pop(_identity(path), None)
+    except OSError:
+        made = None
+    return made if made is not None else _make_page_png(path)
+
+
+def _make_page_png(path: Path) -> bytes:
     """The PNG as embedded in the page: reduced to a 256-colour palette (the figures are
     line art on white, which a palette keeps; about 4x smaller), unless that is not smaller.
     The full-colour file stays in the report folder."""
@@ -84,6 +117,15 @@ def _page_png(path: Path) -> bytes:
         return raw
     small = buf.getvalue()
     return small if len(small) < len(raw) else raw
+
+
+@functools.cache
+def plotlyjs_payload() -> str:
+    """The plotly library as the page carries it (gzip, base64; the same for one plotly
+    version, so made once per process)."""
+    from plotly.offline import get_plotlyjs
+
+    return _gzip_b64(get_plotlyjs())
 
 
 def _gzip_b64(text: str) -> str:
@@ -163,9 +205,6 @@ def _rows_table(rows) -> list[str]:
 
 def render_report(out: Path, sections: list[Section], meta: dict) -> str:
     """The HTML text of the report for ``sections`` whose files lie under ``out``."""
-    from plotly.offline import get_plotlyjs
-
-    plotlyjs = get_plotlyjs()
     # plotly.js is run by the loader (eval of the inflated text) and builds some functions
     # at run time, hence 'unsafe-eval'; inline scripts run only if their hash is listed
     csp = (
@@ -176,7 +215,7 @@ def render_report(out: Path, sections: list[Section], meta: dict) -> str:
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         f"<meta http-equiv='Content-Security-Policy' content=\"{csp}\">",
         f"<title>pdav report: {_esc(meta.get('title', ''))}</title><style>{_CSS}</style>",
-        f"<script type='application/octet-stream' id='pdav-plotlyjs'>{_gzip_b64(plotlyjs)}</script>",
+        f"<script type='application/octet-stream' id='pdav-plotlyjs'>{plotlyjs_payload()}</script>",
         "</head><body>",
         f"<h1>{_esc(meta.get('title', 'pdav report'))}</h1>",
         f"<p>{_esc(meta.get('subtitle', ''))}</p>",
@@ -207,4 +246,5 @@ def render_report(out: Path, sections: list[Section], meta: dict) -> str:
         if s.files:
             parts.append("<p>Data: " + ", ".join(f"<code>{_esc(p)}</code>" for p in s.files) + "</p>")
     parts.append(f"<script>{_LOADER}</script></body></html>")
+    _PAGE_PNGS.clear()  # what was made ahead and not shown is not kept
     return "\n".join(parts)

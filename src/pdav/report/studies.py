@@ -40,16 +40,20 @@ SCENARIO_FILE = "scenario.toml"
 Progress = Callable[[int, int], None]
 
 #: what each study costs, ``(fixed s, s per simulated s at h = 5 us)``, measured with
-#: `pdav reproduce` on 2 shared cores (16 Dec 2026): simulate 6.9 s at 1.1 s of manoeuvre
-#: and 28.4 s at 4.5 s; frequency 5.0 s and 18.3 s; linearize 17-19 s; manifold 35-47 s;
-#: implementing 8.6-9.1 s at 4.5 s (its torque-margin runs grow with the manoeuvre).
-#: The one progress bar weighs the studies by these, so its ETA holds.
+#: `pdav reproduce --no-cache` on 2 shared cores (16 Dec 2026, warm on-disk Numba and JAX
+#: caches, each study in a worker process, CPU seconds): simulate 5.2 s at 4.5 s of
+#: manoeuvre (in process, warm: 1.6 s at 1.1 s and 2.8 s at 4.5 s), frequency 2.2 s (0.75 s
+#: and 1.4 s), linearize 4.7 s, manifold 11.7 s, implementing 8.6 s at 4.5 s; a study's
+#: first in its process pays the imports (about 1-2 s). With one BLAS thread per worker
+#: (pdav.report.workers.WORKER_ENV), one run: 2.6, 1.9, 2.7, 11.4 and 10.4 s; wall 16.6 s
+#: for the whole report (28 s in one process). The one progress bar weighs the
+#: studies by these, so its ETA holds, and the workers take the largest first.
 STUDY_COST = {
-    "simulate": (1.5, 6.0),
-    "linearize": (18.0, 0.0),
-    "frequency": (1.0, 3.8),
-    "manifold": (42.0, 0.0),
-    "implementing": (8.0, 0.2),
+    "simulate": (3.6, 0.35),
+    "linearize": (4.7, 0.0),
+    "frequency": (1.4, 0.19),
+    "manifold": (11.7, 0.0),
+    "implementing": (7.7, 0.2),
 }
 
 
