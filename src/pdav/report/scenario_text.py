@@ -13,7 +13,6 @@ on everything.
 from __future__ import annotations
 
 import dataclasses
-import math
 import shlex
 from collections.abc import Iterable
 from functools import lru_cache
@@ -213,43 +212,12 @@ def _hardware_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)  # an integer stays one (a seed must be)
-    if isinstance(v, float):
-        f = float(v)
-        if not math.isfinite(f):
-            raise ValueError(f"{v!r} cannot be written to a scenario file")
-        return repr(f)
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-
-
 def scenario_toml(sc: Scenario) -> str:
-    """The resolved scenario as a scenario file (:func:`pdav.io.scenario.load_scenario` reads it back)."""
-    from pdav.io.scenario import scenario_to_dict
+    """The resolved scenario as a scenario file (:func:`pdav.io.scenario.load_scenario` reads it
+    back), with a header saying where it comes from (:func:`pdav.io.scenario.scenario_toml`)."""
+    from pdav.io.scenario import scenario_toml as write_toml
 
-    d = scenario_to_dict(sc)
-    lines = ["# the resolved scenario of this report (pdav reproduce wrote it)"]
-    sections = ("plant", "controller_model", "gains", "reference", "integrator", "initial")
-    for section in (*sections, "implementation", "actuator", "sensors"):
-        if section not in d:
-            continue
-        lines.append(f"\n[{section}]")
-        for key, value in d[section].items():
-            if value is None:
-                continue
-            if section == "reference" and key == "segments":
-                segs = ",\n".join("  " + _toml_value(s) for s in value)
-                lines.append(f"segments = [\n{segs},\n]" if value else "segments = []")
-                continue
-            lines.append(f"{key} = {_toml_value(value)}")
-    return "\n".join(lines) + "\n"
+    return write_toml(sc, "the resolved scenario of this report (pdav reproduce wrote it)")
 
 
 @dataclasses.dataclass(frozen=True)
