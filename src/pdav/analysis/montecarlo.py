@@ -43,7 +43,8 @@ from pdav.analysis.campaign import (
     load_campaign,
     parse_campaign,
 )
-from pdav.errors import IntegrationError, ParameterError, PdavError, ScenarioError
+from pdav.analysis.sweep import BadChunkError
+from pdav.errors import IntegrationError, ParameterError, PdavError
 from pdav.io.scenario import scenario_toml
 from pdav.model.dispersions import Specification
 from pdav.model.params import Scenario
@@ -305,41 +306,21 @@ def _chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Data
     return ds
 
 
-class _BadChunkError(Exception):
-    """A stored chunk failed verification: recompute it (the reason is the message)."""
-
-
 def _load_chunk(path: Path, digest: str, indices: tuple[int, ...]) -> xr.Dataset | None:
-    """The verified chunk at ``path``, ``None`` if absent or of a shorter campaign."""
-    from pdav.analysis.sweep import chunk_checksum
+    """The verified chunk at ``path`` (:func:`pdav.analysis.sweep.load_chunk`), ``None`` if
+    absent or of a shorter campaign; the first samples of a longer campaign's chunk."""
+    from pdav.analysis.sweep import load_chunk
 
-    if path.is_symlink():
-        raise _BadChunkError("a symbolic link")
-    if not path.exists():
+    ds = load_chunk(path, digest, "campaign (digest differs)")
+    if ds is None:
         return None
-    if path.is_dir():
-        raise ScenarioError(f"{str(path)[:100]} is a folder, not a chunk: remove it and rerun")
-    try:
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            ds = ds.load()
-        stored = ds.attrs.get("checksum")
-        ok = stored is not None and chunk_checksum(ds) == stored
-    except Exception as e:  # truncated, empty or garbage files fail in HDF5 in many ways
-        raise _BadChunkError(f"unreadable ({type(e).__name__})") from None
-    if not ok:
-        raise _BadChunkError("checksum mismatch" if stored is not None else "no checksum")
-    if ds.attrs.get("digest") != digest:
-        raise ScenarioError(
-            f"{str(path)[:100]} belongs to a different campaign (digest differs); "
-            "use another --out folder or delete its chunks/"
-        )
     got = tuple(int(i) for i in ds["index"].values)
     if got != indices:
         if got == indices[: len(got)]:  # the last chunk of a campaign with fewer samples
             return None
         if got[: len(indices)] == indices:  # the last chunk of a campaign with more samples
             return ds.isel(index=slice(0, len(indices)))
-        raise _BadChunkError("its samples are not this chunk's")
+        raise BadChunkError("its samples are not this chunk's")
     return ds
 
 
@@ -575,7 +556,7 @@ def run_montecarlo(
             path = chunks_dir / f"chunk_{k:05d}.nc"
             try:
                 ds = _load_chunk(path, digest, idx)
-            except _BadChunkError as e:
+            except BadChunkError as e:
                 bad.append(f"{path.name}: {e}")
                 if path.is_symlink():
                     path.unlink()

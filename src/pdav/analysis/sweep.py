@@ -457,15 +457,16 @@ def chunk_checksum(ds: xr.Dataset) -> str:
     return h.hexdigest()
 
 
-class _BadChunkError(Exception):
+class BadChunkError(Exception):
     """A stored chunk failed verification (the reason is the message): recompute it."""
 
 
-def _load_chunk(path: Path, digest: str) -> xr.Dataset | None:
-    """The verified chunk at ``path``; ``None`` if there is none; :class:`_BadChunkError` if it
-    fails verification; ScenarioError if it is a good chunk of another sweep."""
+def load_chunk(path: Path, digest: str, owner: str = "sweep (spec digest differs)") -> xr.Dataset | None:
+    """The verified chunk at ``path``; ``None`` if there is none; :class:`BadChunkError` if it
+    fails verification (a link, unreadable, no or a wrong checksum); ScenarioError if it is a
+    good chunk of another ``owner`` (sweeps and Monte Carlo campaigns share this check)."""
     if path.is_symlink():
-        raise _BadChunkError("a symbolic link")
+        raise BadChunkError("a symbolic link")
     if not path.exists():
         return None
     if path.is_dir():
@@ -476,12 +477,12 @@ def _load_chunk(path: Path, digest: str) -> xr.Dataset | None:
         stored = ds.attrs.get("checksum")
         ok = stored is not None and chunk_checksum(ds) == stored
     except Exception as e:  # truncated, empty or garbage files fail in HDF5 in many ways
-        raise _BadChunkError(f"unreadable ({type(e).__name__})") from None
+        raise BadChunkError(f"unreadable ({type(e).__name__})") from None
     if not ok:
-        raise _BadChunkError("checksum mismatch" if stored is not None else "no checksum")
+        raise BadChunkError("checksum mismatch" if stored is not None else "no checksum")
     if ds.attrs.get("digest") != digest:
         raise ScenarioError(
-            f"{str(path)[:100]} belongs to a different sweep (spec digest differs); "
+            f"{str(path)[:100]} belongs to a different {owner}; "
             "use another --out folder or delete its chunks/"
         )
     return ds
@@ -525,8 +526,8 @@ def run_sweep(
     for k in range(len(groups)):
         path = _chunk_path(out, k)
         try:
-            ds = _load_chunk(path, digest)
-        except _BadChunkError as e:
+            ds = load_chunk(path, digest)
+        except BadChunkError as e:
             bad.append(f"{path.name}: {e}")
             if path.is_symlink():  # pdav's own chunks folder: the link goes, not its target
                 os.unlink(path)
