@@ -250,5 +250,3 @@ def _compiled(lay: HoldLayout, n: int, shapes):
     tree, leaves = shapes
     abstract = jax.tree_util.tree_unflatten(tree, [jax.ShapeDtypeStruct(s, d) for s, d in leaves])
     return _run.lower(*abstract, lay=lay, n_samples=n).compile()
-
-
