@@ -247,3 +247,34 @@ def test_basin_and_sweep_on_separate_processes_match_in_process(dask_processes, 
     b = _run(["sweep", str(spec), "--scheduler", "none", "--out", str(tmp_path / "b"), "--json"], capsys)
     assert a["computed_chunks"] == b["computed_chunks"] == 2
     assert a["results"] == b["results"] and a["fraction_converged"] == b["fraction_converged"]
+
+
+CAMPAIGN = """
+[campaign]
+samples = 4
+seed = 3
+chunk_samples = 2
+duration = 0.02
+steps_per_sample = 10
+[implementation]
+sample_rate = 4000.0
+[sensors]
+gyro_noise_density = 1e-3
+[dispersions]
+"plant.inertia_moments" = { distribution = "normal", std = 0.02, apply = "relative" }
+[specification]
+max_torque = 1.0
+"""
+
+
+def test_montecarlo_on_separate_processes_matches_in_process(dask_processes, tmp_path, capsys):
+    """A campaign's chunks computed by a worker process equal those computed here, noise
+    included (each sample's seeds come from the campaign seed and its index alone)."""
+    f = tmp_path / "camp.toml"
+    f.write_text(CAMPAIGN)
+    a = _run(["montecarlo", "--scenario", str(f), "--scheduler", dask_processes, "--out", str(tmp_path / "a"),
+              "--json"], capsys)  # fmt: skip
+    b = _run(["montecarlo", "--scenario", str(f), "--out", str(tmp_path / "b"), "--json"], capsys)
+    assert a["computed_chunks"] == b["computed_chunks"] == 2
+    for key in ("probability_meeting_spec", "confidence_interval", "pass_rates", "metrics", "worst"):
+        assert a[key] == b[key], key
