@@ -136,11 +136,15 @@ def basin_report(
     client: object | None = None,
     scheduler: str = "none",
     progress: Callable[[int, int], None] | None = None,
+    startup_s: float = 0.0,
 ) -> BasinReport:
-    """:func:`pdav.analysis.basin.convergence_map` and its Psi(0) statistics."""
+    """:func:`pdav.analysis.basin.convergence_map` and its Psi(0) statistics.
+
+    ``startup_s``: seconds spent before the call that count in the wall time (the CLI passes
+    what starting its Dask cluster took, so a distributed run's start-up is counted)."""
     from pdav.analysis.basin import convergence_map, psi0_statistics
 
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - startup_s
     ds = convergence_map(
         sc, points, spins, settings, keep_reference=keep_reference, client=client, progress=progress
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import typer
@@ -107,7 +108,9 @@ def basin_command(
         chunk_size=min(chunk, total),
     )
     console = Console(stderr=True)
+    started = time.perf_counter()
     with open_client(scheduler, n_workers=workers) as client, progress_bar(console) as bar:
+        startup = time.perf_counter() - started  # a cluster's start counts in the wall time too
         task = bar.add_task("integrating", total=total)
         rep = basin_report(
             sc,
@@ -117,6 +120,7 @@ def basin_command(
             keep_reference=keep_reference,
             client=client,
             scheduler=scheduler,
+            startup_s=startup,
             progress=lambda done, total: bar.update(task, completed=done),
         )
 
