@@ -67,18 +67,14 @@ TRACED = "traced"
 
 @functools.cache
 def _code_key() -> str:
-    """What a traced program depends on besides its inputs: pdav's source (every module, so
-    a change in any function it calls is seen), JAX's version, the float64 switch and the
-    platform it is lowered for (a CPU program does not run on a GPU)."""
-    import jaxlib
+    """What a traced program depends on besides its inputs: pdav's source and the versions
+    of the libraries (:func:`pdav._version.code_digest`: every module, so a change in any
+    function it calls is seen), the float64 switch and the platform it is lowered for (a CPU
+    program does not run on a GPU)."""
+    from pdav._version import code_digest
 
-    conf = f"{jax.__version__} {jaxlib.__version__} {jax.config.jax_enable_x64} {jax.default_backend()}"
-    h = hashlib.sha256(conf.encode())
-    root = Path(__file__).resolve().parent
-    for p in sorted(root.rglob("*.py")):
-        h.update(p.relative_to(root).as_posix().encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()
+    conf = f"{code_digest()} {jax.config.jax_enable_x64} {jax.default_backend()}"
+    return hashlib.sha256(conf.encode()).hexdigest()
 
 
 @functools.cache

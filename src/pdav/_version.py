@@ -1,14 +1,18 @@
 """pdav's version, in one place: pyproject.toml reads it from here (setuptools ``attr``)."""
 
+import functools
+
 __version__ = "0.1.0"
 
 
+@functools.cache
 def code_digest() -> str:
     """A hash of pdav's own source and the versions of the libraries that compute results.
 
     The version number alone would let an edited (for example editable-installed) pdav
     serve results its current code would not produce. Caches whose entries are numbers
-    (the report's studies, Monte Carlo chunks) key them by it.
+    (the report's studies, Monte Carlo chunks, JAX's traced programs) key them by it.
+    Computed once per process (it reads every source file).
     """
     import hashlib
     from importlib.metadata import PackageNotFoundError, version
