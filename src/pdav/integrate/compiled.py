@@ -133,41 +133,50 @@ _mat9 = _NB.mat9
 
 
 @_jit_inline
-def _flow_field(t, R, w, args):
-    """The closed loop with aux ``(d_desired, d_saddle, Psi)`` (eq:dmet, eq:psi)."""
-    plant, model, gains, ref, r_start = args
-    r_d, q_d, q_d_dot, om_d, om_d_dot = _reference(t, ref, r_start)
+def _flow_at(R, w, plant, model, gains, rs):
+    """The closed loop at the reference state ``rs`` with aux ``(d_desired, d_saddle, Psi)``
+    (eq:dmet, eq:psi)."""
+    r_d, q_d, q_d_dot, om_d, om_d_dot = rs
     wdot, psi, _, _ = _closed_loop_at(R, w, plant, model, gains, r_d, q_d, q_d_dot, om_d, om_d_dot)
     return wdot, _flow_distances(R, w, q_d, om_d, psi)
 
 
 @_jit_inline
+def _flow_field(t, R, w, args):
+    """:func:`_flow_at` at the reference of time ``t``."""
+    plant, model, gains, ref, r_start = args
+    return _flow_at(R, w, plant, model, gains, _reference(t, ref, r_start))
+
+
+@_jit_inline
 def _held_flow_field(t, R, w, args):
-    """:func:`_flow_field` for a reference that does not move: its state is evaluated once,
+    """:func:`_flow_at` for a reference that does not move: its state is evaluated once,
     before the loop (``args = (plant, model, gains, (R_d, q_d, q_d_dot, omega_d, omega_d_dot))``)."""
     plant, model, gains, rs = args
+    return _flow_at(R, w, plant, model, gains, rs)
+
+
+@_jit_inline
+def _torque_at(R, w, plant, model, gains, rs):
+    """The LGVI's applied torque ``u + M_p + S(d e3)(F_p - m g R^T E3)`` (eq:u_1, eq:eom_1;
+    :func:`pdav.integrate.lgvi.closed_loop_torque`) with the aux of :func:`_flow_at`."""
     r_d, q_d, q_d_dot, om_d, om_d_dot = rs
-    wdot, psi, _, _ = _closed_loop_at(R, w, plant, model, gains, r_d, q_d, q_d_dot, om_d, om_d_dot)
-    return wdot, _flow_distances(R, w, q_d, om_d, psi)
+    u, err = _control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return _add(u, _external_torque(plant, R)), _flow_distances(R, w, q_d, om_d, err[0])
 
 
 @_jit
 def _flow_torque(t, R, w, args):
-    """The LGVI's applied torque ``u + M_p + S(d e3)(F_p - m g R^T E3)`` (eq:u_1, eq:eom_1;
-    :func:`pdav.integrate.lgvi.closed_loop_torque`) with the aux of :func:`_flow_field`."""
+    """:func:`_torque_at` at the reference of time ``t``."""
     plant, model, gains, ref, r_start = args
-    r_d, q_d, q_d_dot, om_d, om_d_dot = _reference(t, ref, r_start)
-    u, err = _control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
-    return _add(u, _external_torque(plant, R)), _flow_distances(R, w, q_d, om_d, err[0])
+    return _torque_at(R, w, plant, model, gains, _reference(t, ref, r_start))
 
 
 @_jit
 def _held_flow_torque(t, R, w, args):
-    """:func:`_flow_torque` for a reference evaluated once (the args of :func:`_held_flow_field`)."""
+    """:func:`_torque_at` for a reference evaluated once (the args of :func:`_held_flow_field`)."""
     plant, model, gains, rs = args
-    r_d, q_d, q_d_dot, om_d, om_d_dot = rs
-    u, err = _control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
-    return _add(u, _external_torque(plant, R)), _flow_distances(R, w, q_d, om_d, err[0])
+    return _torque_at(R, w, plant, model, gains, rs)
 
 
 @_jit_inline
