@@ -26,7 +26,6 @@ One sample period ``[t_k, t_{k+1})`` of the loop (semantics in
 
 from __future__ import annotations
 
-import math
 import time
 from functools import lru_cache, partial
 from typing import NamedTuple
@@ -45,15 +44,17 @@ from pdav.integrate.sampled_loop import (
     HoldLayout,
     SampledEngine,
     SampledResult,
+    actuator_vector,
     default_steps_per_sample,
     hold_layout,
+    sensor_vector,
     simulate_sampled,
 )
 from pdav.model.arrays import PlantArrays
 from pdav.model.backends import jax_backend
 from pdav.model.closed_loop import loop_arrays
 from pdav.model.control import control_torque, errors
-from pdav.model.implementation import Actuator, Sensors, noise_samples
+from pdav.model.implementation import Actuator, noise_samples
 from pdav.model.params import Scenario
 from pdav.model.plant import omega_dot
 from pdav.model.reference import reference_state
@@ -84,16 +85,10 @@ class ActuatorArrays(NamedTuple):
 
 
 def actuator_arrays(act: Actuator | None, bandwidth_hz: float | None = None) -> ActuatorArrays:
-    """:class:`ActuatorArrays` of ``act`` (``None``: ideal); ``bandwidth_hz`` overrides its lag."""
-    inf = jnp.inf
-    if act is None:
-        return ActuatorArrays(jnp.asarray(inf), jnp.asarray(inf), jnp.full(3, inf))
-    bw = act.bandwidth_hz if bandwidth_hz is None else bandwidth_hz
-    return ActuatorArrays(
-        jnp.asarray(inf if bw is None else 2.0 * math.pi * bw),
-        jnp.asarray(inf if act.rate_limit is None else act.rate_limit),
-        jnp.full(3, inf) if act.torque_limit is None else jnp.asarray(act.torque_limit),
-    )
+    """:class:`ActuatorArrays` of ``act`` (``None``: ideal); ``bandwidth_hz`` overrides its lag
+    (:func:`pdav.integrate.sampled_loop.actuator_vector`, as the kernels read it)."""
+    v = jnp.asarray(actuator_vector(act, bandwidth_hz))
+    return ActuatorArrays(v[0], v[1], v[2:5])
 
 
 def actuator_state(z0: Array, c: Array, s: Array, act: ActuatorArrays, lay: HoldLayout) -> Array:
@@ -202,14 +197,8 @@ def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResul
     from pdav.integrate.simulate import initial_state
 
     impl = sc.implementation
-    sens = sc.sensors if sc.sensors is not None else Sensors()
-    rng = math.inf if sens.gyro_range is None else sens.gyro_range
-    sens_arr = (
-        jnp.asarray(sens.gyro_bias),
-        jnp.asarray(sens.gyro_noise_density * math.sqrt(impl.sample_rate)),
-        jnp.asarray(rng),
-        jnp.asarray(sens.attitude_noise),
-    )
+    v = jnp.asarray(sensor_vector(sc.sensors, impl.sample_rate))
+    sens_arr = (v[:3], v[3], v[4], v[5])  # bias, sigma_gyro, range, sigma_attitude
     noise = jnp.asarray(noise_samples(sc.sensors, n))
     R0, w0 = initial_state(sc)
     args = (loop_arrays(sc), actuator_arrays(sc.actuator), sens_arr, jnp.asarray(R0), jnp.asarray(w0), noise,

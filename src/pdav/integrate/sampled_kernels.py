@@ -29,7 +29,7 @@ from pdav._rebind import build_backend, source_digest
 from pdav.integrate import kernel_source, sampled_source
 from pdav.model import backends, equations, layout
 from pdav.model.backends import NUMBA_OPTIONS, numba_backend
-from pdav.model.implementation import Sensors, noise_samples
+from pdav.model.implementation import noise_samples
 from pdav.model.params import Scenario
 
 __all__ = ["sampled_kernels", "PackedRun", "pack_run", "run_packed", "run_sampled"]
@@ -76,31 +76,15 @@ class PackedRun(types.SimpleNamespace):
 
 def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
     """Pack the sampled loop of ``sc`` for ``n`` periods of ``steps`` RKMK4 steps each."""
-    from pdav.integrate.sampled_loop import hold_layout
+    from pdav.integrate.sampled_loop import actuator_vector, hold_layout, sensor_vector
     from pdav.integrate.simulate import initial_state
     from pdav.model.arrays import pack_scenario
 
     impl = sc.implementation
     act = sc.actuator
     lay = hold_layout(impl, act, steps)
-    sens = sc.sensors if sc.sensors is not None else Sensors()
-    inf = math.inf
-    bw = None if act is None else act.bandwidth_hz
-    act_arr = np.array(
-        [
-            inf if bw is None else 2.0 * math.pi * bw,
-            inf if act is None or act.rate_limit is None else act.rate_limit,
-            *((inf, inf, inf) if act is None or act.torque_limit is None else act.torque_limit),
-        ]
-    )
-    sens_arr = np.array(
-        [
-            *sens.gyro_bias,
-            sens.gyro_noise_density * math.sqrt(impl.sample_rate),
-            inf if sens.gyro_range is None else sens.gyro_range,
-            sens.attitude_noise,
-        ]
-    )
+    act_arr = actuator_vector(act)
+    sens_arr = sensor_vector(sc.sensors, impl.sample_rate)
     lay_arr = np.array([lay.lag, lay.rate, lay.n_buffer, lay.split, lay.m1, lay.m2], dtype=np.int64)
     R0, w0 = initial_state(sc)
     plant, model, gains, ref, r_start = pack_scenario(sc)  # NumPy: no JAX on this path

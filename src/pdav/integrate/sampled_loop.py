@@ -19,7 +19,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from pdav.errors import ParameterError
-from pdav.model.implementation import Actuator, Implementation
+from pdav.model.implementation import Actuator, Implementation, Sensors
 from pdav.model.params import Scenario
 
 __all__ = [
@@ -30,6 +30,8 @@ __all__ = [
     "SAMPLED_ENGINES",
     "SampledResult",
     "simulate_sampled",
+    "actuator_vector",
+    "sensor_vector",
 ]
 
 
@@ -76,6 +78,31 @@ def hold_layout(
     else:
         m1, m2 = 0, steps
     return HoldLayout(has_lag, has_rate, n_buffer, split, m1, m2)
+
+
+def actuator_vector(act: Actuator | None, bandwidth_hz: float | None = None) -> np.ndarray:
+    """The actuator as the kernels read it: ``(w_b, rate, limit_x, limit_y, limit_z)`` (rad/s,
+    N m/s, N m; ``inf`` where the scenario sets no limit; ``None``: ideal). ``bandwidth_hz``
+    overrides its lag."""
+    inf = math.inf
+    bw = (None if act is None else act.bandwidth_hz) if bandwidth_hz is None else bandwidth_hz
+    rate = None if act is None else act.rate_limit
+    limit = None if act is None else act.torque_limit
+    return np.array([
+        inf if bw is None else 2.0 * math.pi * bw,
+        inf if rate is None else rate,
+        *((inf, inf, inf) if limit is None else limit),
+    ])  # fmt: skip
+
+
+def sensor_vector(sens: Sensors | None, sample_rate: float) -> np.ndarray:
+    """The sensors as the kernels read them: ``(bias_x, bias_y, bias_z, sigma_gyro, range,
+    sigma_attitude)`` (rad/s, rad); ``sigma_gyro`` is the density times ``sqrt(sample_rate)``
+    (the per-sample standard deviation); ``None``: a perfect sensor."""
+    sens = Sensors() if sens is None else sens
+    rng = math.inf if sens.gyro_range is None else sens.gyro_range
+    sigma = sens.gyro_noise_density * math.sqrt(sample_rate)
+    return np.array([*sens.gyro_bias, sigma, rng, sens.attitude_noise])
 
 
 #: Engines of :func:`simulate_sampled`.
