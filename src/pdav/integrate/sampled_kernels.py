@@ -7,7 +7,7 @@ digest in the names so that a changed model never loads a stale kernel). A run c
 same arithmetic as the JAX form of :mod:`pdav.integrate.sampled` without XLA's per-kernel
 dispatch: about 9x faster on the paper scenario (``benchmarks/bench_sampled.py``).
 
-:func:`run_sampled` packs scenarios into per-row arrays and runs them on a thread pool
+:func:`pack_run` packs a scenario into per-row arrays, :func:`run_packed` runs rows on a thread pool
 (the kernel releases the GIL), rows grouped by the shape of their reference table.
 """
 
@@ -32,7 +32,7 @@ from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 from pdav.model.implementation import noise_samples
 from pdav.model.params import Scenario
 
-__all__ = ["sampled_kernels", "PackedRun", "pack_run", "run_packed", "run_sampled"]
+__all__ = ["sampled_kernels", "PackedRun", "pack_run", "run_packed"]
 
 _NB = numba_backend()
 _jit = nb.njit(**NUMBA_OPTIONS)
@@ -172,8 +172,3 @@ def run_packed(
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     return tuple(np.stack([r[k] for r in results]) for k in range(9))
-
-
-def run_sampled(scenarios: Sequence[Scenario], n: int, steps: int, **kw) -> tuple[np.ndarray, ...]:
-    """:func:`run_packed` of :func:`pack_run` for each scenario (``n`` periods, ``steps`` each)."""
-    return run_packed([pack_run(sc, n, steps) for sc in scenarios], n, **kw)
