@@ -56,6 +56,7 @@ from pdav.integrate.batch import dmet
 from pdav.model.closed_loop import LoopArrays, loop_arrays
 from pdav.model.equilibria import Equilibrium, equilibrium
 from pdav.model.params import Reference, Scenario, integrator_name
+from pdav.so3_array import orthogonality_error
 
 __all__ = [
     "PAPER_EPSILON",
@@ -377,8 +378,7 @@ def flow(
     Rs, ws = S[:, :, :9].reshape(n_pts, n_out + 1, 3, 3), S[:, :, 9:12]
     dss, dds = S[:, :, 13], S[:, :, 12]  # aux = (d_desired, d_saddle, Psi) at the samples
     wmax, rmax = fred[:, 1].max(), fred[:, 2].max()
-    g = np.einsum("nji,njk->nik", Rf, Rf) - np.eye(3)
-    orth = np.sqrt(np.sum(g * g, axis=(1, 2))).max()
+    orth = orthogonality_error(Rf).max()
     if not np.all(np.isfinite(ws)):
         raise IntegrationError(
             f"the {integrator} flow stopped being finite; try a smaller step than {abs(h_eff):g} s"

@@ -17,6 +17,7 @@ import numpy as np
 
 from pdav.integrate.sampled_loop import SampledResult
 from pdav.model.implementation import implementation_warnings
+from pdav.so3_array import orthogonality_error
 
 __all__ = ["SampledSummary", "sampled_summary"]
 
@@ -67,8 +68,7 @@ def _nanmax(x: np.ndarray, axis=None):
 def sampled_summary(res: SampledResult) -> SampledSummary:
     """The :class:`SampledSummary` of ``res``."""
     sc = res.scenario
-    R = res.R
-    drift = np.linalg.norm(np.einsum("kji,kjl->kil", R, R) - np.eye(3), axis=(1, 2))
+    drift = orthogonality_error(res.R)
     return SampledSummary(
         loop="sampled",
         max_pointing_error_percent=float(100.0 * _nanmax(res.Psi) / 2.0),  # Psi% = 100 Psi / 2

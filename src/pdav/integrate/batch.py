@@ -496,7 +496,6 @@ def finish(R, w, first, last_out, dmin, imin, psi_max, d_final, *, settings: Flo
     converged = np.asarray(d_final) < settings.tol
     t_reach = np.where(first >= 0, t0 + first * h, np.nan)
     t_settle = np.where(converged, t0 + (last_out + 1) * h, np.nan)
-    g = np.einsum("nji,njk->nik", R, R) - np.eye(3)
     return BatchResult(
         t_reach=t_reach,
         t_settle=t_settle,
@@ -508,7 +507,7 @@ def finish(R, w, first, last_out, dmin, imin, psi_max, d_final, *, settings: Flo
         psi_max=np.asarray(psi_max),
         R=np.asarray(R),
         omega=np.asarray(w),
-        orthogonality=np.sqrt(np.sum(g * g, axis=(1, 2))),
+        orthogonality=so3_array.orthogonality_error(np.asarray(R)),
         steps=int(len(converged)) * n_steps,
     )
 

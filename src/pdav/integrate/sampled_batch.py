@@ -18,6 +18,7 @@ import xarray as xr
 
 from pdav.errors import ParameterError
 from pdav.model.params import Scenario
+from pdav.so3_array import orthogonality_error
 
 __all__ = ["SampledBatch", "simulate_sampled_batch"]
 
@@ -126,9 +127,7 @@ def simulate_sampled_batch(
     R, w, psi, e_w, u, tau, tpk, _, _ = run_packed(rows, n, workers=workers, progress=progress)
     wall = time.perf_counter() - tic
     b = len(rows)
-    R_end = R[:, -1].reshape(b, 3, 3)
-    eye = np.eye(3)
-    orth = np.linalg.norm(np.einsum("bji,bjk->bik", R_end, R_end) - eye, axis=(1, 2))
+    orth = orthogonality_error(R[:, -1].reshape(b, 3, 3))
     return SampledBatch(
         t=np.arange(n + 1) * scenarios[0].implementation.period,
         Psi=psi,
