@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -43,7 +42,7 @@ from pdav.analysis.campaign import (
     load_campaign,
     parse_campaign,
 )
-from pdav.analysis.sweep import BadChunkError
+from pdav.analysis.sweep import BadChunkError, load_chunks
 from pdav.errors import IntegrationError, ParameterError, PdavError
 from pdav.io.scenario import scenario_toml
 from pdav.model.dispersions import Specification
@@ -551,25 +550,9 @@ def run_montecarlo(
             raise PdavError(
                 f"{str(chunks_dir)[:100]} is a link or not a folder: the campaign keeps its chunks there"
             )
-        bad = []
-        for k, idx in enumerate(groups):
-            path = chunks_dir / f"chunk_{k:05d}.nc"
-            try:
-                ds = _load_chunk(path, digest, idx)
-            except BadChunkError as e:
-                bad.append(f"{path.name}: {e}")
-                if path.is_symlink():
-                    path.unlink()
-                continue
-            if ds is not None:
-                results[k] = {v: ds[v].values for v in ds.data_vars}
-        if bad:
-            more = f" and {len(bad) - 2} more" if len(bad) > 2 else ""
-            warnings.warn(
-                f"montecarlo: {len(bad)} stored chunk(s) failed verification "
-                f"({'; '.join(bad[:2])}{more}); recomputing",
-                stacklevel=2,
-            )
+        paths = [chunks_dir / f"chunk_{k:05d}.nc" for k in range(len(groups))]
+        loaded = load_chunks(paths, lambda k, path: _load_chunk(path, digest, groups[k]), "montecarlo")
+        results.update({k: {v: ds[v].values for v in ds.data_vars} for k, ds in loaded.items()})
     reused = len(results)
     pending = [k for k in range(len(groups)) if k not in results]
     done = sum(len(groups[k]) for k in results)

@@ -55,7 +55,7 @@ import os
 import time
 import tomllib
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -488,6 +488,35 @@ def load_chunk(path: Path, digest: str, owner: str = "sweep (spec digest differs
     return ds
 
 
+def load_chunks(
+    paths: Sequence[Path], load: Callable[[int, Path], xr.Dataset | None], what: str
+) -> dict[int, xr.Dataset]:
+    """The stored chunks that verify, by position in ``paths`` (``load(k, path)``:
+    :func:`load_chunk` or a variant that also checks what chunk ``k`` holds). Those that
+    fail are left out (recomputed), with one warning line for all of them; a link in
+    pdav's own chunks folder is removed, not its target."""
+    results: dict[int, xr.Dataset] = {}
+    bad: list[str] = []
+    for k, path in enumerate(paths):
+        try:
+            ds = load(k, path)
+        except BadChunkError as e:
+            bad.append(f"{path.name}: {e}")
+            if path.is_symlink():
+                os.unlink(path)
+            continue
+        if ds is not None:
+            results[k] = ds
+    if bad:
+        more = f" and {len(bad) - 2} more" if len(bad) > 2 else ""
+        warnings.warn(
+            f"{what}: {len(bad)} stored chunk(s) failed verification "
+            f"({'; '.join(bad[:2])}{more}); recomputing",
+            stacklevel=3,
+        )
+    return results
+
+
 def _estimate_bytes(spec: SweepSpec, n_chunks: int) -> int:
     """Bytes the sweep writes, roughly: 16 results x 8 bytes per grid point, twice (chunks
     and the assembled file), plus about 40 kB of NetCDF headers per file."""
@@ -522,25 +551,8 @@ def run_sweep(
             f"{str(chunks_dir)[:100]} is a link or not a folder: the sweep keeps its chunks there"
         )
     results: dict[int, xr.Dataset] = {}
-    bad: list[str] = []
-    for k in range(len(groups)):
-        path = _chunk_path(out, k)
-        try:
-            ds = load_chunk(path, digest)
-        except BadChunkError as e:
-            bad.append(f"{path.name}: {e}")
-            if path.is_symlink():  # pdav's own chunks folder: the link goes, not its target
-                os.unlink(path)
-            continue
-        if ds is not None:
-            results[k] = ds
-    if bad:
-        more = f" and {len(bad) - 2} more" if len(bad) > 2 else ""
-        warnings.warn(
-            f"sweep: {len(bad)} stored chunk(s) failed verification "
-            f"({'; '.join(bad[:2])}{more}); recomputing",
-            stacklevel=2,
-        )
+    paths = [_chunk_path(out, k) for k in range(len(groups))]
+    results.update(load_chunks(paths, lambda k, path: load_chunk(path, digest), "sweep"))
     reused = len(results)
     pending = [k for k in range(len(groups)) if k not in results]
     if progress is not None:
