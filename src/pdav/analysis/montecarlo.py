@@ -625,9 +625,12 @@ def worst_scenario_toml(res: MonteCarloResult, j: int) -> str:
     return scenario_toml(draw_sample(camp, i).scenario, header)
 
 
-def write_montecarlo(res: MonteCarloResult, folder: str | Path) -> list[str]:
-    """Write ``montecarlo.nc`` and the worst samples' scenario files (``worst/``) into
-    ``folder`` (a staging folder); returns the names written. The figures are
+def write_montecarlo(
+    res: MonteCarloResult, folder: str | Path, worst_prefix: str = "worst/sample_"
+) -> list[str]:
+    """Write ``montecarlo.nc`` and the worst samples' scenario files (``worst_prefix`` +
+    the sample number + ``.toml``; by default in ``worst/``) into ``folder`` (a staging
+    folder); returns the names written. The figures are
     :func:`pdav.plots.montecarlo.write_montecarlo_figures`."""
     from pdav.io.output import atomic_write_text, write_netcdf
 
@@ -635,8 +638,8 @@ def write_montecarlo(res: MonteCarloResult, folder: str | Path) -> list[str]:
     names = ["montecarlo.nc"]
     write_netcdf(res.to_xarray(), folder / "montecarlo.nc")
     for j in res.worst_indices():
-        name = f"worst/sample_{int(res.index[j]):05d}.toml"
-        (folder / "worst").mkdir(exist_ok=True)
+        name = f"{worst_prefix}{int(res.index[j]):05d}.toml"
+        (folder / name).parent.mkdir(exist_ok=True)
         atomic_write_text(folder / name, worst_scenario_toml(res, int(j)))
         names.append(name)
     return names

@@ -28,19 +28,13 @@ def montecarlo_study(
     campaign, sc, out: Path, progress=None, *, campaign_file: str = "campaign.toml"
 ) -> Section:
     """Run ``campaign`` (a :class:`pdav.analysis.campaign.Campaign`) into ``out``."""
-    from pdav.analysis.montecarlo import run_montecarlo, worst_scenario_toml
-    from pdav.io.output import atomic_write_text, write_netcdf
+    from pdav.analysis.montecarlo import run_montecarlo, write_montecarlo
     from pdav.plots.montecarlo import write_montecarlo_figures
     from pdav.report.studies import SCENARIO_FILE, _captioned
 
     res = run_montecarlo(campaign, None, progress=progress)
-    write_netcdf(res.to_xarray(), out / "montecarlo.nc")
     # flat names: the report's cache keeps a study's top-level files
-    worst = []
-    for j in res.worst_indices():
-        name = f"montecarlo_worst_{int(res.index[j]):05d}.toml"
-        atomic_write_text(out / name, worst_scenario_toml(res, int(j)))
-        worst.append(name)
+    data = write_montecarlo(res, out, worst_prefix="montecarlo_worst_")
     write_montecarlo_figures(res, out)
     d = res.to_dict()
     lo, hi = res.confidence_interval
@@ -103,7 +97,7 @@ def montecarlo_study(
         rows=rows,
         figures=figures,
         findings=findings,
-        files=["montecarlo.nc", *worst],
+        files=data,
     )
 
 
