@@ -112,6 +112,32 @@ def test_psi0_statistics(cmap):
         assert r["trajectories"] == n
 
 
+def test_arrays_and_dataset_are_the_same_map(cmap, paper):
+    m = basin.convergence_arrays(paper, 4, SPINS, SETTINGS)
+    ds = m.to_xarray()
+    assert set(ds.data_vars) == set(cmap.data_vars) and ds.attrs == cmap.attrs
+    for name in [*cmap.data_vars, "x", "y", "z", "spin"]:
+        np.testing.assert_array_equal(ds[name].values, cmap[name].values, err_msg=name)
+        np.testing.assert_array_equal(m[name], cmap[name].values, err_msg=name)
+        assert ds[name].attrs == cmap[name].attrs
+    assert basin.psi0_statistics(m) == basin.psi0_statistics(cmap)
+
+
+def test_basin_json_imports_no_xarray_or_jax():
+    # the summary needs only the arrays: xarray (and the dask.array it imports, 0.5 s) and
+    # JAX load only when a Dataset or file is asked for
+    code = (
+        "import sys; from pdav.cli import main\n"
+        "try:\n    main(['basin', '--points', '8', '--horizon', '0.002', '--json'])\n"
+        "except SystemExit as e:\n    assert not e.code, e.code\n"
+        "print(sorted(m for m in ('xarray', 'dask', 'jax') if m in sys.modules), file=sys.stderr)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stderr.strip().splitlines()[-1] == "[]", res.stderr[-500:]
+    assert '"fraction_converged"' in res.stdout
+
+
 def test_dask_path_gives_the_same_numbers(cmap, paper):
     with open_client("local", n_workers=2, processes=False) as client:
         dmap = basin.convergence_map(paper, 4, SPINS, SETTINGS, client=client)

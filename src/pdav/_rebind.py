@@ -3,7 +3,7 @@
 A source module (:mod:`pdav.so3_scalar`, :mod:`pdav.model.equations`,
 :mod:`pdav.integrate.kernel_source`) is plain Python over scalars and tuples. Its functions'
 code objects are re-created with a copy of the module's globals in which the primitives
-(``sqrt``, ``sin``, ``select``, ...) and any placeholders are replaced, then optionally handed
+(``sqrt``, ``sin``, ``select``, ``branch``, ...) and any placeholders are replaced, then optionally handed
 to a compiler (``numba.njit``). Written by hand because no library does this: Numba and
 JAX each compile Python functions, but neither rebinds a module's globals.
 """
@@ -75,12 +75,16 @@ def jax_primitives() -> dict[str, Any]:
 
     import jax.numpy as jnp
 
+    def branch(c, f, g, x):  # both sides, picked per element (see pdav.so3_scalar.branch)
+        return tuple(jnp.where(c, a, b) for a, b in zip(f(x), g(x), strict=True))
+
     return {
         "sqrt": jnp.sqrt,
         "sin": jnp.sin,
         "cos": jnp.cos,
         "exp": jnp.exp,
         "select": jnp.where,
+        "branch": branch,
         "fmin": jnp.minimum,
         "fmax": jnp.maximum,
     }
@@ -90,12 +94,16 @@ def numpy_primitives() -> dict[str, Any]:
     """The primitives of the NumPy backends (element-wise over any leading shape)."""
     import numpy as np
 
+    def branch(c, f, g, x):  # both sides, picked per element (see pdav.so3_scalar.branch)
+        return tuple(np.where(c, a, b) for a, b in zip(f(x), g(x), strict=True))
+
     return {
         "sqrt": np.sqrt,
         "sin": np.sin,
         "cos": np.cos,
         "exp": np.exp,
         "select": np.where,
+        "branch": branch,
         "fmin": np.minimum,
         "fmax": np.maximum,
     }

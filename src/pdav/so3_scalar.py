@@ -1,7 +1,7 @@
 """The scalar geometry of SO(3) shared by every backend: the hat-map algebra and Rodrigues.
 
 Vectors are 3-tuples and matrices row-major 9-tuples of scalars; the primitives ``sqrt``,
-``sin``, ``cos``, ``select``, ``fmin``, ``fmax`` are rebound per backend by
+``sin``, ``cos``, ``select``, ``branch``, ``fmin``, ``fmax`` are rebound per backend by
 :func:`pdav._rebind.build_backend` (Numba, JAX, NumPy). :mod:`pdav.model.equations` builds
 the model on these functions and :mod:`pdav.so3` wraps them for JAX arrays, so Rodrigues'
 formula (eq:expm) exists once.
@@ -13,6 +13,7 @@ from math import cos, sin, sqrt  # rebound per backend
 
 __all__ = [
     "select",
+    "branch",
     "fmin",
     "fmax",
     "select3",
@@ -28,6 +29,9 @@ __all__ = [
     "mm",
     "mat9",
     "vec3",
+    "sinc_poly",
+    "rodrigues_poly",
+    "rodrigues_trig",
     "rodrigues_ab",
     "expm_minus_eye",
     "expm",
@@ -36,14 +40,32 @@ __all__ = [
     "rot_z",
 ]
 
-# the series of exp's coefficients is used below this squared angle (rad^2): there its
-# truncation error t^6/5040 is below 1e-27 while sin(t)/t would lose digits
-SERIES_T2 = 1e-8
+#: Below this squared angle (rad^2), ``(pi/4)^2``, Rodrigues' coefficients come from the
+#: polynomial :func:`sinc_poly` (the interval its coefficients were fitted on).
+POLY_T2 = 0.6168502750680849
+#: fdlibm's k_sin.c minimax coefficients S1..S6: ``|sin(t)/t - (1 + S1 t^2 + ... + S6 t^12)|
+#: <= 2^-58`` for ``|t| <= pi/4`` (the kernel glibc and musl use for sin).
+SINC_S = (
+    -1.66666666666666324348e-01,
+    8.33333333332248946124e-03,
+    -1.98412698298579493134e-04,
+    2.75573137070700676789e-06,
+    -2.50507602534068634195e-08,
+    1.58969099521155010221e-10,
+)
 
 
 def select(c, a, b):
     """``a`` where ``c`` else ``b`` (JAX: ``jnp.where``)."""
     return a if c else b
+
+
+def branch(c, f, g, x):
+    """``f(x)`` where ``c`` else ``g(x)``, for ``f`` and ``g`` that return tuples. Numba
+    takes one side (a branch: the other is not evaluated); JAX and NumPy evaluate both and
+    pick per element (``where``), so ``g`` must stay finite (with finite derivatives) where
+    ``c`` holds."""
+    return f(x) if c else g(x)
 
 
 def fmin(a, b):
@@ -138,28 +160,47 @@ def vec3(p, i):
 # --- Rodrigues (eq:expm) ------------------------------------------------------------------------
 
 
+def sinc_poly(z):
+    """``sin(t)/t`` for ``z = t^2 <= POLY_T2`` from fdlibm's polynomial (:data:`SINC_S`):
+    within an ulp, with no square root, division or call to ``sin``."""
+    s1, s2, s3, s4, s5, s6 = SINC_S
+    return 1.0 + z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (s5 + z * s6)))))
+
+
+def rodrigues_poly(t2):
+    """``(a, b)`` of :func:`rodrigues_ab` for ``t2 = t^2 < POLY_T2``:
+    ``b = (1 - cos t)/t^2 = (sin(t/2)/(t/2))^2 / 2`` (``1 - cos t = 2 sin^2(t/2)``)."""
+    s = sinc_poly(0.25 * t2)
+    return sinc_poly(t2), 0.5 * s * s
+
+
+def rodrigues_trig(t2):
+    """``(a, b)`` of :func:`rodrigues_ab` for ``t2 >= POLY_T2``, from ``sin``. Below that
+    the angle is replaced by ``pi/4`` so that this side stays finite, with finite
+    derivatives, where it is evaluated and not used (JAX, NumPy; see :func:`branch`).
+    ``select``, not ``fmax``: at ``t2 == POLY_T2`` (a quarter turn's half, say) JAX's
+    ``maximum`` would pass half the derivative to each of its equal arguments."""
+    t = sqrt(select(t2 < POLY_T2, POLY_T2, t2))
+    r = 1.0 / t
+    sh = sin(0.5 * t) * r
+    return sin(t) * r, 2.0 * sh * sh
+
+
 def rodrigues_ab(u):
     """``a = sin(t)/t`` and ``b = (1 - cos t)/t^2`` for ``t = |u|`` (eq:expm).
 
-    ``1 - cos t = 2 sin^2(t/2)``: the direct difference loses digits for the small angles of
-    one integration step, and that error has one sign, so it would accumulate in ``R``.
-    Below ``SERIES_T2`` both come from their series, and the angle is replaced by a safe 1
-    so that the unused side of ``select`` stays finite (and so do derivatives at ``u = 0``).
-
-    One division per call (``1/t``), products elsewhere: both sides of ``select`` are
-    evaluated on every backend, and six divisions per call were a fifth of an RKMK4 step's
-    time in the batched kernel. In the series a product by ``1/6`` for the division by 6
-    changes a term below 2e-9 in its last bit, which reaches ``a`` or ``b`` only at a tie of
-    their rounding; ``x * (1/t)`` for ``x / t`` moves ``a`` and ``b`` by about an ulp.
+    Below ``t = pi/4`` (every integration step's angle) both come from fdlibm's polynomial
+    in ``t^2`` (:func:`rodrigues_poly`), above it from ``sin``. The polynomial side has no
+    square root, division or call: on the batched Numba kernels, which take one side of
+    :func:`branch`, it made an RKMK4 step about 1.2x faster. It is also the more accurate
+    (against 50-digit values over 20,000 angles up to pi/4: ``a`` within 0.64 ulp and ``b``
+    within 1.6 ulp, where ``sin(t)/t`` and ``2 sin^2(t/2)/t^2`` in floating point were within
+    1.9 and 4.0 ulp; tests/test_rodrigues.py checks it against the exact series).
+    ``1 - cos t`` is never formed: its difference loses digits for small angles, and that
+    error has one sign, so it would accumulate in ``R``.
     """
     t2 = dot(u, u)
-    small = t2 < SERIES_T2
-    t = sqrt(select(small, 1.0, t2))
-    r = 1.0 / t
-    sh = sin(0.5 * t) * r
-    a = select(small, 1.0 - t2 * (1.0 / 6.0) + t2 * t2 * (1.0 / 120.0), sin(t) * r)
-    b = select(small, 0.5 - t2 * (1.0 / 24.0) + t2 * t2 * (1.0 / 720.0), 2.0 * sh * sh)
-    return a, b
+    return branch(t2 < POLY_T2, rodrigues_poly, rodrigues_trig, t2)
 
 
 def expm_minus_eye(u):

@@ -18,10 +18,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
-import xarray as xr
 
 from pdav.errors import ParameterError
 from pdav.integrate.batch import FlowSettings, batch_flow, rotation_from_e3
@@ -33,6 +33,8 @@ __all__ = [
     "basin_scenario",
     "basin_states",
     "convergence_map",
+    "convergence_arrays",
+    "ConvergenceMap",
     "psi0_statistics",
     "PSI0_EDGES",
 ]
@@ -111,7 +113,81 @@ def basin_states(points: np.ndarray, spins: Sequence[float]) -> tuple[np.ndarray
     return R0, w0
 
 
+@dataclasses.dataclass(frozen=True)
+class ConvergenceMap:
+    """A convergence map as NumPy arrays: what :func:`convergence_map` returns as a Dataset.
+
+    ``m[name]`` gives an array: the per-trajectory results ``(point, spin)`` (``t_reach``,
+    ``t_settle`` in s, ``converged``, ``diverged``, ``d_final``, ``d_saddle_min``,
+    ``t_saddle_min`` in s, ``near_saddle``, ``psi_max``, ``orthogonality``), ``psi0``
+    ``(point,)``, the lattice ``x``, ``y``, ``z`` and ``spin`` (rad/s). Summaries (the CLI's
+    JSON) need no xarray; :meth:`to_xarray` builds the Dataset when one is wanted.
+    """
+
+    directions: np.ndarray  # (point, 3) unit vectors q(0)
+    spins: np.ndarray  # (spin,) rad/s
+    psi0: np.ndarray  # (point,) eq:psi at t = 0
+    results: Mapping[str, np.ndarray]  # name -> (point, spin)
+    attrs: Mapping[str, Any]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        coords = {"spin": self.spins, "psi0": self.psi0, "point": np.arange(len(self.directions))}
+        coords.update(x=self.directions[:, 0], y=self.directions[:, 1], z=self.directions[:, 2])
+        if name in coords:
+            return coords[name]
+        return self.results[name]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "attrs": dict(self.attrs),
+            "spins": self.spins.tolist(),
+            "psi0": self.psi0.tolist(),
+            "directions": self.directions.tolist(),
+            **{k: v.tolist() for k, v in self.results.items()},
+        }
+
+    def to_xarray(self):
+        """The :class:`xarray.Dataset` with dimensions ``point`` and ``spin``."""
+        import xarray as xr
+
+        dims = ("point", "spin")
+        units = {"t_reach": "s", "t_settle": "s", "t_saddle_min": "s"}
+        data = {"psi0": (("point",), self.psi0)}
+        for name, v in self.results.items():
+            data[name] = (dims, v, {"units": units[name]}) if name in units else (dims, v)
+        return xr.Dataset(
+            data,
+            coords={
+                "point": np.arange(len(self.directions)),
+                "spin": ("spin", self.spins, {"units": "rad/s"}),
+                "x": ("point", self.directions[:, 0]),
+                "y": ("point", self.directions[:, 1]),
+                "z": ("point", self.directions[:, 2]),
+            },
+            attrs=dict(self.attrs),
+        )
+
+
 def convergence_map(
+    sc: Scenario,
+    n_points: int,
+    spins: Sequence[float] | None = None,
+    settings: FlowSettings = FlowSettings(),
+    **options: Any,
+):
+    """Integrate the closed loop from a Fibonacci lattice of ``n_points`` directions x spins.
+
+    Returns an :class:`xarray.Dataset` with dimensions ``point`` and ``spin``: the lattice
+    coordinates ``x, y, z``, ``psi0`` (eq:psi at t = 0) and every reduction of
+    :class:`pdav.integrate.batch.BatchResult`; attributes hold the settings and ``steps`` (all
+    integration steps). ``spins`` default to ``[spin_d]`` (rad/s). ``options`` are those of
+    :func:`convergence_arrays` (``keep_reference``, ``client``, ``progress``, ``warn``),
+    which gives the same map as NumPy arrays.
+    """
+    return convergence_arrays(sc, n_points, spins, settings, **options).to_xarray()
+
+
+def convergence_arrays(
     sc: Scenario,
     n_points: int,
     spins: Sequence[float] | None = None,
@@ -121,17 +197,15 @@ def convergence_map(
     client: object | None = None,
     progress: Callable[[int, int], None] | None = None,
     warn: bool = True,
-) -> xr.Dataset:
-    """Integrate the closed loop from a Fibonacci lattice of ``n_points`` directions x spins.
+) -> ConvergenceMap:
+    """:func:`convergence_map` as a :class:`ConvergenceMap` of NumPy arrays (no xarray).
 
-    Returns an :class:`xarray.Dataset` with dimensions ``point`` and ``spin``: the lattice
-    coordinates ``x, y, z``, ``psi0`` (eq:psi at t = 0) and every reduction of
-    :class:`pdav.integrate.batch.BatchResult`; attributes hold the settings and ``steps`` (all
-    integration steps). ``spins`` default to ``[spin_d]`` (rad/s).
-
-    ``diverged`` marks trajectories whose final state is not finite (the fixed step was
-    too large for them); they count as not converged, their fraction is the attribute
-    ``fraction_diverged``, and with ``warn`` a warning suggests a smaller step.
+    ``keep_reference``: the scenario's reference instead of holding ``R_d = I``; ``client``:
+    a ``distributed.Client`` for the chunks (``None``: threads here); ``progress(done,
+    total)`` after each chunk. ``diverged`` marks trajectories whose final state is not
+    finite (the fixed step was too large for them); they count as not converged, their
+    fraction is the attribute ``fraction_diverged``, and with ``warn`` a warning suggests a
+    smaller step.
     """
     spins = [sc.reference.spin] if spins is None else list(spins)
     check_batch_size(n_points * len(spins), settings, max(abs(w) for w in [*spins, sc.reference.spin]))
@@ -147,7 +221,6 @@ def convergence_map(
     table, r_start = pack_reference(reference_arrays(bsc.reference, xp=np))
     q_d0 = np.asarray(numpy_backend().reference(float(settings.t0), table, r_start)[1], dtype=float)
     shape = (n_points, len(spins))
-    dims = ("point", "spin")
     diverged = ~(
         np.isfinite(res.d_final) & np.isfinite(res.R).all(axis=(1, 2)) & np.isfinite(res.omega).all(axis=1)
     )
@@ -157,27 +230,23 @@ def convergence_map(
             f"with step {settings.step:g} s: use a smaller --step",
             stacklevel=2,
         )
-    ds = xr.Dataset(
-        {
-            "psi0": (("point",), 1.0 - points @ q_d0),  # eq:psi
-            "t_reach": (dims, res.t_reach.reshape(shape), {"units": "s"}),
-            "t_settle": (dims, res.t_settle.reshape(shape), {"units": "s"}),
-            "converged": (dims, (res.converged & ~diverged).reshape(shape)),
-            "diverged": (dims, diverged.reshape(shape)),
-            "d_final": (dims, res.d_final.reshape(shape)),
-            "d_saddle_min": (dims, res.d_saddle_min.reshape(shape)),
-            "t_saddle_min": (dims, res.t_saddle_min.reshape(shape), {"units": "s"}),
-            "near_saddle": (dims, res.near_saddle.reshape(shape)),
-            "psi_max": (dims, res.psi_max.reshape(shape)),
-            "orthogonality": (dims, res.orthogonality.reshape(shape)),
-        },
-        coords={
-            "point": np.arange(n_points),
-            "spin": ("spin", np.asarray(spins, dtype=float), {"units": "rad/s"}),
-            "x": ("point", points[:, 0]),
-            "y": ("point", points[:, 1]),
-            "z": ("point", points[:, 2]),
-        },
+    results = {
+        "t_reach": res.t_reach,
+        "t_settle": res.t_settle,
+        "converged": res.converged & ~diverged,
+        "diverged": diverged,
+        "d_final": res.d_final,
+        "d_saddle_min": res.d_saddle_min,
+        "t_saddle_min": res.t_saddle_min,
+        "near_saddle": res.near_saddle,
+        "psi_max": res.psi_max,
+        "orthogonality": res.orthogonality,
+    }
+    return ConvergenceMap(
+        directions=points,
+        spins=np.asarray(spins, dtype=float),
+        psi0=1.0 - points @ q_d0,  # eq:psi
+        results={k: np.asarray(v).reshape(shape) for k, v in results.items()},
         attrs={
             "horizon_s": settings.n_steps * settings.step,
             "step_s": settings.step,
@@ -190,23 +259,24 @@ def convergence_map(
             "reference": "scenario" if keep_reference else "held at R_d = I",
         },
     )
-    return ds
 
 
-def psi0_statistics(ds: xr.Dataset, edges: Sequence[float] = PSI0_EDGES) -> list[dict]:
-    """Per bin of ``Psi(0)``: count, fractions converged / near the saddle, settling times.
+def psi0_statistics(ds, edges: Sequence[float] = PSI0_EDGES) -> list[dict]:
+    """Per bin of ``Psi(0)``: count, fractions converged / near the saddle, settling times,
+    over a map (the Dataset of :func:`convergence_map` or a :class:`ConvergenceMap`).
 
     Each row: ``psi0_lo``, ``psi0_hi``, ``trajectories``, ``fraction_converged``,
     ``fraction_near_saddle``, ``fraction_overshoot`` (``psi_max`` exceeded ``Psi(0)`` by
     more than 1e-9: the pointing error first grew), ``t_settle_median``, ``t_settle_p90``
     (s, over converged trajectories), ``d_saddle_min_median``, ``psi_max_median``.
     """
-    psi0 = np.broadcast_to(ds["psi0"].values[:, None], ds["t_settle"].shape).ravel()
-    conv = ds["converged"].values.ravel()
-    near = ds["near_saddle"].values.ravel()
-    ts = ds["t_settle"].values.ravel()
-    dsad = ds["d_saddle_min"].values.ravel()
-    pmax = ds["psi_max"].values.ravel()
+    ts = np.asarray(ds["t_settle"])
+    psi0 = np.broadcast_to(np.asarray(ds["psi0"])[:, None], ts.shape).ravel()
+    ts = ts.ravel()
+    conv = np.asarray(ds["converged"]).ravel()
+    near = np.asarray(ds["near_saddle"]).ravel()
+    dsad = np.asarray(ds["d_saddle_min"]).ravel()
+    pmax = np.asarray(ds["psi_max"]).ravel()
     rows = []
     e = np.asarray(edges, dtype=float)
     for k in range(len(e) - 1):

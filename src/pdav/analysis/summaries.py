@@ -8,6 +8,7 @@ spins in rad/s, times in s, torques in N m).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -87,7 +88,7 @@ def stability_sweep_report(
 class BasinReport:
     """A convergence map over the sphere of initial pointing directions."""
 
-    dataset: Any  # xarray.Dataset of pdav.analysis.basin.convergence_map
+    result: Any  # pdav.analysis.basin.ConvergenceMap (NumPy arrays)
     points: int
     step: float  # s
     tol: float  # eq:dmet distance counted as converged
@@ -96,24 +97,30 @@ class BasinReport:
     wall_time: float  # s
     psi0_statistics: tuple[Mapping[str, float], ...]
 
+    @functools.cached_property
+    def dataset(self):
+        """The map as the :class:`xarray.Dataset` of :func:`pdav.analysis.basin.convergence_map`
+        (built on first use: summaries need no xarray)."""
+        return self.result.to_xarray()
+
     def to_dict(self) -> dict[str, Any]:
-        ds = self.dataset
+        m = self.result
         return {
             "points": self.points,
-            "spins": ds["spin"].values.tolist(),
-            "trajectories": int(ds["converged"].size),
-            "fraction_converged": float(ds["converged"].values.mean()),
-            "fraction_near_saddle": float(ds["near_saddle"].values.mean()),
-            "fraction_diverged": float(ds["diverged"].values.mean()),
-            "steps": int(ds.attrs["steps"]),
-            "steps_per_second": ds.attrs["steps"] / self.wall_time,
+            "spins": m["spin"].tolist(),
+            "trajectories": int(m["converged"].size),
+            "fraction_converged": float(m["converged"].mean()),
+            "fraction_near_saddle": float(m["near_saddle"].mean()),
+            "fraction_diverged": float(m["diverged"].mean()),
+            "steps": int(m.attrs["steps"]),
+            "steps_per_second": m.attrs["steps"] / self.wall_time,
             "wall_time": self.wall_time,
-            "horizon": ds.attrs["horizon_s"],
+            "horizon": m.attrs["horizon_s"],
             "step": self.step,
             "tol": self.tol,
             "saddle_radius": self.saddle_radius,
             "scheduler": self.scheduler,
-            "max_orthogonality_error": float(ds["orthogonality"].values.max()),
+            "max_orthogonality_error": float(m["orthogonality"].max()),
             "psi0_statistics": [dict(r) for r in self.psi0_statistics],
         }
 
@@ -142,22 +149,23 @@ def basin_report(
 
     ``startup_s``: seconds spent before the call that count in the wall time (the CLI passes
     what starting its Dask cluster took, so a distributed run's start-up is counted)."""
-    from pdav.analysis.basin import convergence_map, psi0_statistics
+    from pdav.analysis.basin import convergence_arrays, psi0_statistics
 
     t0 = time.perf_counter() - startup_s
-    ds = convergence_map(
+    m = convergence_arrays(
         sc, points, spins, settings, keep_reference=keep_reference, client=client, progress=progress
     )
+    stats = tuple(psi0_statistics(m))
     wall = time.perf_counter() - t0
     return BasinReport(
-        dataset=ds,
+        result=m,
         points=points,
         step=settings.step,
         tol=settings.tol,
         saddle_radius=settings.saddle_radius,
         scheduler=scheduler,
         wall_time=wall,
-        psi0_statistics=tuple(psi0_statistics(ds)),
+        psi0_statistics=stats,
     )
 
 

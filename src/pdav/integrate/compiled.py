@@ -89,6 +89,7 @@ _INLINE = frozenset(
         "saddle_load", "saddle_reduce", "saddle_save",
         "solve3", "unit", "rotation_map", "rotation_jacobian_column", "rotation_jacobian",
         "solve_rotation", "torque_jacobian_column", "torque_jacobian", "lgvi_flow_step",
+        "times_expm",
     }
 )  # fmt: skip
 

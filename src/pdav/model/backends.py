@@ -2,7 +2,7 @@
 
 Each backend is the source functions' code with its globals rebound
 (:func:`pdav._rebind.build_backend`): the few primitives the source uses (``sqrt``, ``sin``,
-``cos``, ``exp``, ``select``, ``fmin``, ``fmax``) are swapped for the backend's, and every source
+``cos``, ``exp``, ``select``, ``branch``, ``fmin``, ``fmax``) are swapped for the backend's, and every source
 function is handed to the backend's compiler. Nothing is re-typed, so a term added to the
 source reaches every backend.
 
@@ -53,7 +53,7 @@ NUMBA_INLINE = frozenset({"reference", "errors", "control_torque", "closed_loop_
 
 @functools.cache
 def numba_primitives() -> dict[str, Any]:
-    """``math`` functions and compiled ``select``/``fmin``/``fmax`` for Numba builds."""
+    """``math`` functions and compiled ``select``/``branch``/``fmin``/``fmax`` for Numba builds."""
     import math
 
     import numba as nb
@@ -63,6 +63,12 @@ def numba_primitives() -> dict[str, Any]:
     @jit
     def select(c, a, b):
         return a if c else b
+
+    @nb.njit(**NUMBA_OPTIONS, inline="always")
+    def branch(c, f, g, x):  # a branch: only the side taken is evaluated
+        if c:
+            return f(x)
+        return g(x)
 
     @jit
     def fmin(a, b):
@@ -74,7 +80,7 @@ def numba_primitives() -> dict[str, Any]:
 
     return {
         "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "exp": math.exp,
-        "select": select, "fmin": fmin, "fmax": fmax,
+        "select": select, "branch": branch, "fmin": fmin, "fmax": fmax,
     }  # fmt: skip
 
 
