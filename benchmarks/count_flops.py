@@ -4,7 +4,8 @@ The kernels are built from source modules over rebindable primitives
 (:mod:`pdav._rebind`), so the same text can run over a number type that counts what it
 does: every ``+ - * /`` and comparison of two floats is one operation, ``sqrt``/``sin``/
 ``cos`` are counted apart (each is tens of instructions; they are not in the peak figure).
-Both sides of every ``select`` are evaluated, as in the compiled kernel.
+Both sides of every ``select`` are evaluated, as in the compiled kernel; ``branch`` takes
+one side, as Numba does (Rodrigues' polynomial below pi/4, so no sine is counted).
 
     python benchmarks/count_flops.py                  # the held-reference flow field (basin)
     python benchmarks/count_flops.py --rate 2.6e6     # also the fraction of FP64 peak

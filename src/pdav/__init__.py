@@ -69,6 +69,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "lgvi_flow": ("pdav.integrate.lgvi", "lgvi_flow"),
     # analyses
     "convergence_map": ("pdav.analysis.basin", "convergence_map"),
+    "convergence_arrays": ("pdav.analysis.basin", "convergence_arrays"),
+    "ConvergenceMap": ("pdav.analysis.basin", "ConvergenceMap"),
     "fibonacci_sphere": ("pdav.analysis.basin", "fibonacci_sphere"),
     "psi0_statistics": ("pdav.analysis.basin", "psi0_statistics"),
     "load_sweep_spec": ("pdav.analysis.sweep", "load_sweep_spec"),
@@ -161,6 +163,8 @@ __all__ = [
     "lgvi_step",
     "lgvi_flow",
     "convergence_map",
+    "convergence_arrays",
+    "ConvergenceMap",
     "fibonacci_sphere",
     "psi0_statistics",
     "load_sweep_spec",
@@ -217,7 +221,13 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides these
     from pdav import so3
     from pdav.analysis.actuator import actuator_demand
-    from pdav.analysis.basin import convergence_map, fibonacci_sphere, psi0_statistics
+    from pdav.analysis.basin import (
+        ConvergenceMap,
+        convergence_arrays,
+        convergence_map,
+        fibonacci_sphere,
+        psi0_statistics,
+    )
     from pdav.analysis.floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization
     from pdav.analysis.frequency import NutationEstimate, measure, nutation_estimate
     from pdav.analysis.iosys import closed_loop_system
