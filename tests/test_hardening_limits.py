@@ -13,7 +13,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from pdav.analysis.basin import convergence_map
+from pdav.analysis.basin import convergence_arrays, convergence_map
 from pdav.cli import main
 from pdav.errors import ParameterError, PdavError
 from pdav.integrate.batch import FlowSettings
@@ -104,6 +104,11 @@ def test_diverged_trajectories_are_counted_and_reported(capsys):
         ds = convergence_map(paper_scenario(), 8, None, settings)
     texts = [str(w.message) for w in rec]
     assert any("trajectories diverged" in t and "smaller --step" in t for t in texts), texts
+    # the warning names the caller's line (this file), not pdav's
+    assert any(w.filename == __file__ for w in rec if "diverged" in str(w.message)), [w.filename for w in rec]
+    with pytest.warns(UserWarning, match="trajectories diverged") as rec2:
+        convergence_arrays(paper_scenario(), 8, None, settings)
+    assert any(w.filename == __file__ for w in rec2 if "diverged" in str(w.message))
     div = ds["diverged"].values.ravel()
     assert div.any()
     # independent of the definition: every diverged one ends non-finite, every other finite

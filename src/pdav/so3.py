@@ -95,8 +95,9 @@ matmul = so3_array.matmul  # ``a @ b`` for 3x3 matrices (batched), written out f
 def rodrigues_coefficients(u: Array) -> tuple[Array, Array]:
     """``a = sin(t)/t`` and ``b = (1 - cos t)/t^2`` for ``t = |u|`` (eq:expm).
 
-    Below ``t = 1e-4`` both switch to their Taylor series (error below 1e-17) so the map
-    and its derivatives stay finite at ``u = 0`` (:func:`pdav.so3_scalar.rodrigues_ab`).
+    Below ``t = pi/4`` both come from fdlibm's minimax polynomial in ``t^2``, above it from
+    ``sin`` (:func:`pdav.so3_scalar.rodrigues_ab`): the map and its derivatives stay finite
+    at ``u = 0``.
     """
     return so3_array.rodrigues_coefficients(u, jnp)
 

@@ -60,7 +60,8 @@ def _mat(t: tuple, xp: Any) -> Any:
 
 
 def rodrigues_coefficients(u: Any, xp: Any = np) -> tuple[Any, Any]:
-    """``a = sin(t)/t`` and ``b = (1 - cos t)/t^2`` for ``t = |u|`` (eq:expm), series near 0."""
+    """``a = sin(t)/t`` and ``b = (1 - cos t)/t^2`` for ``t = |u|`` (eq:expm): a polynomial in
+    ``t^2`` below ``t = pi/4``, ``sin`` above (:func:`pdav.so3_scalar.rodrigues_ab`)."""
     return _scalar(xp is np).rodrigues_ab(_vec(u, xp))
 
 

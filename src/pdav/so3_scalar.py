@@ -63,8 +63,8 @@ def select(c, a, b):
 def branch(c, f, g, x):
     """``f(x)`` where ``c`` else ``g(x)``, for ``f`` and ``g`` that return tuples. Numba
     takes one side (a branch: the other is not evaluated); JAX and NumPy evaluate both and
-    pick per element (``where``), so ``g`` must stay finite (with finite derivatives) where
-    ``c`` holds."""
+    pick per element (``where``), so each side must stay finite (with finite derivatives)
+    where the other is taken."""
     return f(x) if c else g(x)
 
 

@@ -19,13 +19,16 @@ import dataclasses
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pdav.errors import ParameterError
 from pdav.integrate.batch import FlowSettings, batch_flow, rotation_from_e3
 from pdav.model.params import Reference, Scenario
+
+if TYPE_CHECKING:  # xarray loads only when a Dataset is built (ConvergenceMap.to_xarray)
+    import xarray as xr
 
 __all__ = [
     "fibonacci_sphere",
@@ -113,7 +116,7 @@ def basin_states(points: np.ndarray, spins: Sequence[float]) -> tuple[np.ndarray
     return R0, w0
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # eq=False: its arrays have no truth value
 class ConvergenceMap:
     """A convergence map as NumPy arrays: what :func:`convergence_map` returns as a Dataset.
 
@@ -146,7 +149,7 @@ class ConvergenceMap:
             **{k: v.tolist() for k, v in self.results.items()},
         }
 
-    def to_xarray(self):
+    def to_xarray(self) -> xr.Dataset:
         """The :class:`xarray.Dataset` with dimensions ``point`` and ``spin``."""
         import xarray as xr
 
@@ -173,18 +176,25 @@ def convergence_map(
     n_points: int,
     spins: Sequence[float] | None = None,
     settings: FlowSettings = FlowSettings(),
-    **options: Any,
-):
+    *,
+    keep_reference: bool = False,
+    client: object | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    warn: bool = True,
+) -> xr.Dataset:
     """Integrate the closed loop from a Fibonacci lattice of ``n_points`` directions x spins.
 
     Returns an :class:`xarray.Dataset` with dimensions ``point`` and ``spin``: the lattice
     coordinates ``x, y, z``, ``psi0`` (eq:psi at t = 0) and every reduction of
     :class:`pdav.integrate.batch.BatchResult`; attributes hold the settings and ``steps`` (all
-    integration steps). ``spins`` default to ``[spin_d]`` (rad/s). ``options`` are those of
-    :func:`convergence_arrays` (``keep_reference``, ``client``, ``progress``, ``warn``),
-    which gives the same map as NumPy arrays.
+    integration steps). ``spins`` default to ``[spin_d]`` (rad/s). The options are those of
+    :func:`convergence_arrays`, which gives the same map as NumPy arrays.
     """
-    return convergence_arrays(sc, n_points, spins, settings, **options).to_xarray()
+    opts = {"keep_reference": keep_reference, "client": client, "progress": progress}
+    m = convergence_arrays(sc, n_points, spins, settings, **opts, warn=False)
+    if warn:
+        _warn_diverged(m)
+    return m.to_xarray()
 
 
 def convergence_arrays(
@@ -224,12 +234,6 @@ def convergence_arrays(
     diverged = ~(
         np.isfinite(res.d_final) & np.isfinite(res.R).all(axis=(1, 2)) & np.isfinite(res.omega).all(axis=1)
     )
-    if warn and diverged.any():
-        warnings.warn(
-            f"{int(diverged.sum())} of {diverged.size} trajectories diverged (state not finite) "
-            f"with step {settings.step:g} s: use a smaller --step",
-            stacklevel=2,
-        )
     results = {
         "t_reach": res.t_reach,
         "t_settle": res.t_settle,
@@ -242,7 +246,7 @@ def convergence_arrays(
         "psi_max": res.psi_max,
         "orthogonality": res.orthogonality,
     }
-    return ConvergenceMap(
+    m = ConvergenceMap(
         directions=points,
         spins=np.asarray(spins, dtype=float),
         psi0=1.0 - points @ q_d0,  # eq:psi
@@ -259,9 +263,25 @@ def convergence_arrays(
             "reference": "scenario" if keep_reference else "held at R_d = I",
         },
     )
+    if warn:
+        _warn_diverged(m)
+    return m
 
 
-def psi0_statistics(ds, edges: Sequence[float] = PSI0_EDGES) -> list[dict]:
+def _warn_diverged(m: ConvergenceMap, stacklevel: int = 2) -> None:
+    """Warn when trajectories of the map diverged (their state is not finite), suggesting a
+    smaller step. ``stacklevel`` counts from the caller: 2 names the caller's caller (the
+    user's line when the caller is a public function)."""
+    diverged = m["diverged"]
+    if diverged.any():
+        warnings.warn(
+            f"{int(diverged.sum())} of {diverged.size} trajectories diverged (state not finite) "
+            f"with step {m.attrs['step_s']:g} s: use a smaller --step",
+            stacklevel=stacklevel + 1,
+        )
+
+
+def psi0_statistics(ds: xr.Dataset | ConvergenceMap, edges: Sequence[float] = PSI0_EDGES) -> list[dict]:
     """Per bin of ``Psi(0)``: count, fractions converged / near the saddle, settling times,
     over a map (the Dataset of :func:`convergence_map` or a :class:`ConvergenceMap`).
 

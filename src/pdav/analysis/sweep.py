@@ -63,7 +63,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import xarray as xr
 
-from pdav.analysis.basin import convergence_map, psi0_statistics
+from pdav.analysis.basin import convergence_arrays, psi0_statistics
 from pdav.errors import ParameterError, PdavError, ScenarioError
 from pdav.errors import short_repr as _r
 from pdav.integrate.batch import FlowSettings, batch_flow
@@ -125,26 +125,26 @@ PARAMETERS: dict[str, Callable[[Scenario, float], Scenario]] = {
 def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
     """A small convergence map per grid point, summarised (see :mod:`pdav.analysis.basin`)."""
     keep = bool(opts.get("keep_reference", False))
-    ds = convergence_map(
+    m = convergence_arrays(
         sc, int(opts.get("points", 64)), opts.get("spins"), settings, keep_reference=keep, warn=False
     )
-    conv = ds["converged"].values
-    ts = ds["t_settle"].values[conv]
-    rows = psi0_statistics(ds, (0.0, 1.0, 2.0))
+    conv = m["converged"]
+    ts = m["t_settle"][conv]
+    rows = psi0_statistics(m, (0.0, 1.0, 2.0))
     out = {
         "fraction_converged": float(conv.mean()),
-        "fraction_diverged": float(ds["diverged"].values.mean()),
-        "fraction_near_saddle": float(ds["near_saddle"].values.mean()),
+        "fraction_diverged": float(m["diverged"].mean()),
+        "fraction_near_saddle": float(m["near_saddle"].mean()),
         "t_settle_median": float(np.median(ts)) if ts.size else math.nan,
         "t_settle_max": float(ts.max()) if ts.size else math.nan,
-        "d_saddle_min": float(ds["d_saddle_min"].values.min()),
-        "psi_max": float(ds["psi_max"].values.max()),
+        "d_saddle_min": float(m["d_saddle_min"].min()),
+        "psi_max": float(m["psi_max"].max()),
         "fraction_converged_psi0_below_1": rows[0]["fraction_converged"],
         "fraction_converged_psi0_above_1": rows[1]["fraction_converged"],
         "t_settle_median_psi0_below_1": rows[0]["t_settle_median"],
         "t_settle_median_psi0_above_1": rows[1]["t_settle_median"],
     }
-    return out, int(ds.attrs["steps"])
+    return out, int(m.attrs["steps"])
 
 
 def _tracking(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:

@@ -107,7 +107,7 @@ def rotation_jacobian(J, f):
     a, b = rodrigues_ab(f)
     t2 = dot(f, f)
     small = t2 < JAC_SERIES_T2
-    t = sqrt(select(small, 1.0, t2))  # safe on the unused side, as rodrigues_ab
+    t = sqrt(select(small, 1.0, t2))  # safe on the unused side of select (JAX evaluates both)
     s, c, sh = sin(t), cos(t), sin(0.5 * t)
     # a = sin t / t, b = 2 sin^2(t/2) / t^2; derivatives in t^2 (series: a, b's Taylor terms)
     da = select(small, -1.0 / 6.0 + t2 / 60.0 - t2 * t2 / 1680.0, (t * c - s) / (2.0 * t * t * t))
