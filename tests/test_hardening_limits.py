@@ -106,7 +106,7 @@ def test_diverged_trajectories_are_counted_and_reported(capsys):
     assert any("trajectories diverged" in t and "smaller --step" in t for t in texts), texts
     # the warning names the caller's line (this file), not pdav's
     assert any(w.filename == __file__ for w in rec if "diverged" in str(w.message)), [w.filename for w in rec]
-    with pytest.warns(UserWarning, match="trajectories diverged") as rec2:
+    with pytest.warns(UserWarning) as rec2:  # the step warning too (2 rad per step)
         convergence_arrays(paper_scenario(), 8, None, settings)
     assert any(w.filename == __file__ for w in rec2 if "diverged" in str(w.message))
     div = ds["diverged"].values.ravel()
