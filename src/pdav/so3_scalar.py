@@ -192,7 +192,7 @@ def rodrigues_ab(u):
     Below ``t = pi/4`` (every integration step's angle) both come from fdlibm's polynomial
     in ``t^2`` (:func:`rodrigues_poly`), above it from ``sin``. The polynomial side has no
     square root, division or call: on the batched Numba kernels, which take one side of
-    :func:`branch`, it made an RKMK4 step about 1.2x faster. It is also the more accurate
+    :func:`branch`, it made an RKMK4 step 1.25x faster. It is also the more accurate
     (against 50-digit values over 20,000 angles up to pi/4: ``a`` within 0.64 ulp and ``b``
     within 1.6 ulp, where ``sin(t)/t`` and ``2 sin^2(t/2)/t^2`` in floating point were within
     1.9 and 4.0 ulp; tests/test_rodrigues.py checks it against the exact series).
