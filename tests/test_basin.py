@@ -123,19 +123,13 @@ def test_arrays_and_dataset_are_the_same_map(cmap, paper):
     assert basin.psi0_statistics(m) == basin.psi0_statistics(cmap)
 
 
-def test_basin_json_imports_no_xarray_or_jax():
+def test_basin_json_imports_no_xarray_or_jax(fresh_imports):
     # the summary needs only the arrays: xarray (and the dask.array it imports, 0.5 s) and
-    # JAX load only when a Dataset or file is asked for
-    code = (
-        "import sys; from pdav.cli import main\n"
-        "try:\n    main(['basin', '--points', '8', '--horizon', '0.002', '--json'])\n"
-        "except SystemExit as e:\n    assert not e.code, e.code\n"
-        "print(sorted(m for m in ('xarray', 'dask', 'jax') if m in sys.modules), file=sys.stderr)"
-    )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert res.stderr.strip().splitlines()[-1] == "[]", res.stderr[-500:]
-    assert '"fraction_converged"' in res.stdout
+    # JAX load only when a Dataset or file is asked for (main exits only on a nonzero code)
+    code = "from pdav.cli import main; main(['basin', '--points', '8', '--horizon', '0.002', '--json'])"
+    out, loaded = fresh_imports(code, ("xarray", "dask", "jax"))
+    assert loaded == [], loaded
+    assert '"fraction_converged"' in out
 
 
 def test_dask_path_gives_the_same_numbers(cmap, paper):

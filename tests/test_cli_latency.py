@@ -10,8 +10,6 @@
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import sys
 
 from pdav._jax import jit_traced_cache
 
@@ -71,32 +69,32 @@ def test_numpy_packing_equals_packing_the_jax_arrays(kind):
         assert np.array_equal(a, b)
 
 
-def test_simulate_and_its_metrics_import_no_jax():
+JAX = ("jax", "jaxlib", "diffrax")
+
+
+def test_simulate_and_its_metrics_import_no_jax(fresh_imports):
     code = (
-        "import sys; from pdav.integrate.simulate import simulate; "
+        "from pdav.integrate.simulate import simulate; "
         "from pdav.analysis.metrics import tracking_summary; from pdav.io.scenario import paper_scenario; "
-        "s = tracking_summary(simulate(paper_scenario(), duration=0.05)); "
-        "print(s.steps, sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'diffrax')))"
+        "s = tracking_summary(simulate(paper_scenario(), duration=0.05)); print(s.steps)"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.split(maxsplit=1)[1].strip() == "[]", res.stdout
+    out, loaded = fresh_imports(code, JAX)
+    assert out.strip() and loaded == [], loaded
 
 
-def test_the_sampled_loop_and_its_summary_import_no_jax():
+def test_the_sampled_loop_and_its_summary_import_no_jax(fresh_imports):
     """`pdav simulate` on a scenario with [implementation] runs the Numba kernel: no JAX."""
     code = (
-        "import sys, dataclasses; from pdav.integrate.sampled_loop import simulate_sampled; "
+        "import dataclasses; from pdav.integrate.sampled_loop import simulate_sampled; "
         "from pdav.analysis.sampled_summary import sampled_summary; "
         "from pdav.io.scenario import paper_scenario; "
         "from pdav.model.implementation import Implementation, Actuator; "
         "sc = dataclasses.replace(paper_scenario(), implementation=Implementation(2000.0, delay=1e-4), "
         "actuator=Actuator(bandwidth_hz=500.0)); s = sampled_summary(simulate_sampled(sc, duration=0.05)); "
-        "print(s.samples, sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'diffrax')))"
+        "print(s.samples)"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.split(maxsplit=1)[1].strip() == "[]", res.stdout
+    out, loaded = fresh_imports(code, JAX)
+    assert out.strip() and loaded == [], loaded
 
 
 def _peaks_filtering_every_maximum(f, a, n, rel, floor_ratio, floor_bins=100):

@@ -378,18 +378,16 @@ def _chunk_task(
 
     import jax.numpy as jnp
 
-    out = _jitted_chunk()(
-        _as_loop(model),
-        jnp.asarray(R0),
-        jnp.asarray(w0),
-        jnp.asarray(settings.t0),
-        jnp.asarray(settings.step),
-        jnp.asarray(settings.tol),
-        n_steps=settings.n_steps,
-        method=settings.method,
-        unroll=settings.unroll,
-    )
-    return [np.asarray(x) for x in out]
+    args, kw = _chunk_arguments(_as_loop(model), jnp.asarray(R0), jnp.asarray(w0), settings)
+    return [np.asarray(x) for x in _jitted_chunk()(*args, **kw)]
+
+
+def _chunk_arguments(la, R0, w0, settings: FlowSettings) -> tuple[tuple, dict]:
+    """The positional and static keyword arguments of the JAX engine's chunk (JAX arrays)."""
+    import jax.numpy as jnp
+
+    args = (la, R0, w0, jnp.asarray(settings.t0), jnp.asarray(settings.step), jnp.asarray(settings.tol))
+    return args, {"n_steps": settings.n_steps, "method": settings.method, "unroll": settings.unroll}
 
 
 def chunk_tasks(
@@ -529,21 +527,8 @@ def memory_per_trajectory(
     b = settings.chunk_size
     R0 = jnp.broadcast_to(jnp.eye(3), (b, 3, 3))
     w0 = jnp.zeros((b, 3))
-    compiled = (
-        _jitted_chunk()
-        .lower(
-            la,
-            R0,
-            w0,
-            jnp.asarray(settings.t0),
-            jnp.asarray(settings.step),
-            jnp.asarray(settings.tol),
-            n_steps=settings.n_steps,
-            method=settings.method,
-            unroll=settings.unroll,
-        )
-        .compile()
-    )
+    args, kw = _chunk_arguments(la, R0, w0, settings)
+    compiled = _jitted_chunk().lower(*args, **kw).compile()
     m = compiled.memory_analysis()
     total = float(
         m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
