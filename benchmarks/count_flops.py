@@ -132,7 +132,7 @@ def main() -> None:
     for key in COUNT:
         COUNT[key] = 0
     R1, w1, aux = k.rkmk4_step(F(0.0), R, w, F(5e-6), None)
-    k.reduce_flow(red, 0, aux, F(1e-3))
+    k.flow_reduce(red, 0, None, aux, 0.0, F(1e-3))
     out = {"per_step": dict(COUNT), "kernel": "held-reference flow field + RKMK4 + reductions"}
     if args.rate:
         peak = args.ghz * 1e9 * args.flops_per_cycle

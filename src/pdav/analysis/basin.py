@@ -35,6 +35,7 @@ __all__ = [
     "check_batch_size",
     "basin_scenario",
     "basin_states",
+    "desired_state",
     "convergence_map",
     "convergence_arrays",
     "ConvergenceMap",
@@ -171,6 +172,18 @@ class ConvergenceMap:
         )
 
 
+def desired_state(sc: Scenario, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(q_d, omega_d)`` of the scenario's reference at ``t`` s (eq:des; rad/s), from the
+    one model source in NumPy: the maps' paths import no JAX."""
+    from pdav.model.arrays import pack_reference
+    from pdav.model.backends import numpy_backend
+    from pdav.model.reference import reference_arrays
+
+    table, r_start = pack_reference(reference_arrays(sc.reference, xp=np))
+    state = numpy_backend().reference(float(t), table, r_start)
+    return np.asarray(state[1], dtype=float), np.asarray(state[3], dtype=float)
+
+
 def convergence_map(
     sc: Scenario,
     n_points: int,
@@ -223,13 +236,7 @@ def convergence_arrays(
     bsc = basin_scenario(sc, settings.t0 + settings.horizon, keep_reference)
     R0, w0 = basin_states(points, spins)
     res = batch_flow(bsc, R0, w0, settings, client=client, progress=progress)
-    from pdav.model.arrays import pack_reference
-    from pdav.model.backends import numpy_backend
-    from pdav.model.reference import reference_arrays
-
-    # eq:des at t0 from the one model source in NumPy (the map's path imports no JAX)
-    table, r_start = pack_reference(reference_arrays(bsc.reference, xp=np))
-    q_d0 = np.asarray(numpy_backend().reference(float(settings.t0), table, r_start)[1], dtype=float)
+    q_d0 = desired_state(bsc, settings.t0)[0]
     shape = (n_points, len(spins))
     diverged = ~(
         np.isfinite(res.d_final) & np.isfinite(res.R).all(axis=(1, 2)) & np.isfinite(res.omega).all(axis=1)
@@ -268,16 +275,15 @@ def convergence_arrays(
     return m
 
 
-def _warn_diverged(m: ConvergenceMap, stacklevel: int = 2) -> None:
+def _warn_diverged(m: ConvergenceMap) -> None:
     """Warn when trajectories of the map diverged (their state is not finite), suggesting a
-    smaller step. ``stacklevel`` counts from the caller: 2 names the caller's caller (the
-    user's line when the caller is a public function)."""
+    smaller step; the warning names the line that called the caller (a public function)."""
     diverged = m["diverged"]
     if diverged.any():
         warnings.warn(
             f"{int(diverged.sum())} of {diverged.size} trajectories diverged (state not finite) "
             f"with step {m.attrs['step_s']:g} s: use a smaller --step",
-            stacklevel=stacklevel + 1,
+            stacklevel=3,
         )
 
 

@@ -20,7 +20,6 @@ loop's fastest rate 0.05: RK4's relative error per step about 3e-9).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -36,7 +35,7 @@ from pdav.analysis.sampling import (
     sampling_sweep,
 )
 from pdav.analysis.saturation import NoiseEffect, TorqueMargin, noise_effect, torque_margin
-from pdav.analysis.torque_basin import TorqueBasin, sampled_steps, torque_basin
+from pdav.analysis.torque_basin import TorqueBasin, round_significant, sampled_steps, torque_basin
 from pdav.errors import ParameterError
 from pdav.model.implementation import Implementation
 from pdav.model.params import Scenario
@@ -67,8 +66,7 @@ BASIN_HORIZON = 0.25
 def round_up(x: float, digits: int) -> float:
     """``x > 0`` rounded up to ``digits`` significant digits (a rate a designer would pick,
     and one a command line can repeat exactly)."""
-    q = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
-    return float(f"{math.ceil(x / q - 1e-9) * q:.{digits}g}")  # exactly what its digits parse to
+    return round_significant(x, digits, up=True)
 
 
 def sweep_option(sc: Scenario) -> str:

@@ -15,7 +15,6 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from pdav import so3_array
 from pdav.integrate.simulate import SimulationResult
 
 __all__ = [
@@ -215,9 +214,7 @@ def find_peaks(
 
 def signals(res: SimulationResult) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The spectral signals as ``name -> (t, x)``; Euler rates only where theta is clear of 0."""
-    angles = res.euler  # once (each property read computes it)
-    with np.errstate(divide="ignore", invalid="ignore"):  # as SimulationResult.euler_rates
-        rates = so3_array.euler313_rates(angles, res.omega)
+    angles, rates = res.euler, res.euler_rates
     theta = angles[:, 1]
     ok = np.sin(theta) > np.sin(np.deg2rad(EULER_MIN_THETA_DEG))
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}

@@ -42,7 +42,7 @@ from pdav.analysis.campaign import (
     load_campaign,
     parse_campaign,
 )
-from pdav.analysis.sweep import BadChunkError, load_chunks
+from pdav.analysis.sweep import BadChunkError, chunk_checksum, load_chunk, load_chunks
 from pdav.errors import IntegrationError, ParameterError, PdavError
 from pdav.io.scenario import scenario_toml
 from pdav.model.dispersions import Specification
@@ -120,7 +120,10 @@ def _worst(x: np.ndarray, axis: int) -> np.ndarray:
     )
 
 
-def _metrics(t, psi, e_w3, tau_peak, orth, spec: Specification, *, diverged=None) -> SampleMetrics:
+def _metrics(
+    t, psi, e_w3, tau_peak, orth, spec: Specification, *, diverged=None, psi_settle=None
+) -> SampleMetrics:
+    """``psi_settle``: the Psi the settling time is read from (default ``psi``)."""
     psi_max = _worst(psi, 1)
     after = t >= spec.spin_error_after - 1e-12
     with np.errstate(invalid="ignore"):
@@ -132,7 +135,9 @@ def _metrics(t, psi, e_w3, tau_peak, orth, spec: Specification, *, diverged=None
         pointing_error_deg=deg,
         spin_error=_worst(e_w3[:, after], 1),
         torque=tau_peak,
-        settling_time=_settling(t, 100.0 * psi / 2.0, spec.settling_threshold_percent),
+        settling_time=_settling(
+            t, 100.0 * (psi if psi_settle is None else psi_settle) / 2.0, spec.settling_threshold_percent
+        ),
         diverged=div,
         orthogonality=np.asarray(orth, dtype=float),
     )
@@ -190,27 +195,19 @@ def evaluate_scenarios(
 
     psi_steps, ew3, tau = col(1, (n,)), col(2, (n,)), col(3, (3,))
     tau = np.where(np.isfinite(tau), tau, np.inf)
-    met = _metrics(t, psi_steps, ew3, tau, col(4, ()), specification)
-    settle = _settling(t, 100.0 * col(5, (n,)) / 2.0, specification.settling_threshold_percent)
-    return dataclasses.replace(met, settling_time=settle)
+    # the settling time from Psi at the samples, the maxima from every step between them
+    return _metrics(t, psi_steps, ew3, tau, col(4, ()), specification, psi_settle=col(5, (n,)))
 
 
 def _criteria(m: SampleMetrics, spec: Specification) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """``(criterion -> metric / limit, utilisation)``: a sample passes a criterion where the
     ratio is at most 1 (NaN and diverged runs count as infinitely far off)."""
     ratios: dict[str, np.ndarray] = {}
-    if spec.max_pointing_error_percent is not None:
-        ratios["pointing_error_percent"] = m.pointing_error_percent / spec.max_pointing_error_percent
-    if spec.max_pointing_error_deg is not None:
-        ratios["pointing_error_deg"] = m.pointing_error_deg / spec.max_pointing_error_deg
-    if spec.max_spin_error is not None:
-        ratios["spin_error"] = m.spin_error / spec.max_spin_error
-    if spec.max_torque is not None:
-        ratios["torque"] = np.max(m.torque / np.asarray(spec.max_torque), axis=1)
-    if spec.max_settling_time is not None:
-        ratios["settling_time"] = m.settling_time / spec.max_settling_time
-    for k, r in ratios.items():
-        ratios[k] = np.where(np.isfinite(r) & ~m.diverged, r, np.inf)
+    for name in spec.criteria:  # each limits the metric of its name (max_<name>)
+        r = getattr(m, name) / np.asarray(getattr(spec, f"max_{name}"))
+        if name == "torque":  # per axis: the worst axis
+            r = np.max(r, axis=1)
+        ratios[name] = np.where(np.isfinite(r) & ~m.diverged, r, np.inf)
     util = np.max(np.stack(list(ratios.values())), axis=0)
     return ratios, util
 
@@ -293,7 +290,6 @@ def _run_chunk(
 
 
 def _chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Dataset:
-    from pdav.analysis.sweep import chunk_checksum
 
     data = {name: (("index",), rows[name]) for name in (*_METRIC_VARS, "diverged", "rejections")}
     data["torque"] = (("index", "axis"), rows["torque"])
@@ -308,8 +304,6 @@ def _chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Data
 def _load_chunk(path: Path, digest: str, indices: tuple[int, ...]) -> xr.Dataset | None:
     """The verified chunk at ``path`` (:func:`pdav.analysis.sweep.load_chunk`), ``None`` if
     absent or of a shorter campaign; the first samples of a longer campaign's chunk."""
-    from pdav.analysis.sweep import load_chunk
-
     ds = load_chunk(path, digest, "campaign (digest differs)")
     if ds is None:
         return None

@@ -550,9 +550,8 @@ def run_sweep(
         raise PdavError(
             f"{str(chunks_dir)[:100]} is a link or not a folder: the sweep keeps its chunks there"
         )
-    results: dict[int, xr.Dataset] = {}
     paths = [_chunk_path(out, k) for k in range(len(groups))]
-    results.update(load_chunks(paths, lambda k, path: load_chunk(path, digest), "sweep"))
+    results: dict[int, xr.Dataset] = load_chunks(paths, lambda k, path: load_chunk(path, digest), "sweep")
     reused = len(results)
     pending = [k for k in range(len(groups)) if k not in results]
     if progress is not None:

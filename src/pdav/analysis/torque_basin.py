@@ -40,12 +40,20 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from pdav.analysis.basin import basin_scenario, basin_states, fibonacci_sphere
+from pdav.analysis.basin import basin_scenario, basin_states, desired_state, fibonacci_sphere
 from pdav.errors import ParameterError
 from pdav.model.implementation import Actuator, Implementation
 from pdav.model.params import Scenario
 
-__all__ = ["TorqueBasin", "torque_basin", "RATE_FACTOR", "limit_vectors", "auto_limits", "sampled_steps"]
+__all__ = [
+    "TorqueBasin",
+    "torque_basin",
+    "RATE_FACTOR",
+    "limit_vectors",
+    "auto_limits",
+    "sampled_steps",
+    "round_significant",
+]
 
 #: points run in one batch call: bounds the memory (every run's record, ~25 floats a
 #: sample) to ~50 MB at the default horizon and rate
@@ -94,7 +102,9 @@ def sampled_steps(sc: Scenario, impl: Implementation) -> int:
     return max(4, n)
 
 
-def _round_sig(x: float, digits: int, up: bool = False) -> float:
+def round_significant(x: float, digits: int, up: bool = False) -> float:
+    """``x > 0`` rounded (``up``: up) to ``digits`` significant digits: a value a designer
+    would pick, and one a command line can repeat exactly."""
     q = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
     # through the decimal text, so that the value is exactly what its printed digits parse to
     return float(f"{(math.ceil(x / q - 1e-9) if up else round(x / q)) * q:.{digits}g}")
@@ -104,9 +114,9 @@ def auto_limits(peak: float, n: int, lowest: float | None = None) -> list[float]
     """``n`` limits (N m) log-spaced from just above ``peak`` (1.01 times it, rounded up, so
     nothing saturates) down to ``lowest`` (default ``peak / 1000``), each rounded to 3
     significant digits so that a command line can repeat them exactly."""
-    top = _round_sig(1.01 * peak, 3, up=True)
+    top = round_significant(1.01 * peak, 3, up=True)
     bottom = top / 1000.0 if lowest is None else min(float(lowest), top)
-    return [_round_sig(float(x), 3) for x in np.geomspace(top, bottom, n)]
+    return [round_significant(float(x), 3) for x in np.geomspace(top, bottom, n)]
 
 
 @dataclass(frozen=True)
@@ -277,7 +287,6 @@ def torque_basin(
     from scipy.spatial.transform import Rotation
 
     from pdav.integrate.sampled_batch import simulate_sampled_batch
-    from pdav.model.reference import reference_arrays, reference_state
 
     lim = None if limits is None else limit_vectors(limits)
     if limits is None and not (isinstance(n_limits, int) and n_limits >= 2):
@@ -298,8 +307,7 @@ def torque_basin(
     rotvec = Rotation.from_matrix(R0).as_rotvec()  # R(0) as the scenario's rotation vector
     base = dataclasses.replace(basin_scenario(sc, t_end), implementation=impl, sensors=None)
     act = sc.actuator if sc.actuator is not None else Actuator()
-    ref = reference_state(reference_arrays(base.reference), t_end)
-    q_d, om_d = np.asarray(ref.q_d), np.asarray(ref.omega_d)
+    q_d, om_d = desired_state(base, t_end)
     total = ((n_limits if lim is None else lim.shape[0]) + 1) * n_points
 
     def run(row: np.ndarray | None, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -334,7 +342,7 @@ def torque_basin(
     return TorqueBasin(
         limits=lim,
         points=points,
-        psi0=1.0 - points @ np.asarray(reference_state(reference_arrays(base.reference), 0.0).q_d),  # eq:psi
+        psi0=1.0 - points @ desired_state(base, 0.0)[0],  # eq:psi
         converged=conv,
         d_final=d_all,
         converged_free=np.nan_to_num(d_free, nan=np.inf) < tol,

@@ -442,6 +442,8 @@ def batch_flow(
             (default: one per CPU core).
         progress: called as ``progress(done, total)`` after each chunk.
     """
+    import threading
+
     from pdav.integrate.cluster import run_tasks
 
     chunks = chunk_tasks(model, R0, omega0, settings)
@@ -450,9 +452,11 @@ def batch_flow(
     done = 0
     if threads is None:
         threads = os.cpu_count() or 1
-    tasks = [task for _, _, task in chunks]
-    local = client is None and threads > 1
-    results = _threaded(tasks, threads) if local else run_tasks(client, tasks, threads=threads)
+    # here, the chunks poll ``stop`` between slices of the horizon: an exception in this
+    # thread (Ctrl-C, or one raised by ``progress``) ends them after their current slice
+    stop = threading.Event()
+    tasks = [task if client is not None else partial(task, stop=stop.is_set) for _, _, task in chunks]
+    results = run_tasks(client, tasks, threads=threads, stop=stop)
     try:
         for k, raw in results:
             start, stop, _ = chunks[k]
@@ -463,29 +467,6 @@ def batch_flow(
     finally:
         results.close()  # after an exception here (Ctrl-C in progress): stops the chunks
     return finish(*(np.concatenate(p) for p in zip(*parts, strict=True)), settings=settings)
-
-
-def _threaded(tasks: list, threads: int):
-    """Run chunk tasks on ``threads`` threads here; yield ``(index, result)`` as they finish.
-
-    An exception in this thread (Ctrl-C, or one raised by ``progress``) sets the tasks'
-    ``stop``, so running Numba chunks end after their current slice instead of running to
-    the horizon, and the tasks not yet started are cancelled.
-    """
-    import threading
-    from concurrent.futures import ThreadPoolExecutor, as_completed
-
-    stop = threading.Event()
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        futs = {pool.submit(task, stop=stop.is_set): i for i, task in enumerate(tasks)}
-        try:
-            for fut in as_completed(futs):
-                yield futs[fut], fut.result()
-        except BaseException:
-            stop.set()
-            for fut in futs:
-                fut.cancel()
-            raise
 
 
 def finish(R, w, first, last_out, dmin, imin, psi_max, d_final, *, settings: FlowSettings) -> BatchResult:

@@ -166,14 +166,16 @@ def _private_cluster(workers: int, processes: bool) -> Iterator[tuple[Any, Any]]
 
 
 def run_tasks(
-    client: Any, tasks: Iterable[Callable[[], Any]], *, threads: int = 1
+    client: Any, tasks: Iterable[Callable[[], Any]], *, threads: int = 1, stop: Any = None
 ) -> Iterator[tuple[int, Any]]:
     """Run zero-argument ``tasks``; yield ``(index, result)`` in the order they finish.
 
-    With ``client = None`` the tasks run here, on ``threads`` threads (XLA releases the
-    GIL while it computes, so two threads keep two cores busy); otherwise each is
-    submitted to the Dask client (``pure=False``: every task is computed, none is taken
-    from a cache of an earlier run).
+    With ``client = None`` the tasks run here, on ``threads`` threads (XLA and the Numba
+    kernels release the GIL while they compute, so two threads keep two cores busy), and
+    ``stop`` (a :class:`threading.Event`, if given) is set when the iteration ends, by an
+    exception or by closing it, for tasks that poll it; the tasks not started are
+    cancelled. Otherwise each is submitted to the Dask client (``pure=False``: every task is
+    computed, none is taken from a cache of an earlier run) and cancelled the same way.
     """
     tasks = list(tasks)
     if client is None and (threads <= 1 or len(tasks) <= 1):
@@ -189,6 +191,8 @@ def run_tasks(
             for fut in as_completed(futs):
                 yield futs[fut], fut.result()
         finally:
+            if stop is not None:
+                stop.set()
             pool.shutdown(wait=True, cancel_futures=True)
         return
     from distributed import as_completed

@@ -85,7 +85,7 @@ def _max6(a, x):
 #: reductions run once per step; see pdav.model.backends.NUMBA_INLINE for why).
 _INLINE = frozenset(
     {
-        "rkmk4_step", "rkmk4_flow_step", "reduce_flow", "flow_load", "flow_reduce", "flow_save",
+        "rkmk4_step", "rkmk4_flow_step", "flow_load", "flow_reduce", "flow_save",
         "saddle_load", "saddle_reduce", "saddle_save",
         "solve3", "unit", "rotation_map", "rotation_jacobian_column", "rotation_jacobian",
         "solve_rotation", "torque_jacobian_column", "torque_jacobian", "lgvi_flow_step",
@@ -98,6 +98,7 @@ def _compile(f):
     return _jit_inline(f) if f.__name__ in _INLINE else _jit(f)
 
 
+@functools.cache  # read once per process: every build's names carry it
 def _digest() -> str:
     # every text that reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
@@ -203,7 +204,7 @@ IDENTITY_FASTMATH = {
 #: stores (their comparisons see the NaN of a diverged flow as the other builds do).
 _STRICT = frozenset(
     {
-        "reduce_flow", "flow_load", "flow_reduce", "flow_save", "saddle_load", "saddle_reduce",
+        "flow_load", "flow_reduce", "flow_save", "saddle_load", "saddle_reduce",
         "saddle_save", "store_none", "store_state", "run_chunk",
     }
 )  # fmt: skip

@@ -13,7 +13,7 @@ for :func:`aux_of`).
 - :func:`run_chunk`: the single-trajectory loop with per-step maxima of ``|aux|``.
 - The reductions the batched loop is built with (each an ``*_load`` / ``*_reduce`` /
   ``*_save`` triple over a tuple in registers; their initial rows are set by the caller):
-  ``flow_*`` for basin maps and sweeps (:func:`reduce_flow`: convergence to the target,
+  ``flow_*`` for basin maps and sweeps (:func:`flow_reduce`: convergence to the target,
   closest approach to the saddle, max ``Psi``), ``saddle_*`` for the manifold flows
   (:func:`saddle_reduce`: closest approach to the saddle with entry and exit of a ball,
   max ``|omega|``, max integrator residual), and the sample stores ``store_none`` /
@@ -33,7 +33,6 @@ __all__ = [
     "rkmk4_flow_step",
     "aux_of",
     "run_chunk",
-    "reduce_flow",
     "flow_load",
     "flow_reduce",
     "flow_save",
@@ -122,9 +121,15 @@ def run_chunk(t0, i0, R0, w0, h, n_samples, sps, args):
     return R_out, w_out, a_out
 
 
-def reduce_flow(red, i, aux, tol):
+def flow_load(ired, fred, b):
+    """Row ``b`` of the flow reductions: ints ``(first, last_out, i_min)``, floats ``(d_min, Psi_max)``."""
+    return ired[b, 0], ired[b, 1], fred[b, 0], ired[b, 2], fred[b, 1]
+
+
+def flow_reduce(red, i, w, aux, res, tol):
     """On-the-fly reductions of a flow: first step inside ``tol`` of the target, last step
-    outside it, closest approach to the saddle and its step, max ``Psi``."""
+    outside it, closest approach to the saddle and its step, max ``Psi`` (``w`` and ``res``,
+    the batched loop's other inputs, unused)."""
     first, last_out, dmin, imin, psi_max = red
     d_des, d_anti, psi = aux
     inside = d_des < tol
@@ -138,16 +143,6 @@ def reduce_flow(red, i, aux, tol):
     if psi > psi_max:
         psi_max = psi
     return first, last_out, dmin, imin, psi_max
-
-
-def flow_load(ired, fred, b):
-    """Row ``b`` of the flow reductions: ints ``(first, last_out, i_min)``, floats ``(d_min, Psi_max)``."""
-    return ired[b, 0], ired[b, 1], fred[b, 0], ired[b, 2], fred[b, 1]
-
-
-def flow_reduce(red, i, w, aux, res, tol):
-    """:func:`reduce_flow` in the batched loop's interface (``w`` and ``res`` unused)."""
-    return reduce_flow(red, i, aux, tol)
 
 
 def flow_save(ired, fred, b, red):

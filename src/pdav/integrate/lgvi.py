@@ -57,6 +57,7 @@ from jax import Array
 
 from pdav import so3
 from pdav.errors import ParameterError
+from pdav.integrate.lgvi_source import F_ITERATIONS, W_ITERATIONS
 from pdav.model.control import control_torque
 from pdav.model.plant import external_torque
 from pdav.model.reference import reference_state
@@ -76,11 +77,10 @@ __all__ = [
 #: ``torque(t, R, W) -> (M, aux)``: applied body torque (N m) other than ``-W x J W``.
 TorqueField = Callable[[Array, Array, Array], tuple[Array, object]]
 
-#: Newton sweeps. For ``f``, 3 reach rounding for ``|f| = |h W|`` up to ~0.3 rad. For
-#: ``W_{k+1}`` the simplified Newton iteration contracts by ~1e-4 per sweep at h = 5e-6 s
-#: and ~1e-3 at 1e-4 s (PDAV gains, measured); 3 sweeps reach rounding for h <= 2e-5 s.
-F_ITERATIONS = 3
-W_ITERATIONS = 3
+# Newton sweeps, F_ITERATIONS and W_ITERATIONS (their numbers are in lgvi_source, for both
+# forms): for ``f``, 3 reach rounding for ``|f| = |h W|`` up to ~0.3 rad. For ``W_{k+1}`` the
+# simplified Newton iteration contracts by ~1e-4 per sweep at h = 5e-6 s and ~1e-3 at 1e-4 s
+# (PDAV gains, measured); 3 sweeps reach rounding for h <= 2e-5 s.
 
 
 class LgviResidual(NamedTuple):

@@ -55,7 +55,7 @@ __all__ = [
     "lgvi_flow_step",
 ]
 
-#: Newton sweeps, as in :mod:`pdav.integrate.lgvi` (see its F_ITERATIONS, W_ITERATIONS).
+#: Newton sweeps of both LGVI forms (this one and :mod:`pdav.integrate.lgvi`, which explains them).
 F_ITERATIONS = 3
 W_ITERATIONS = 3
 #: Below this ``|f|^2`` (rad^2) the derivatives of Rodrigues' coefficients come from their

@@ -220,7 +220,6 @@ def simulate_sampled(
     if not (math.isfinite(T_total) and T_total > 0.0):
         raise ParameterError("duration", duration, "must be positive and finite (s)")
     m = default_steps_per_sample(sc) if steps_per_sample is None else int(steps_per_sample)
-    lay = hold_layout(impl, sc.actuator, m)
     n = int(math.ceil(T_total * impl.sample_rate - 1e-9))
     if engine == "numba":
         from pdav.integrate.sampled_kernels import pack_run, run_packed
@@ -233,7 +232,7 @@ def simulate_sampled(
                              u, tau, tpk, w_m, m, wall)  # fmt: skip
     from pdav.integrate.sampled import _simulate_jax
 
-    return _simulate_jax(sc, n, m, lay)
+    return _simulate_jax(sc, n, m, hold_layout(impl, sc.actuator, m))
 
 
 def _with_implementation(sc: Scenario, impl: Implementation) -> Scenario:

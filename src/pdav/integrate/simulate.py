@@ -15,6 +15,7 @@ importing JAX alone takes 1-1.5 s, most of what ``pdav simulate`` took after its
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -68,12 +69,12 @@ class SimulationResult:
         """Max over the samples of ``||R^T R - I||_F``."""
         return float(np.max(so3_array.orthogonality_error(np.asarray(self.R))))
 
-    @property
+    @functools.cached_property  # computed once: spectra, plots and rates all read it
     def euler(self) -> np.ndarray:
         """Euler 3-1-3 angles ``(phi, theta, psi)`` (n, 3), rad."""
         return so3_array.euler313(np.asarray(self.R))
 
-    @property
+    @functools.cached_property
     def euler_rates(self) -> np.ndarray:
         """``(phi_dot, theta_dot, psi_dot)`` by eq:omegaeuler (n, 3), rad/s; NaN/inf at sin(theta)=0."""
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -93,20 +94,15 @@ def initial_state(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return R0, np.asarray(w0, dtype=float)
 
 
-def sample_diagnostics(
-    sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray, *, la=None, packed=None
-):
+def sample_diagnostics(sc: Scenario, t: np.ndarray, R: np.ndarray, omega: np.ndarray, *, packed=None):
     """Control torque (N m), ``Psi``, ``e_omega`` (rad/s) and ``q_d`` at sampled states.
 
-    Evaluated by the Numba build of the model source (no JAX compilation per call); ``la``:
-    the scenario's :func:`~pdav.model.closed_loop.loop_arrays`, or ``packed``: its
-    :func:`~pdav.model.arrays.pack_scenario`, if the caller has them.
+    Evaluated by the Numba build of the model source (no JAX compilation per call);
+    ``packed``: the scenario's :func:`~pdav.model.arrays.pack_scenario`, if the caller has it.
     """
-    from pdav.integrate.compiled import diagnostics, pack
-    from pdav.model.arrays import pack_scenario
+    from pdav.integrate.compiled import diagnostics
 
-    if packed is None:
-        packed = pack_scenario(sc) if la is None else pack(la)
+    packed = pack_scenario(sc) if packed is None else packed
     return diagnostics(np.asarray(t), np.asarray(R), np.asarray(omega), packed)
 
 
