@@ -63,6 +63,8 @@ def test_reproduce_on_a_campaign_adds_the_section_and_its_numbers_are_the_campai
     assert "Monte Carlo robustness" in html
     worst = sorted(p.name for p in out.glob("montecarlo_worst_*.toml"))
     assert worst and all(w in html for w in worst)
+    # the summary names the files the report wrote, not the CLI's worst/ folder
+    assert sorted(w["file"] for w in mc["worst"]) == worst
     # a rerun reuses it; another seed is another campaign: recomputed
     r = CliRunner().invoke(app, ["reproduce", "--scenario", str(campaign_file), "--out", str(out)])
     assert json.loads((out / "summary.json").read_text())["cached"] == {"montecarlo": True}
@@ -84,3 +86,12 @@ def test_a_plain_scenario_has_no_monte_carlo_section(tmp_path, monkeypatch):
     r = CliRunner().invoke(app, ["reproduce", "--out", str(out)])
     assert r.exit_code == 0, r.output
     assert "montecarlo" not in json.loads((out / "summary.json").read_text())
+
+
+def test_the_cache_key_names_the_campaign_file(campaign_file):
+    # the section's text names the file: the same campaign under another name is another entry
+    from pdav.analysis.campaign import load_campaign
+    from pdav.report.montecarlo_study import campaign_study
+
+    camp = load_campaign(campaign_file)
+    assert campaign_study(camp, "a.toml").cache_salt != campaign_study(camp, "b.toml").cache_salt

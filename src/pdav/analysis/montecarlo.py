@@ -22,6 +22,7 @@ rank correlation (``scipy.stats.spearmanr``) of each dispersed value with the ut
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -68,6 +69,8 @@ __all__ = [
 
 #: confidence level of the interval on the pass probability
 CONFIDENCE = 0.95
+#: where :func:`write_montecarlo` puts the worst samples' scenario files (their names' start)
+WORST_PREFIX = "worst/sample_"
 
 
 # -- metrics --------------------------------------------------------------------------------
@@ -359,7 +362,7 @@ class MonteCarloResult:
     def pass_rates(self) -> dict[str, float]:
         return {c: float((self.ratios[:, j] <= 1.0).mean()) for j, c in enumerate(self.criteria)}
 
-    @property
+    @functools.cached_property  # a ranking over every sample: JSON, text and figure read it
     def sensitivity(self) -> list[dict[str, Any]]:
         return _sensitivity(self.values, self.utilisation, self.campaign.columns)
 
@@ -369,7 +372,7 @@ class MonteCarloResult:
         order = np.lexsort((self.index, -np.where(np.isfinite(self.utilisation), self.utilisation, 1e300)))
         return order[:k]
 
-    def _sample_dict(self, j: int) -> dict[str, Any]:
+    def _sample_dict(self, j: int, worst_prefix: str = WORST_PREFIX) -> dict[str, Any]:
         m = self.metrics
         return {
             "sample": int(self.index[j]),
@@ -386,10 +389,12 @@ class MonteCarloResult:
             "ratios": {c: float(self.ratios[j, i]) for i, c in enumerate(self.criteria)},
             "parameters": {c: float(self.values[j, i]) for i, c in enumerate(self.campaign.columns)},
             "rejections": int(self.rejections[j]),
-            "file": f"worst/sample_{int(self.index[j]):05d}.toml",
+            "file": worst_file_name(int(self.index[j]), worst_prefix),
         }
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, worst_prefix: str = WORST_PREFIX) -> dict[str, Any]:
+        """The summary ``--json`` prints; ``worst_prefix``: as given to :func:`write_montecarlo`
+        (the worst samples' ``file``)."""
         camp, m = self.campaign, self.metrics
         lo, hi = self.confidence_interval
 
@@ -440,7 +445,7 @@ class MonteCarloResult:
                 **{f"torque_{a}": stats(m.torque[:, i]) for i, a in enumerate("xyz")},
                 "settling_time": stats(m.settling_time),
             },
-            "worst": [self._sample_dict(int(j)) for j in self.worst_indices()],
+            "worst": [self._sample_dict(int(j), worst_prefix) for j in self.worst_indices()],
             "sensitivity": {
                 "method": "Spearman rank correlation of each dispersed value with the utilisation "
                 "(max over criteria of metric / limit; above 1 fails), scipy.stats.spearmanr",
@@ -619,8 +624,13 @@ def worst_scenario_toml(res: MonteCarloResult, j: int) -> str:
     return scenario_toml(draw_sample(camp, i).scenario, header)
 
 
+def worst_file_name(index: int, prefix: str = WORST_PREFIX) -> str:
+    """The scenario file of sample ``index`` among the worst (relative to the output folder)."""
+    return f"{prefix}{index:05d}.toml"
+
+
 def write_montecarlo(
-    res: MonteCarloResult, folder: str | Path, worst_prefix: str = "worst/sample_"
+    res: MonteCarloResult, folder: str | Path, worst_prefix: str = WORST_PREFIX
 ) -> list[str]:
     """Write ``montecarlo.nc`` and the worst samples' scenario files (``worst_prefix`` +
     the sample number + ``.toml``; by default in ``worst/``) into ``folder`` (a staging
@@ -632,7 +642,7 @@ def write_montecarlo(
     names = ["montecarlo.nc"]
     write_netcdf(res.to_xarray(), folder / "montecarlo.nc")
     for j in res.worst_indices():
-        name = f"{worst_prefix}{int(res.index[j]):05d}.toml"
+        name = worst_file_name(int(res.index[j]), worst_prefix)
         (folder / name).parent.mkdir(exist_ok=True)
         atomic_write_text(folder / name, worst_scenario_toml(res, int(j)))
         names.append(name)

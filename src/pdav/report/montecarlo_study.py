@@ -13,6 +13,7 @@ import functools
 from pathlib import Path
 
 from pdav.report.model import Finding, Row, Section
+from pdav.report.scenario_text import Commands
 
 __all__ = ["montecarlo_study", "campaign_study", "COST_PER_SIMULATED_S"]
 
@@ -22,6 +23,9 @@ COST_PER_SIMULATED_S = 0.035
 
 #: the p value below which the report names a parameter as explaining the failures
 SIGNIFICANCE = 0.05
+#: the worst samples' scenario files: flat names, as the report's cache keeps a study's
+#: top-level files
+WORST_PREFIX = "montecarlo_worst_"
 
 
 def montecarlo_study(
@@ -33,13 +37,12 @@ def montecarlo_study(
     from pdav.report.studies import SCENARIO_FILE, _captioned
 
     res = run_montecarlo(campaign, None, progress=progress)
-    # flat names: the report's cache keeps a study's top-level files
-    data = write_montecarlo(res, out, worst_prefix="montecarlo_worst_")
+    data = write_montecarlo(res, out, worst_prefix=WORST_PREFIX)
     write_montecarlo_figures(res, out)
-    d = res.to_dict()
+    d = res.to_dict(worst_prefix=WORST_PREFIX)
     lo, hi = res.confidence_interval
     n, k = res.samples, int(res.passed.sum())
-    cmd = f"pdav montecarlo --scenario {campaign_file} --samples {n} --seed {campaign.settings.seed}"
+    cmd = Commands(campaign_file)("montecarlo", "--samples", str(n), "--seed", str(campaign.settings.seed))
     rows = [Row(q, "-", v) for q, v in res.summary_rows()]
     findings = []
     rates = res.pass_rates
@@ -54,7 +57,7 @@ def montecarlo_study(
                     cmd,
                 )
             )
-    ranking = d.get("sensitivity", {}).get("ranking", [])
+    ranking = res.sensitivity
     significant = [r for r in ranking if r["p_value"] < SIGNIFICANCE]
     if k < n and significant:
         top = significant[0]
@@ -80,7 +83,7 @@ def montecarlo_study(
         f"{n} vehicles drawn from the scenario's dispersions (seed {campaign.settings.seed}) fly its "
         f"manoeuvre; {k} meet the specification: P = {res.probability:.3f}, 95 % Wilson interval "
         f"[{lo:.3f}, {hi:.3f}]. The worst samples are written as scenario files "
-        f"(montecarlo_worst_*.toml) that "
+        f"({WORST_PREFIX}*.toml) that "
         f"reproduce them; the other sections read {SCENARIO_FILE}, this one the campaign {campaign_file}."
     )
     figures = [
@@ -106,5 +109,6 @@ def campaign_study(campaign, campaign_file: str = "campaign.toml"):
     campaign's digest (its dispersions, specification and settings), not only the scenario."""
     study = functools.partial(montecarlo_study, campaign, campaign_file=campaign_file)
     s = campaign.settings
-    study.cache_salt = f"{campaign.digest()}|{s.samples}|{s.worst}"  # the digest leaves the count out
+    # the digest leaves out the sample count and the file name (the section's text names it)
+    study.cache_salt = f"{campaign.digest()}|{s.samples}|{s.worst}|{campaign_file}"
     return study
