@@ -48,6 +48,7 @@ __all__ = [
     "NOISE_DENSITIES",
     "round_up",
     "sweep_spins",
+    "STEPS",
 ]
 
 #: the sweep: ``(start, stop, n)``, start and stop as multiples of the scenario's spin
@@ -61,6 +62,15 @@ RTOL = 1e-2
 BASIN_POINTS = 24
 BASIN_LIMITS = 8
 BASIN_HORIZON = 0.25
+#: the sub-steps :func:`implementing_pdav` announces through ``progress``, in order
+STEPS = (
+    "critical rate against the spin",
+    "analysis at the scenario's rate",
+    "delay margin and actuator bandwidth",
+    "torque margin of the manoeuvre",
+    "basin under a torque limit",
+    "gyro noise",
+)
 
 
 def round_up(x: float, digits: int) -> float:
@@ -182,12 +192,13 @@ def implementing_pdav(
             progress(what)
 
     w = sweep_spins(sc) if spins is None else sorted(set(spins) | {float(sc.reference.spin)}, key=abs)
-    say("critical rate against the spin")
+    say(STEPS[0])  # critical rate against the spin
     sweep = sampling_sweep(sc, w)
     crit = _from_sweep(sc, sweep)
     if sc.implementation is not None:
-        say("analysis at the scenario's rate")
-        at = sampling_analysis(sc, confirm=False)
+        say(STEPS[1])  # analysis at the scenario's rate
+        rates = (crit.critical_sample_rate_hz, crit.critical_zoh_hz, crit.critical_frozen_zoh_hz)
+        at = sampling_analysis(sc, confirm=False, critical=rates)  # the sweep's rates at this spin
         at = dataclasses.replace(
             at, confirmed_below=crit.confirmed_below, confirmed_above=crit.confirmed_above
         )
@@ -200,19 +211,19 @@ def implementing_pdav(
         else:
             fs, source = round_up(2.0 * at.critical_sample_rate_hz, 4), "2x critical"
     pt = dataclasses.replace(loop_point(sc, sample_rate=fs, delay=0.0), bandwidth_hz=None)
-    say("delay margin and actuator bandwidth")
+    say(STEPS[2])  # delay margin and actuator bandwidth
     dmax = max_delay(pt, rtol=RTOL)
     bwmin = min_actuator_bandwidth(pt, rtol=RTOL)
     m = sampled_steps(
         sc,
         Implementation(sample_rate=fs, delay=0.0 if sc.implementation is None else sc.implementation.delay),
     )
-    say("torque margin of the manoeuvre")
+    say(STEPS[3])  # torque margin of the manoeuvre
     try:
         tm, tm_error = torque_margin(sc, sample_rate=fs, rtol=RTOL, steps_per_sample=m), ""
     except ParameterError as e:  # the manoeuvre fails without a limit, or at every limit
         tm, tm_error = None, str(e)
-    say("basin under a torque limit")
+    say(STEPS[4])  # basin under a torque limit
     basin = torque_basin(
         sc,
         None,
@@ -223,6 +234,6 @@ def implementing_pdav(
         sample_rate=fs,
         steps_per_sample=m,
     )
-    say("gyro noise")
+    say(STEPS[5])  # gyro noise
     noise = noise_effect(sc, noise_densities, sample_rate=fs, steps_per_sample=m, steady=True)
     return ImplementingPdav(sweep, at, float(fs), source, dmax, bwmin, tm, basin, noise, m, RTOL, tm_error)

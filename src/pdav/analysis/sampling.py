@@ -691,14 +691,21 @@ def _scaled(M: np.ndarray, spin: float, u_scale: float) -> np.ndarray:
 
 
 def sampling_analysis(
-    sc: Scenario, spin: float | None = None, *, check: bool = True, confirm: bool = True
+    sc: Scenario,
+    spin: float | None = None,
+    *,
+    check: bool = True,
+    confirm: bool = True,
+    critical: tuple[float, float, float] | None = None,
 ) -> SamplingResult:
     """Everything ``pdav sampling`` reports for the scenario at ``spin`` (rad/s).
 
-    The critical rates are computed with the scenario's delay and lag (none by default).
-    With ``check``, the exact Jacobian at the scenario's rate is compared with central
-    differences and with the ZOH Jacobian; with ``confirm``, the critical rate is checked
-    by simulation on both sides (:func:`confirm_boundary`).
+    The critical rates are computed with the scenario's delay and lag (none by default),
+    unless ``critical`` gives them (Hz: exact, ZOH, frozen ZOH; e.g. from a
+    :func:`sampling_sweep` entry at this spin, the same computation). With ``check``, the
+    exact Jacobian at the scenario's rate is compared with central differences and with the
+    ZOH Jacobian; with ``confirm``, the critical rate is checked by simulation on both sides
+    (:func:`confirm_boundary`).
     """
     from pdav.model.implementation import implementation_warnings
 
@@ -707,9 +714,9 @@ def sampling_analysis(
     fs0 = impl.sample_rate if impl is not None else 1.0
     base = loop_point(sc, spin=w, sample_rate=fs0)
     g = sc.gains
-    crit = critical_sample_rate(base, "exact")
-    crit_zoh = critical_sample_rate(base, "control")
-    crit_frozen = critical_sample_rate(base, "frozen")
+    if critical is None:
+        critical = tuple(critical_sample_rate(base, kind) for kind in ("exact", "control", "frozen"))
+    crit, crit_zoh, crit_frozen = critical
     rad = stable = fd_err = zoh_err = resid = dmax = bwmin = None
     if impl is not None:
         M, resid = exact_jacobian(base)

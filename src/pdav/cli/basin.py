@@ -88,16 +88,16 @@ def basin_command(
 ) -> None:
     """Map convergence to the desired equilibrium over all initial pointing directions."""
     check_out(out)
+    sc = get_scenario(scenario)
+    if points < 1:
+        raise ParameterError("--points", points, "must be a positive integer")
     if torque_limits is not None:
-        _torque_basin(scenario, torque_limits, sample_rate, points, horizon, tol, out, json_)
+        _torque_basin(sc, torque_limits, sample_rate, points, horizon, tol, out, json_)
         return
     from pdav.analysis.summaries import basin_report
     from pdav.integrate.batch import FlowSettings
     from pdav.integrate.cluster import open_client
 
-    sc = get_scenario(scenario)
-    if points < 1:
-        raise ParameterError("--points", points, "must be a positive integer")
     spin_list = parse_spins(spins)
     total = points * (1 if spin_list is None else len(spin_list))
     settings = FlowSettings(
@@ -161,15 +161,10 @@ def basin_command(
     publish(rep, out, write=write, json_file="summary.json", json_=json_, render=render)
 
 
-def _torque_basin(
-    scenario, text: str, sample_rate, points: int, horizon: float, tol: float, out, json_
-) -> None:
+def _torque_basin(sc, text: str, sample_rate, points: int, horizon: float, tol: float, out, json_) -> None:
     """``pdav basin --torque-limits``: :func:`pdav.analysis.torque_basin.torque_basin`."""
     from pdav.analysis.torque_basin import torque_basin
 
-    sc = get_scenario(scenario)
-    if points < 1:
-        raise ParameterError("--points", points, "must be a positive integer")
     limits = None if text.strip() == "auto" else parse_spins(text, "--torque-limits", "N m")
     console = Console(stderr=True)
     with progress_bar(console) as bar:

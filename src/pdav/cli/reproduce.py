@@ -40,12 +40,7 @@ def reproduce_command(
     console = Console(stderr=True)
     # one bar for the whole reproduction, in percent of the expected work: each study
     # weighs what it costs (measured, pdav.report.studies.STUDY_COST), so the ETA holds
-    w = study_weights(sc)
-    w = {name: w.get(name, 1.0) for name in studies}
-    if "montecarlo" in studies:
-        from pdav.report.montecarlo_study import COST_PER_SIMULATED_S
-
-        w["montecarlo"] = COST_PER_SIMULATED_S * camp.settings.samples * camp.duration
+    w = study_weights(sc, studies)
     scale = 100.0 / max(sum(w.values()), 1e-9)
     # the share of each study done; studies may run two at a time (pdav.report.workers),
     # so the bar shows the sum of the shares, whatever their order

@@ -39,39 +39,23 @@ def metrics_figure(res: MonteCarloResult) -> Figure:
     """One histogram per metric (pointing error %, spin error, peak torque per axis,
     settling time when specified), passing and failing samples stacked, limit dashed."""
     m, spec = res.metrics, res.campaign.specification
-    panels: list[tuple[str, np.ndarray, float | None, str]] = [
-        (
-            "max pointing error Psi% (%)",
-            m.pointing_error_percent,
-            spec.max_pointing_error_percent,
-            "pointing",
-        ),
-        ("max pointing error (deg)", m.pointing_error_deg, spec.max_pointing_error_deg, "deg"),
-        (
-            f"max |e_omega3| after {spec.spin_error_after:g} s (rad/s)",
-            m.spin_error,
-            spec.max_spin_error,
-            "spin",
-        ),
+    panels: list[tuple[str, np.ndarray, float | None]] = [
+        ("max pointing error Psi% (%)", m.pointing_error_percent, spec.max_pointing_error_percent),
+        ("max pointing error (deg)", m.pointing_error_deg, spec.max_pointing_error_deg),
+        (f"max |e_omega3| after {spec.spin_error_after:g} s (rad/s)", m.spin_error, spec.max_spin_error),
     ]
     lim = spec.max_torque
     for i, a in enumerate("xyz"):
-        panels.append((f"peak |torque_{a}| (N m)", m.torque[:, i], None if lim is None else lim[i], "torque"))
+        panels.append((f"peak |torque_{a}| (N m)", m.torque[:, i], None if lim is None else lim[i]))
     if spec.max_settling_time is not None:
-        panels.append(
-            (
-                f"settling time, Psi% <= {spec.settling_threshold_percent:g} % (s)",
-                m.settling_time,
-                spec.max_settling_time,
-                "settle",
-            )
-        )
+        label = f"settling time, Psi% <= {spec.settling_threshold_percent:g} % (s)"
+        panels.append((label, m.settling_time, spec.max_settling_time))
     ncol = 3
     nrow = -(-len(panels) // ncol)
     fig = Figure(figsize=(4.2 * ncol, 3.2 * nrow), layout="constrained")
     axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
     ok = res.passed
-    for ax, (label, x, limit, _) in zip(axes, panels, strict=False):
+    for ax, (label, x, limit) in zip(axes, panels, strict=False):
         bins, log = _bins(x, limit)
         fin = np.isfinite(x)
         ax.hist(

@@ -296,7 +296,7 @@ def _run_parallel(
     if weights is None:
         from pdav.report.studies import study_weights
 
-        weights = study_weights(sc)
+        weights = study_weights(sc, studies)
     todo.sort(key=lambda n: -weights.get(n, 1.0))  # largest first: the workers end together
     here = [n for n in todo if not picklable(studies[n])]
     away = [n for n in todo if n not in here]

@@ -20,17 +20,7 @@ from pdav.model.params import Scenario
 from pdav.report.model import Finding, Row, Section
 from pdav.report.scenario_text import Commands, eq
 
-__all__ = ["implementing_study", "STEPS"]
-
-#: the sub-steps :func:`implementing_pdav` announces (for the progress bar)
-STEPS = (
-    "critical rate against the spin",
-    "analysis at the scenario's rate",
-    "delay margin and actuator bandwidth",
-    "torque margin of the manoeuvre",
-    "basin under a torque limit",
-    "gyro noise",
-)
+__all__ = ["implementing_study"]
 
 
 def _us(s: float) -> str:
@@ -43,7 +33,7 @@ def _vec(v) -> str:
 
 def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
     """Sample rate, delay, actuator and sensor requirements of this scenario's loop."""
-    from pdav.analysis.implementing import BASIN_HORIZON, implementing_pdav, sweep_option
+    from pdav.analysis.implementing import BASIN_HORIZON, STEPS, implementing_pdav, sweep_option
     from pdav.plots.implementing import write_noise_figure, write_torque_basin_figure
     from pdav.plots.sampling import write_sampling_figure
     from pdav.report.studies import SCENARIO_FILE, _captioned
@@ -52,7 +42,7 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
 
     def say(what: str) -> None:
         if progress is not None:
-            progress(STEPS.index(what) if what in STEPS else 0, len(STEPS))
+            progress(STEPS.index(what), len(STEPS))
 
     r = implementing_pdav(sc, progress=say)
     sw, at, tm, tb, ne = r.sweep, r.at_spin, r.torque, r.basin, r.noise

@@ -111,4 +111,5 @@ def campaign_study(campaign, campaign_file: str = "campaign.toml"):
     s = campaign.settings
     # the digest leaves out the sample count and the file name (the section's text names it)
     study.cache_salt = f"{campaign.digest()}|{s.samples}|{s.worst}|{campaign_file}"
+    study.weight = COST_PER_SIMULATED_S * s.samples * campaign.duration  # expected s (study_weights)
     return study

@@ -13,7 +13,7 @@ are the ones that print the numbers shown (run in the report folder, whose
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from pdav.io.output import atomic_write_text, dumps_json
@@ -57,10 +57,18 @@ STUDY_COST = {
 }
 
 
-def study_weights(sc: Scenario) -> dict[str, float]:
-    """Expected seconds of each study for ``sc`` (the tracking studies grow with the manoeuvre)."""
+def study_weights(sc: Scenario, studies: Mapping[str, Callable] | None = None) -> dict[str, float]:
+    """Expected seconds of each study for ``sc`` (the tracking studies grow with the manoeuvre):
+    those of :data:`STUDY_COST`, or with ``studies`` of each of them, a study outside it
+    weighing its ``weight`` attribute (the Monte Carlo study's) or 1."""
     seconds = sc.reference.duration * (5e-6 / sc.integrator.step)
-    return {name: fixed + per_s * seconds for name, (fixed, per_s) in STUDY_COST.items()}
+    w = {name: fixed + per_s * seconds for name, (fixed, per_s) in STUDY_COST.items()}
+    if studies is None:
+        return w
+    return {
+        name: w[name] if name in w else float(getattr(study, "weight", 1.0))
+        for name, study in studies.items()
+    }
 
 
 def _cmd(sc: Scenario) -> Commands:
