@@ -14,20 +14,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
+
+from bench_cli import run_pdav  # the fresh-interpreter runner of the CLI benchmark
 
 HERE = Path(__file__).resolve().parents[1] / "src"
 
 
 def run(src: Path, points: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(src))
-    code = "import sys; from pdav.cli import main; main(sys.argv[1:])"
-    args = ["basin", "--points", str(points), "--json"]
-    cmd = [sys.executable, "-c", code, *args]
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
-    out = json.loads(res.stdout)
+    """One ``pdav basin --points P --json`` with ``src`` first on the path: what it reports."""
+    out = json.loads(run_pdav(["basin", "--points", str(points), "--json"], str(src), os.getcwd())[1])
     return {"steps_per_second": out["steps_per_second"], "wall_time": out["wall_time"]}
 
 

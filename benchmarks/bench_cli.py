@@ -54,6 +54,12 @@ def subcommands() -> list[str]:
 
 def run_once(argv: list[str], src: str | None, cwd: str) -> float:
     """Wall seconds of one ``pdav ARGV`` in a fresh interpreter; raises if it fails."""
+    return run_pdav(argv, src, cwd)[0]
+
+
+def run_pdav(argv: list[str], src: str | None, cwd: str) -> tuple[float, str]:
+    """``(wall seconds, stdout)`` of one ``pdav ARGV`` in a fresh interpreter, with ``src``
+    (a folder holding a ``pdav`` package) first on its path; raises if it fails."""
     env = dict(os.environ)
     if src is not None:
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
@@ -64,7 +70,7 @@ def run_once(argv: list[str], src: str | None, cwd: str) -> float:
     wall = time.perf_counter() - tic
     if res.returncode != 0:
         raise RuntimeError(f"pdav {' '.join(argv)} failed ({res.returncode}): {res.stderr[-500:]}")
-    return wall
+    return wall, res.stdout
 
 
 def main() -> None:

@@ -24,23 +24,14 @@ import dataclasses
 import json
 import os
 import platform
-import time
 
 import numpy as np
+from bench_batch import best_of  # the best-of-N timer of the batch benchmark
 
 from pdav.integrate.sampled import simulate_sampled
 from pdav.integrate.sampled_batch import simulate_sampled_batch
 from pdav.io.scenario import paper_scenario
 from pdav.model.implementation import Actuator, Implementation, Sensors
-
-
-def _best(f, repeat: int = 3) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        tic = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - tic)
-    return best
 
 
 def main() -> None:
@@ -60,10 +51,10 @@ def main() -> None:
     nb_run = lambda: simulate_sampled(sc, duration=a.duration)  # noqa: E731
     r_jax, r_nb = jax_run(), nb_run()  # compile both
     steps = r_nb.steps_per_sample * (r_nb.t.size - 1)
-    t_jax, t_nb = _best(jax_run), _best(nb_run)
+    t_jax, t_nb = best_of(jax_run), best_of(nb_run)
     scs = [dataclasses.replace(sc, sensors=dataclasses.replace(sc.sensors, seed=s)) for s in range(a.runs)]
     simulate_sampled_batch(scs[:1], duration=a.duration)
-    t_batch = _best(lambda: simulate_sampled_batch(scs, duration=a.duration), repeat=2)
+    t_batch = best_of(lambda: simulate_sampled_batch(scs, duration=a.duration), repeat=2)
     diff = float(np.max(np.abs(r_jax.omega - r_nb.omega)) / np.max(np.abs(r_jax.omega)))
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     out = {

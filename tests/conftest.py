@@ -21,11 +21,11 @@ def fresh_imports():
     """``run(code, roots) -> (stdout, loaded)``: ``code`` in a fresh interpreter, and which of
     the top-level packages ``roots`` it had imported when it ended (sorted)."""
 
-    def run(code: str, roots: tuple[str, ...], timeout: float = 600) -> tuple[str, list[str]]:
+    def run(code: str, roots: tuple[str, ...]) -> tuple[str, list[str]]:
         loaded = f"sorted({{m.split('.')[0] for m in sys.modules}} & {set(roots)!r})"
         probe = f"\nimport sys\nprint({loaded}, file=sys.stderr)"
         res = subprocess.run(
-            [sys.executable, "-c", code + probe], capture_output=True, text=True, timeout=timeout
+            [sys.executable, "-c", code + probe], capture_output=True, text=True, timeout=600
         )
         assert res.returncode == 0, res.stderr[-2000:]
         return res.stdout, ast.literal_eval(res.stderr.strip().splitlines()[-1])

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from _cli import run_pdav
 
 import pdav
 from pdav.analysis import basin
@@ -153,12 +151,6 @@ def test_figures(cmap, tmp_path):
 # the command line: bad input is one line on stderr, exit 2, before any progress bar
 # ---------------------------------------------------------------------------------------
 
-PDAV = [sys.executable, "-c", "from pdav.cli import main; main()"]
-
-
-def _run(*args, cwd=None):
-    return subprocess.run([*PDAV, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
-
 
 @pytest.mark.parametrize(
     ("args", "needle"),
@@ -172,7 +164,7 @@ def _run(*args, cwd=None):
 )
 def test_cli_bad_input_is_one_line_before_the_bar(tmp_path, args, needle):
     out = tmp_path / "out"
-    p = _run("basin", "--points", "4", "--scheduler", "none", *args, "--out", str(out))
+    p = run_pdav("basin", "--points", "4", "--scheduler", "none", *args, "--out", str(out))
     assert p.returncode == 2, p.stderr
     assert p.stderr == p.stderr.lstrip()  # no blank line from a progress bar before the error
     lines = p.stderr.strip().splitlines()

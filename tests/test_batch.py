@@ -109,7 +109,7 @@ def test_matches_single_trajectory_path(held, states, settings, result, single):
     assert np.abs(jx.omega - result.omega).max() < 1e-13 * SPIN
 
 
-def test_identity_build_with_a_mismatched_model(held, states, settings):
+def test_identity_build_with_a_mismatched_model(held, states, settings, result):
     """A controller model unlike the plant (mass and arm 10 % off) takes the identity build
     with two arrays (``same_model`` off); against the single-trajectory kernel the bound
     of test_matches_single_trajectory_path (FMA rounding, N_STEPS ulps) holds, while the
@@ -122,7 +122,7 @@ def test_identity_build_with_a_mismatched_model(held, states, settings):
     packed = pack(pdav.loop_arrays(sc))
     assert compiled._args(packed, 0.0)[0] == {"held": True, "identity": True}
     res = batch.batch_flow(sc, *states, settings)
-    perfect = batch.batch_flow(held, *states, settings)
+    perfect = result  # the perfect model's flows
     for k, (R0, w0) in enumerate(zip(*states, strict=True)):
         R, w, _ = run_chunk(0.0, 0, R0.reshape(9), w0, H, 1, N_STEPS, *packed)
         assert close_ulps(res.R[k], R[-1].reshape(3, 3), ulps=N_STEPS)
@@ -250,7 +250,7 @@ def near_saddle(held):
     return R0, w0
 
 
-def test_saddle_reduction_against_the_stored_samples(held, near_saddle):
+def test_saddle_reduction_against_the_stored_samples(held, near_saddle, monkeypatch):
     """The manifold's build of the one batched loop: RKMK4 with the saddle reduction and
     every state stored. The samples are run_chunk's states bit for bit (one RKMK4 text);
     the reduction equals the one recomputed here in NumPy from the samples, its distances
@@ -293,12 +293,8 @@ def test_saddle_reduction_against_the_stored_samples(held, near_saddle):
     # threads over chunks and slices within a call do not change a bit
     from pdav.integrate import compiled
 
-    old = compiled.SLICE_STEPS
-    compiled.SLICE_STEPS = 7 * 6  # 7 steps a slice
-    try:
-        out2 = threaded_flow_run(R0, w0, 0.0, H, thr, n, packed, reduction="saddle", save_every=1, threads=2)
-    finally:
-        compiled.SLICE_STEPS = old
+    monkeypatch.setattr(compiled, "SLICE_STEPS", 7 * 6)  # 7 steps a slice
+    out2 = threaded_flow_run(R0, w0, 0.0, H, thr, n, packed, reduction="saddle", save_every=1, threads=2)
     for a, b in zip((R, w, ired, fred, S, aux_end), out2, strict=True):
         np.testing.assert_array_equal(a, b)
 

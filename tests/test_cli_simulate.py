@@ -1,23 +1,16 @@
 """`pdav simulate` at the command line: JSON keys, outputs, and one-line errors."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 import xarray as xr
-
-PDAV = [sys.executable, "-c", "from pdav.cli import main; main()"]
-
-
-def run(*args, cwd=None):
-    return subprocess.run([*PDAV, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+from _cli import run_pdav
 
 
 @pytest.fixture(scope="module")
 def simulate_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "out"
-    p = run("simulate", "--segment-duration", "0.2", "--json", "--out", str(out))
+    p = run_pdav("simulate", "--segment-duration", "0.2", "--json", "--out", str(out))
     assert p.returncode == 0, p.stderr
     return json.loads(p.stdout), out
 
@@ -57,7 +50,7 @@ def test_outputs_are_written(simulate_out):
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, match):
     out = tmp_path / "out"
-    p = run("simulate", *args, "--out", str(out))
+    p = run_pdav("simulate", *args, "--out", str(out))
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
@@ -68,7 +61,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, match):
 def test_bad_scenario_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[gains]\nLambda = -5\n")
-    p = run("simulate", "--scenario", str(bad))
+    p = run_pdav("simulate", "--scenario", str(bad))
     assert p.returncode == 2 and "[gains] Lambda = -5" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
@@ -94,7 +87,7 @@ def test_out_that_is_a_file_is_refused_at_once(tmp_path, args):
     spec.write_text(SPEC_TOML)
     regfile = tmp_path / "regfile"
     regfile.write_text("hi\n")
-    p = run(*[a.format(spec=spec) for a in args], "--out", str(regfile), cwd=tmp_path)
+    p = run_pdav(*[a.format(spec=spec) for a in args], "--out", str(regfile), cwd=tmp_path)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr

@@ -11,12 +11,11 @@ from __future__ import annotations
 import gc
 import json
 import math
-import subprocess
-import sys
 import tomllib
 
 import numpy as np
 import pytest
+from _cli import run_pdav
 
 from pdav.analysis.montecarlo import (
     draw_sample,
@@ -28,8 +27,6 @@ from pdav.analysis.montecarlo import (
 )
 from pdav.errors import ScenarioError
 from pdav.io.scenario import load_scenario, parse_scenario
-
-PDAV = [sys.executable, "-c", "from pdav.cli import main; main()"]
 
 BASE = """
 [campaign]
@@ -275,12 +272,7 @@ def test_cli_bad_campaign_is_one_line_exit_2_nothing_written(tmp_path):
         "[specification]\nmax_torque = 1.0\n"
     )
     out = tmp_path / "out"
-    p = subprocess.run(
-        [*PDAV, "montecarlo", "--scenario", str(bad), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    p = run_pdav("montecarlo", "--scenario", str(bad), "--out", str(out), timeout=120)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr and "apply" in lines[0], p.stderr
@@ -301,11 +293,8 @@ def test_cli_writes_reproducible_worst_cases(tmp_path):
         + MIXED_SPEC
     )
     out = tmp_path / "out"
-    p = subprocess.run(
-        [*PDAV, "montecarlo", "--scenario", str(camp_file), "--samples", "4", "--out", str(out), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    p = run_pdav(
+        "montecarlo", "--scenario", str(camp_file), "--samples", "4", "--out", str(out), "--json", timeout=300
     )
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
@@ -404,11 +393,6 @@ def test_cli_flags_a_gyro_range_below_the_spin(tmp_path):
         '[dispersions]\n"plant.mass" = { distribution = "normal", std = 0.02, apply = "relative" }\n'
         "[specification]\nmax_torque = 1.0\n"
     )
-    p = subprocess.run(
-        [*PDAV, "montecarlo", "--scenario", str(f), "--out", str(tmp_path / "out"), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    p = run_pdav("montecarlo", "--scenario", str(f), "--out", str(tmp_path / "out"), "--json", timeout=120)
     assert p.returncode == 0, p.stderr
     assert "gyro_range = 35 rad/s" in p.stderr and "saturates" in p.stderr

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from _cli import run_pdav
 
 import pdav
 from pdav.analysis import sweep
@@ -193,12 +192,7 @@ def test_tracking_analysis_follows_the_scenario_reference():
 # bad specs and options at the command line: one line, exit 2, before the progress bar
 # ---------------------------------------------------------------------------------------
 
-PDAV = [sys.executable, "-c", "from pdav.cli import main; main()"]
 FLOW = "[flow]\nhorizon = 0.002\n"
-
-
-def _run(*args, cwd=None):
-    return subprocess.run([*PDAV, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
 def _assert_one_line_error(p, needle):
@@ -232,13 +226,17 @@ def test_cli_bad_spec_content(tmp_path, text, needle):
     spec_file = tmp_path / "spec.toml"
     spec_file.write_text(text)
     out = tmp_path / "out"
-    _assert_one_line_error(_run("sweep", str(spec_file), "--scheduler", "none", "--out", str(out)), needle)
+    _assert_one_line_error(
+        run_pdav("sweep", str(spec_file), "--scheduler", "none", "--out", str(out)), needle
+    )
     assert not out.exists()
 
 
 def test_cli_spec_that_is_a_folder(tmp_path):
     out = tmp_path / "out"
-    _assert_one_line_error(_run("sweep", str(tmp_path), "--scheduler", "none", "--out", str(out)), "folder")
+    _assert_one_line_error(
+        run_pdav("sweep", str(tmp_path), "--scheduler", "none", "--out", str(out)), "folder"
+    )
     assert not out.exists()
 
 
@@ -247,7 +245,7 @@ def test_cli_bad_workers(tmp_path, workers):
     spec_file = tmp_path / "spec.toml"
     spec_file.write_text(FLOW)
     out = tmp_path / "out"
-    p = _run("sweep", str(spec_file), "--workers", workers, "--out", str(out))
+    p = run_pdav("sweep", str(spec_file), "--workers", workers, "--out", str(out))
     _assert_one_line_error(p, "--workers")
     assert not out.exists()
 
@@ -258,7 +256,9 @@ def test_cli_chunks_that_is_a_file(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "chunks").write_text("x\n")
-    _assert_one_line_error(_run("sweep", str(spec_file), "--scheduler", "none", "--out", str(out)), "chunks")
+    _assert_one_line_error(
+        run_pdav("sweep", str(spec_file), "--scheduler", "none", "--out", str(out)), "chunks"
+    )
     assert sorted(p.name for p in out.iterdir()) == ["chunks"]
 
 
