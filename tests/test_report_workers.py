@@ -81,7 +81,7 @@ def test_workers_give_the_in_process_report_and_cache(tmp_path):
     assert [s.to_dict() for s in a.sections] == [s.to_dict() for s in b.sections]
     # alpha and beta ran in other processes, the closure in this one
     assert _pid(two / "alpha.txt") != os.getpid() and _pid(two / "beta.txt") != os.getpid()
-    assert int((two / "here.txt").read_text().split()[1]) == os.getpid()
+    assert _pid(two / "here.txt") == os.getpid()
     # the same files and cache entries (keys: scenario, code, name) as in one process
     names = {p.name for p in one.iterdir()} - {"report.html"}
     assert names == {p.name for p in two.iterdir()} - {"report.html"}
@@ -145,8 +145,7 @@ def test_worker_count_from_the_environment(monkeypatch):
 
 SLEEPER = textwrap.dedent(
     """
-    import os, sys, time
-    from pathlib import Path
+    import sys
     from pdav.io.scenario import paper_scenario
     from pdav.report import reproduce
     sys.path.insert(0, sys.argv[2])

@@ -76,8 +76,9 @@ def test_numba_kernel_equals_the_jax_form(paper, case):
     fast = simulate_sampled(sc, duration=0.1)
     ref = simulate_sampled(sc, duration=0.1, engine="jax")
     assert fast.steps_per_sample == ref.steps_per_sample
+    expected = _records(ref)
     for name, a in _records(fast).items():
-        b = _records(ref)[name]
+        b = expected[name]
         assert a.shape == b.shape, name
         assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), name
     assert np.all(fast.torque_peak >= np.abs(fast.torque))

@@ -256,6 +256,21 @@ def _reproduce_parallel(
     return by_name
 
 
+def _computed_here(study, name: str, sc: Scenario, stage: Path, key: str, on_step) -> Section:
+    """Run one study in this process: its section, with every PNG it wrote shown, stored in
+    the cache under ``key`` with the files it wrote."""
+    before = _files(stage)
+    sec = _run_study(study, name, sc, stage, on_step)
+    return _kept(sec, stage, key, _files(stage) - before)
+
+
+def _kept(sec: Section, stage: Path, key: str, written: set[str]) -> Section:
+    """``sec`` with every PNG of ``written`` shown, stored in the cache under ``key``."""
+    sec = _show_every_png(sec, stage, written)
+    _store_cache(stage / CACHE / key, stage, sec, written)
+    return sec
+
+
 def _prepare_pngs(stage: Path, sec: Section) -> None:
     from pdav.report.html import prepare_page_pngs
 
@@ -313,9 +328,7 @@ def _run_parallel(
             if on_start:
                 on_start(name)
 
-    def finish(name: str, sec: Section, written: set[str]) -> None:
-        sec = _show_every_png(sec, stage, written)
-        _store_cache(stage / CACHE / key_of[name], stage, sec, written)
+    def finish(name: str, sec: Section) -> None:
         by_name[name] = sec
         ahead(sec)
         seconds[name] = time.perf_counter() - begun[name]
@@ -325,13 +338,11 @@ def _run_parallel(
     def run_here() -> None:
         for name in here:
             start(name)
-            before = _files(stage)
-            sec = _run_study(studies[name], name, sc, stage, on_step)
-            finish(name, sec, _files(stage) - before)
+            finish(name, _computed_here(studies[name], name, sc, stage, key_of[name], on_step))
 
     def pooled(name: str, sec: Section) -> None:
         start(name)  # where its first message was still on its way
-        finish(name, sec, _move_up(stage / f".study-{name}", stage, name))
+        finish(name, _kept(sec, stage, key_of[name], _move_up(stage / f".study-{name}", stage, name)))
 
     if len(away) < 2:  # nothing to share out
         here, away = todo, []
@@ -405,10 +416,7 @@ def reproduce(
                 sec = _load_cached(out / CACHE / key, stage, name) if use_cache else None
                 cached[name] = sec is not None
                 if sec is None:
-                    before = _files(stage)
-                    sec = _run_study(study, name, sc, stage, on_step)
-                    sec = _show_every_png(sec, stage, _files(stage) - before)
-                    _store_cache(stage / CACHE / key, stage, sec, _files(stage) - before)
+                    sec = _computed_here(study, name, sc, stage, key, on_step)
                 seconds[name] = time.perf_counter() - tic
                 sections.append(sec)
                 if on_done:
