@@ -293,7 +293,6 @@ def _run_chunk(
 
 
 def _chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Dataset:
-
     data = {name: (("index",), rows[name]) for name in (*_METRIC_VARS, "diverged", "rejections")}
     data["torque"] = (("index", "axis"), rows["torque"])
     data["values"] = (("index", "column"), rows["values"])

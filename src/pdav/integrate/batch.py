@@ -452,11 +452,11 @@ def batch_flow(
     done = 0
     if threads is None:
         threads = os.cpu_count() or 1
-    # here, the chunks poll ``stop`` between slices of the horizon: an exception in this
+    # here, the chunks poll ``halt`` between slices of the horizon: an exception in this
     # thread (Ctrl-C, or one raised by ``progress``) ends them after their current slice
-    stop = threading.Event()
-    tasks = [task if client is not None else partial(task, stop=stop.is_set) for _, _, task in chunks]
-    results = run_tasks(client, tasks, threads=threads, stop=stop)
+    halt = threading.Event()
+    tasks = [task if client is not None else partial(task, stop=halt.is_set) for _, _, task in chunks]
+    results = run_tasks(client, tasks, threads=threads, stop=halt)
     try:
         for k, raw in results:
             start, stop, _ = chunks[k]
