@@ -31,7 +31,8 @@ class SampledSummary:
     instant (also between samples, where a delay switches the command);
     ``max_command_components``: the commands ``u_k`` (N m); ``final_pointing_error_percent``
     at the end; ``orthogonality_error``: ``max |R^T R - I|`` over the samples; ``diverged``:
-    the state stopped being finite or ``Psi`` reached 1 (90 degrees off).
+    the state stopped being finite or ``Psi`` reached 1 (90 degrees off); ``controller``:
+    where eq:u came from (``pdav``, or the C export ``c`` / ``c32``).
     """
 
     loop: str
@@ -51,6 +52,7 @@ class SampledSummary:
     wall_time: float
     reference: str
     warnings: tuple[str, ...]
+    controller: str = "pdav"
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -87,4 +89,5 @@ def sampled_summary(res: SampledResult) -> SampledSummary:
         wall_time=float(res.wall_time),
         reference=sc.reference.kind,
         warnings=tuple(implementation_warnings(sc)),
+        controller=res.controller,
     )

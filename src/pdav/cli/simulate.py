@@ -55,6 +55,12 @@ def simulate_command(
     ),
     step: float | None = typer.Option(None, "--step", help="Fixed integration step (s)."),
     out: Path | None = typer.Option(None, "--out", help="Write NetCDF, JSON and Fig. 2 PNGs here."),
+    controller: Literal["pdav", "c", "c32"] = typer.Option(
+        "pdav",
+        "--controller",
+        help="Where eq:u comes from in the sampled loop: pdav's model, or its C export "
+        "('pdav export c') compiled in double (c) or float (c32), flown beside pdav's.",
+    ),
     json_: bool = JsonOption,
 ) -> None:
     """Simulate the closed-loop PDAV tracking manoeuvre and report the paper's metrics."""
@@ -63,6 +69,14 @@ def simulate_command(
     from pdav.integrate.simulate import simulate
 
     sc = apply_overrides(get_scenario(scenario), reference, segment_duration, step)
+    if controller != "pdav":
+        if sc.implementation is None:
+            raise ParameterError(
+                "--controller", controller,
+                "the C controller flies the sampled loop: give a scenario with an [implementation] "
+                "section (its sample_rate, Hz)",
+            )  # fmt: skip
+        return _in_loop(sc, controller, out, json_)
     if sc.implementation is not None:  # the scenario's hardware: the sampled loop
         return _sampled(sc, out, json_)
     console = Console(stderr=True)
@@ -135,3 +149,37 @@ def _sampled(sc: Scenario, out: Path | None, json_: bool) -> None:
         con.print(table("pdav simulate (sampled loop)", ["metric", ("value", "right")], rows))
 
     publish(summary, out, write=write, json_file="summary.json", json_=json_, render=render)
+
+
+def _in_loop(sc: Scenario, controller: str, out: Path | None, json_: bool) -> None:
+    """``pdav simulate --controller c|c32``: the C export in the sampled loop, beside pdav's law."""
+    from pdav.analysis.controller_in_loop import controller_in_loop
+
+    console = Console(stderr=True)
+    with console.status(f"compiling the C export and flying it ({controller}) beside pdav's law"):
+        res = controller_in_loop(sc, controller)
+
+    def render(con) -> None:
+        c, m = res.exported, res.model
+        label = "C (double)" if controller == "c" else "C (float)"
+        rows = [
+            ("max pointing error Psi% (%)",
+             f"{m.max_pointing_error_percent:.7g}", f"{c.max_pointing_error_percent:.7g}"),
+            ("final pointing error Psi% (%)",
+             f"{m.final_pointing_error_percent:.7g}", f"{c.final_pointing_error_percent:.7g}"),
+            ("max spin error |e_omega3| (rad/s)", f"{m.max_spin_error:.7g}", f"{c.max_spin_error:.7g}"),
+            ("max torque on the body |tau| (N m)", f"{m.max_torque:.7g}", f"{c.max_torque:.7g}"),
+            ("diverged", "YES" if m.diverged else "no", "YES" if c.diverged else "no"),
+        ]  # fmt: skip
+        con.print(table(f"pdav simulate --controller {controller} ({c.sample_rate_hz:g} Hz sampled loop)",
+                        ["metric", ("pdav (double)", "right"), (label, "right")], rows))  # fmt: skip
+        diffs = [
+            ("max |R_c - R_pdav| (entry)", f"{res.max_rotation_difference:.3g}"),
+            ("max |omega_c - omega_pdav| (rad/s)", f"{res.max_omega_difference:.3g}"),
+            ("max |u_c - u_pdav| (N m)", f"{res.max_command_difference:.3g}"),
+        ]
+        if res.single_precision_suffices is not None:
+            diffs.append(("single precision suffices", "yes" if res.single_precision_suffices else "NO"))
+        con.print(table(None, ["difference", ("value", "right")], diffs))
+
+    publish(res, out, json_file="summary.json", json_=json_, render=render)

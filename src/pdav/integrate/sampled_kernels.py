@@ -32,7 +32,7 @@ from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 from pdav.model.implementation import noise_samples
 from pdav.model.params import Scenario
 
-__all__ = ["sampled_kernels", "PackedRun", "pack_run", "run_packed"]
+__all__ = ["sampled_kernels", "sampled_kernels_with", "PackedRun", "pack_run", "run_packed"]
 
 _NB = numba_backend()
 _jit = nb.njit(**NUMBA_OPTIONS)
@@ -48,26 +48,50 @@ def _held_field(s, R, w, args):
 
 
 @functools.cache
-def sampled_kernels() -> types.SimpleNamespace:
-    """The compiled sample loop (:func:`~pdav.integrate.sampled_source.sampled_run`, ``_rows``)."""
+def _digest() -> str:
     # every module whose text reaches the compiled code: Numba's cache checks only the caller's file
-    digest = source_digest(
+    return source_digest(
         so3_scalar, equations, layout, backends, _rebind, kernel_source, sampled_source, sys.modules[__name__]
     )
+
+
+@functools.cache
+def _held_step() -> Callable:
+    """RKMK4 over the held-command plant, :func:`pdav.integrate.kernel_source.rkmk4_step`."""
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(kernel_source)}
     prims.update(field=_held_field)
 
     def step_compile(f):
         return _jit_inline(f) if f.__name__ == "rkmk4_step" else _jit(f)
 
-    step = build_backend(kernel_source, prims, step_compile, prefix=f"held_{digest}_").rkmk4_step
+    return build_backend(kernel_source, prims, step_compile, prefix=f"held_{_digest()}_").rkmk4_step
+
+
+def _loop_build(control: Callable | None, jit: Callable, prefix: str) -> types.SimpleNamespace:
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(sampled_source)}
-    prims["rkmk4_step"] = step
+    prims["rkmk4_step"] = _held_step()
+    if control is not None:
+        prims["control_torque"] = control
 
     def compile_fn(f):
-        return _jit_inline(f) if f.__name__ == "hold" else _jit(f)
+        return _jit_inline(f) if f.__name__ == "hold" else jit(f)
 
-    return build_backend(sampled_source, prims, compile_fn, prefix=f"smp_{digest}_")
+    return build_backend(sampled_source, prims, compile_fn, prefix=prefix)
+
+
+@functools.cache
+def sampled_kernels() -> types.SimpleNamespace:
+    """The compiled sample loop (:func:`~pdav.integrate.sampled_source.sampled_run`, ``_rows``)."""
+    return _loop_build(None, _jit, f"smp_{_digest()}_")
+
+
+def sampled_kernels_with(control: Callable) -> types.SimpleNamespace:
+    """The sample loop with ``control`` in place of the model's eq:u: a Numba function with
+    the signature of :func:`pdav.model.equations.control_torque` (the compiled C export of
+    :func:`pdav.integrate.c_controller.c_control_torque`). Compiled anew, not cached on disk:
+    the function it calls lives at an address of this process only."""
+    jit = nb.njit(**{**NUMBA_OPTIONS, "cache": False})
+    return _loop_build(control, jit, "smp_sil_")
 
 
 class PackedRun(types.SimpleNamespace):
@@ -107,7 +131,9 @@ def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
 _FIELDS = ("R0", "w0", "plant", "model", "gains", "ref", "r_start", "act", "sens", "lay", "timing", "noise")
 
 
-def _run_rows(rows: Sequence[PackedRun], n: int) -> tuple[np.ndarray, ...]:
+def _run_rows(
+    rows: Sequence[PackedRun], n: int, kernels: types.SimpleNamespace | None = None
+) -> tuple[np.ndarray, ...]:
     """Run rows that share their arrays' shapes with one kernel call."""
     b = len(rows)
     ins = [np.ascontiguousarray(np.stack([getattr(r, k) for r in rows])) for k in _FIELDS]
@@ -122,7 +148,7 @@ def _run_rows(rows: Sequence[PackedRun], n: int) -> tuple[np.ndarray, ...]:
         np.empty((b, n, 3)),
     )
     done = np.zeros(b, dtype=np.int64)
-    sampled_kernels().sampled_rows(*ins, *outs, done)
+    (sampled_kernels() if kernels is None else kernels).sampled_rows(*ins, *outs, done)
     return (*outs, done)
 
 
@@ -132,12 +158,14 @@ def run_packed(
     *,
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
+    kernels: types.SimpleNamespace | None = None,
 ) -> tuple[np.ndarray, ...]:
     """Run packed rows on ``workers`` threads (default: the CPUs this process may use).
 
     Returns ``(R, w, Psi, e_omega, u, torque, torque_peak, omega_meas, done)`` stacked over the rows in
     their order. Rows are grouped by the shapes of their arrays (a reference with more
-    segments has a longer table); ``progress(k)`` gets the number of rows finished.
+    segments has a longer table); ``progress(k)`` gets the number of rows finished;
+    ``kernels``: another build of the loop (:func:`sampled_kernels_with`).
     """
     b = len(rows)
     if workers is None:
@@ -152,7 +180,8 @@ def run_packed(
         tasks += [idx[j : j + per] for j in range(0, len(idx), per)]
     results: list = [None] * b
     finished = 0
-    sampled_kernels()  # built here, once: not by each pool thread at its first call
+    if kernels is None:
+        kernels = sampled_kernels()  # built here, once: not by each pool thread at its first call
     if len(tasks) == 1 or workers <= 1:
         pool_map = map
         pool = None
@@ -161,7 +190,7 @@ def run_packed(
         pool_map = pool.map
     try:
         for idx, out in zip(
-            tasks, pool_map(lambda ix: _run_rows([rows[i] for i in ix], n), tasks), strict=True
+            tasks, pool_map(lambda ix: _run_rows([rows[i] for i in ix], n, kernels), tasks), strict=True
         ):
             for j, i in enumerate(idx):
                 results[i] = tuple(o[j] for o in out)

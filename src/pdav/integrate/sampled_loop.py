@@ -129,6 +129,8 @@ class SampledResult:
         each held command).
         omega_meas: (n, 3) rad/s, the gyro reading at ``t_k``.
         steps_per_sample, wall_time (s, compilation excluded).
+        controller: where eq:u came from: ``pdav`` (the model source), ``c`` or ``c32``
+        (the C export compiled in double or float, :mod:`pdav.integrate.c_controller`).
     """
 
     scenario: Scenario
@@ -143,6 +145,7 @@ class SampledResult:
     omega_meas: np.ndarray
     steps_per_sample: int
     wall_time: float
+    controller: str = "pdav"
 
     @property
     def diverged(self) -> bool:
@@ -162,6 +165,7 @@ class SampledResult:
             "final_Psi": float(self.Psi[-1]),
             "max_abs_torque": self.torque_peak.max(axis=0) if self.torque.size else np.zeros(3),
             "diverged": self.diverged,
+            "controller": self.controller,
             "wall_time_s": self.wall_time,
         }
 
@@ -195,6 +199,7 @@ def simulate_sampled(
     steps_per_sample: int | None = None,
     sample_rate: float | None = None,
     engine: SampledEngine = "numba",
+    controller: str = "pdav",
 ) -> SampledResult:
     """Simulate the sampled loop of ``sc`` over ``duration`` s (default: the reference).
 
@@ -203,7 +208,9 @@ def simulate_sampled(
     and the actuator at rest (``z = 0``). ``engine``: ``"numba"`` (the compiled kernel of
     :mod:`pdav.integrate.sampled_kernels`, fast) or ``"jax"`` (the ``lax.scan`` of
     :mod:`pdav.integrate.sampled`, the form that :mod:`pdav.analysis.sampling`
-    differentiates); the two agree to rounding.
+    differentiates); the two agree to rounding. ``controller``: ``"pdav"`` (eq:u from the
+    model source), ``"c"`` or ``"c32"``: the scenario's C export (``pdav export c``) compiled
+    in double or float and called at every sample (software in the loop; Numba engine only).
     Raises :class:`ParameterError` without an ``[implementation]`` section.
     """
     impl = sc.implementation
@@ -213,6 +220,12 @@ def simulate_sampled(
         )
     if engine not in SAMPLED_ENGINES:
         raise ParameterError("engine", engine, f"must be one of {', '.join(SAMPLED_ENGINES)}")
+    from pdav.integrate.c_controller import CONTROLLER_KINDS
+
+    if controller not in CONTROLLER_KINDS:
+        raise ParameterError("controller", controller, f"must be one of {', '.join(CONTROLLER_KINDS)}")
+    if controller != "pdav" and engine != "numba":
+        raise ParameterError("engine", engine, "the C controller runs in the Numba engine only")
     if sample_rate is not None:
         impl = Implementation(sample_rate=sample_rate, delay=impl.delay)
         sc = _with_implementation(sc, impl)
@@ -224,12 +237,21 @@ def simulate_sampled(
     if engine == "numba":
         from pdav.integrate.sampled_kernels import pack_run, run_packed
 
+        kernels = None
+        if controller != "pdav":
+            from pdav.integrate.c_controller import c_control_torque, compile_controller
+            from pdav.integrate.sampled_kernels import sampled_kernels_with
+
+            ctrl = compile_controller(sc)
+            kernels = sampled_kernels_with(c_control_torque(ctrl, single=controller == "c32"))
         row = pack_run(sc, n, m)
+        if kernels is not None:  # compiled here, on a first row, so that the wall time excludes it
+            run_packed([pack_run(sc, 1, m)], 1, workers=1, kernels=kernels)
         tic = time.perf_counter()
-        R, w, psi, e_w, u, tau, tpk, w_m, _ = (x[0] for x in run_packed([row], n, workers=1))
+        R, w, psi, e_w, u, tau, tpk, w_m, _ = (x[0] for x in run_packed([row], n, workers=1, kernels=kernels))
         wall = time.perf_counter() - tic
         return SampledResult(sc, np.arange(n + 1) * impl.period, R.reshape(n + 1, 3, 3), w, psi, e_w,
-                             u, tau, tpk, w_m, m, wall)  # fmt: skip
+                             u, tau, tpk, w_m, m, wall, controller)  # fmt: skip
     from pdav.integrate.sampled import _simulate_jax
 
     return _simulate_jax(sc, n, m, hold_layout(impl, sc.actuator, m))

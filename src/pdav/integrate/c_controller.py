@@ -1,0 +1,171 @@
+"""The exported C controller, compiled and loaded: for software in the loop (issue 23).
+
+:func:`compile_controller` writes :func:`pdav.model.c_controller.controller_c` of a scenario
+to a private temporary folder, compiles it with the system's C compiler into a shared
+library (the flags of ``docs/embedded.md``: ``-std=c99 -O2 -ffp-contract=off``), loads it
+with :mod:`ctypes` and removes the folder. The library is never cached on disk: it is
+rebuilt from the scenario each time (about 0.3 s), so nothing stale can be loaded.
+
+:func:`c_control_torque` wraps a loaded controller as a Numba function with the signature
+of :func:`pdav.model.equations.control_torque`, so the sampled loop's kernel
+(:mod:`pdav.integrate.sampled_kernels`) calls the C code at every sample in place of the
+model source (Numba calls :mod:`ctypes` functions in compiled code).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from pdav.errors import PdavError
+from pdav.model.params import Scenario
+
+__all__ = [
+    "CompilerError",
+    "ControllerKind",
+    "CONTROLLER_KINDS",
+    "find_compiler",
+    "CompiledController",
+    "compile_controller",
+    "c_control_torque",
+    "STRICT_FLAGS",
+]
+
+#: Where the control law comes from in the loop: pdav's model source, or its C export
+#: compiled in double (``c``) or float (``c32``).
+ControllerKind = Literal["pdav", "c", "c32"]
+CONTROLLER_KINDS: tuple[str, ...] = ("pdav", "c", "c32")
+
+#: The warning flags the export compiles clean under (issue 23; tests/test_c_export.py).
+STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-promotion")
+
+
+class CompilerError(PdavError, RuntimeError):
+    """No C compiler, or the compiler refused the generated code."""
+
+
+def find_compiler() -> list[str] | None:
+    """The C compiler command: ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on
+    the PATH; ``None`` when there is none."""
+    env = os.environ.get("CC")
+    if env:
+        cmd = shlex.split(env)
+        if cmd and shutil.which(cmd[0]):
+            return cmd
+        return None
+    for name in ("cc", "gcc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return [path]
+    return None
+
+
+@dataclass(frozen=True)
+class CompiledController:
+    """A loaded export: its ctypes functions and the library's handle (kept alive here)."""
+
+    library: Any
+    control: Any  # pdav_control, arguments as c_void_p (pointers to float64 arrays)
+    control_f32: Any
+    reference_fn: Any
+    source: str
+
+    def torque(self, R, omega, R_d, q_d, q_d_dot, omega_d, omega_d_dot, *, single: bool = False):
+        """``u`` (N m, body) from the compiled law; arrays as in ``pdav_control`` (any shape
+        that flattens to its lengths), converted to float32 first with ``single``."""
+        dt = np.float32 if single else np.float64
+        args = [np.ascontiguousarray(np.asarray(a, dtype=dt).reshape(-1)) for a in
+                (R, omega, R_d, q_d, q_d_dot, omega_d, omega_d_dot)]  # fmt: skip
+        u = np.zeros(3, dtype=dt)
+        fn = self.control_f32 if single else self.control
+        fn(*(a.ctypes.data for a in args), u.ctypes.data)
+        return u.astype(float)
+
+    def reference(self, t: float) -> tuple[np.ndarray, ...]:
+        """``(R_d (3, 3), q_d, q_d_dot, omega_d, omega_d_dot)`` at ``t`` s from ``pdav_reference``."""
+        outs = [np.zeros(9), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)]
+        self.reference_fn(ctypes.c_double(float(t)), *(o.ctypes.data for o in outs))
+        return (outs[0].reshape(3, 3), *outs[1:])
+
+
+def compile_controller(
+    sc: Scenario, *, flags: tuple[str, ...] = ("-std=c99", "-O2", "-ffp-contract=off")
+) -> CompiledController:
+    """Generate, compile and load ``sc``'s controller (:class:`CompiledController`).
+
+    Raises :class:`CompilerError` where no C compiler exists or it fails (its first error
+    line in the message).
+    """
+    from pdav.model.c_controller import controller_c
+
+    cc = find_compiler()
+    if cc is None:
+        raise CompilerError(
+            "no C compiler found: install one (Debian: apt-get install gcc) or set CC; "
+            "'pdav export c' still writes the C files"
+        )
+    code = controller_c(sc)
+    with tempfile.TemporaryDirectory(prefix="pdav-c-") as tmp:
+        d = Path(tmp)
+        (d / "pdav_controller.h").write_text(code.header)
+        (d / "pdav_controller.c").write_text(code.source)
+        lib_path = d / "libpdav_controller.so"
+        cmd = [*cc, *flags, "-fPIC", "-shared", "-o", str(lib_path), str(d / "pdav_controller.c"), "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+        except (OSError, subprocess.TimeoutExpired) as e:
+            raise CompilerError(f"the C compiler {cc[0]} could not run: {e}") from None
+        if proc.returncode != 0:
+            first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr.strip()[:200])
+            raise CompilerError(f"the C compiler {cc[0]} refused the generated controller: {first}")
+        lib = ctypes.CDLL(str(lib_path))  # mapped: the file may go with the folder
+    ptr = ctypes.c_void_p
+    control, control_f32, ref = lib.pdav_control, lib.pdav_control_f32, lib.pdav_reference
+    for fn in (control, control_f32):
+        fn.argtypes = [ptr] * 8
+        fn.restype = None
+    ref.argtypes = [ctypes.c_double] + [ptr] * 5
+    ref.restype = None
+    return CompiledController(lib, control, control_f32, ref, code.source)
+
+
+def c_control_torque(ctrl: CompiledController, single: bool) -> Callable[..., Any]:
+    """A Numba function ``(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot) -> (u, 0.0)``
+    that calls the compiled law (``single``: ``pdav_control_f32``, its inputs rounded to float
+    and its output widened back), for :func:`pdav.integrate.sampled_kernels.sampled_kernels`.
+    ``model`` and ``gains`` are ignored: the export has them built in."""
+    import numba as nb
+
+    fn = ctrl.control_f32 if single else ctrl.control
+    dt = np.float32 if single else np.float64
+
+    @nb.njit(nogil=True, inline="always")
+    def control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot):
+        a = np.empty(33, dtype=dt)  # the seven inputs packed end to end
+        for i in range(9):
+            a[i] = R[i]
+            a[12 + i] = r_d[i]
+        for i in range(3):
+            a[9 + i] = w[i]
+            a[21 + i] = q_d[i]
+            a[24 + i] = q_d_dot[i]
+            a[27 + i] = om_d[i]
+            a[30 + i] = om_d_dot[i]
+        u = np.empty(3, dtype=dt)
+        p = a.ctypes.data
+        size = a.itemsize
+        fn(p, p + 9 * size, p + 12 * size, p + 21 * size, p + 24 * size, p + 27 * size, p + 30 * size,
+           u.ctypes.data)  # fmt: skip
+        return (float(u[0]), float(u[1]), float(u[2])), 0.0
+
+    return control_torque
