@@ -116,9 +116,9 @@ def test_export_is_generated_from_the_source_and_self_describing():
     digest, and holds exactly the three functions of the API with their documented
     prototypes."""
     sc = own_scenario()
-    code = controller_c(sc)
     from pdav.io.scenario import scenario_digest
 
+    code = controller_c(sc, scenario_digest(sc))
     assert scenario_digest(sc) in code.header and scenario_digest(sc) in code.source
     protos = [
         "void pdav_control(const double R[9], const double omega[3], const double R_d[9], "
@@ -285,6 +285,17 @@ def test_software_in_the_loop_equals_the_python_loop(compiled):
     assert 0.0 < f32.max_rotation_difference < 1e-3
     assert f32.single_precision_suffices is True
     assert f32.to_dict()["exported"]["controller"] == "c32"
+    # the report's implementing section says so, from these numbers
+    from pdav.report.implementing_study import _float_rows
+    from pdav.report.scenario_text import Commands
+
+    rows = _float_rows(sc, Commands.for_scenario(sc, "scenario.toml"), run=lambda s, k: f32)
+    text = " ".join(str(v) for r in rows for v in dataclasses.astuple(r))
+    assert "single precision suffices?" in text and "yes" in text
+    assert f"{f32.exported.max_pointing_error_percent:.4g}" in text
+    assert "nan" not in text.lower() and "None" not in text
+    none = _float_rows(paper_scenario(), Commands.for_scenario(paper_scenario(), "scenario.toml"))
+    assert "not run" in " ".join(str(v) for r in none for v in dataclasses.astuple(r))
 
 
 @needs_cc

@@ -106,6 +106,11 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "sampling_sweep": ("pdav.analysis.sampling", "sampling_sweep"),
     "SampledResult": ("pdav.integrate.sampled", "SampledResult"),
     "simulate_sampled": ("pdav.integrate.sampled", "simulate_sampled"),
+    # the controller on the flight computer: C export and software in the loop (issue 23)
+    "ControllerC": ("pdav.model.c_controller", "ControllerC"),
+    "controller_c": ("pdav.model.c_controller", "controller_c"),
+    "ControllerInLoop": ("pdav.analysis.controller_in_loop", "ControllerInLoop"),
+    "controller_in_loop": ("pdav.analysis.controller_in_loop", "controller_in_loop"),
 }
 
 #: Submodules and subpackages reachable as attributes (``pdav.so3``, ``pdav.errors``, ...).
@@ -199,6 +204,10 @@ __all__ = [
     "sampling_sweep",
     "SampledResult",
     "simulate_sampled",
+    "ControllerC",
+    "controller_c",
+    "ControllerInLoop",
+    "controller_in_loop",
 ]
 
 
@@ -228,6 +237,7 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
         fibonacci_sphere,
         psi0_statistics,
     )
+    from pdav.analysis.controller_in_loop import ControllerInLoop, controller_in_loop
     from pdav.analysis.floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization
     from pdav.analysis.frequency import NutationEstimate, measure, nutation_estimate
     from pdav.analysis.iosys import closed_loop_system
@@ -247,6 +257,7 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.integrate.sampled import SampledResult, simulate_sampled
     from pdav.integrate.simulate import SimulationResult, simulate
     from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
+    from pdav.model.c_controller import ControllerC, controller_c
     from pdav.model.closed_loop import LoopArrays, cld_rhs, closed_loop_rhs, loop_arrays
     from pdav.model.control import Errors, commanded_omega_dot, control_torque
     from pdav.model.control import errors as error_vectors

@@ -24,9 +24,11 @@ def export_c_command(
     """Write the controller (eq:u, double and float) and the reference as dependency-free C99."""
     check_out(out)
     from pdav.io.output import atomic_write_text
+    from pdav.io.scenario import scenario_digest
     from pdav.model.c_controller import controller_c
 
-    code = controller_c(get_scenario(scenario))
+    sc = get_scenario(scenario)
+    code = controller_c(sc, scenario_digest(sc))
 
     def write(stage: Path) -> list[str]:
         atomic_write_text(stage / "pdav_controller.h", code.header)
@@ -36,7 +38,7 @@ def export_c_command(
     def render(con) -> None:
         rows = [
             ("functions", "pdav_control, pdav_control_f32, pdav_reference"),
-            ("scenario digest", code.scenario_digest[:16]),
+            ("scenario digest", (code.scenario_digest or "")[:16]),
             ("lines of C", str(code.to_dict()["lines"])),
             ("compile with", "cc -std=c99 -O2 -c pdav_controller.c (only <math.h>; link -lm)"),
             ("porting guide", "docs/embedded.md"),

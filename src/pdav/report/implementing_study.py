@@ -31,6 +31,46 @@ def _vec(v) -> str:
     return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
 
 
+def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
+    """Whether the C export in single precision flies this scenario as well as pdav's law
+    (``run(sc, "c32")``, default :func:`pdav.analysis.controller_in_loop.controller_in_loop`):
+    only for a scenario with real hardware (``[implementation]``), and only where a C
+    compiler exists."""
+    shown = cmd("simulate", "--controller", "c32", "--json")
+    what = "the C export (pdav export c) in float, in the sampled loop"
+    if sc.implementation is None:
+        return [Row(f"{what}: single precision suffices?", "", "not run", "",
+                    "the scenario has no [implementation] section (its loop rate)")]  # fmt: skip
+    from pdav.analysis.controller_in_loop import controller_in_loop
+    from pdav.integrate.c_controller import CompilerError
+
+    try:
+        res = (controller_in_loop if run is None else run)(sc, "c32")
+    except CompilerError as e:
+        return [Row(f"{what}: single precision suffices?", "", "not run", "", str(e))]
+    c, m = res.exported, res.model
+    verdict = {True: "yes", False: "NO"}[bool(res.single_precision_suffices)]
+    return [
+        Row(
+            f"{what}: single precision suffices?",
+            "",
+            verdict,
+            "",
+            f"float against double: max Psi% {c.max_pointing_error_percent:.4g} against "
+            f"{m.max_pointing_error_percent:.4g} %, max spin error {c.max_spin_error:.4g} against "
+            f"{m.max_spin_error:.4g} rad/s (suffices: each within 10 %, or the spin error within float's "
+            f"resolution at the spin; diverged: {'YES' if c.diverged else 'no'}). Shown by: {shown}",
+        ),
+        Row(
+            "float controller against pdav's: largest differences over the run",
+            "",
+            f"{res.max_rotation_difference:.3g} in R, {res.max_omega_difference:.3g} rad/s",
+            "",
+            f"commands differ by up to {res.max_command_difference:.3g} N m",
+        ),
+    ]
+
+
 def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
     """Sample rate, delay, actuator and sensor requirements of this scenario's loop."""
     from pdav.analysis.implementing import BASIN_HORIZON, STEPS, implementing_pdav, sweep_option
@@ -203,6 +243,7 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
         )
     for w in at.warnings:
         rows.append(Row("sensor warning", "", w))
+    rows += _float_rows(sc, cmd)
 
     basin_cmd = cmd(
         "basin",
