@@ -244,6 +244,7 @@ def simulate_sampled(
 
             ctrl = compile_controller(sc)
             kernels = sampled_kernels_with(c_control_torque(ctrl, single=controller == "c32"))
+            kernels.controller = ctrl  # the loaded library lives as long as the kernels that call it
         row = pack_run(sc, n, m)
         if kernels is not None:  # compiled here, on a first row, so that the wall time excludes it
             run_packed([pack_run(sc, 1, m)], 1, workers=1, kernels=kernels)

@@ -169,6 +169,7 @@ class Trace:
         self._cse: dict[str, Expr] = {}
         self.tables: dict[str, CTable] = {}
         self.inputs: list[str] = []
+        self._emitted: list[_Node] = []
 
     # --- building -------------------------------------------------------------------------
     @property
@@ -290,6 +291,7 @@ class Trace:
         for each output; a parameter the outputs do not read is marked ``(void)``."""
         values = [v for _, v in outputs]
         nodes = self.live(values)
+        self._emitted = nodes
         used = {i for n in nodes for d in n.deps for i in [d.name.split("[")[0]]}
         used |= {v.name.split("[")[0] for v in values if isinstance(v, Expr)}
         lines = [f"    (void){p};" for p in params if p not in used]
@@ -302,11 +304,12 @@ class Trace:
         return lines
 
     def emit_tables(self, storage: str = "static const") -> list[str]:
-        """The tables read by traced indices, as C arrays of this precision."""
+        """The tables that the code :meth:`emit_body` wrote reads by traced indices, as C arrays
+        of this precision (one no live node reads would be an unused-variable warning)."""
         out = []
         for t in self.tables.values():
             flat = t.values.reshape(-1)
-            if not any(t.name in n.expr for n in self.nodes.values()):
+            if not any(n.expr.startswith(t.name + "[") for n in self._emitted):
                 continue
             vals = ", ".join(self.literal(float(v), _D)[0] for v in flat)
             out.append(f"{storage} {self.ctype} {t.name}[{flat.size}] = {{{vals}}};")
