@@ -68,10 +68,7 @@ def _reference_prototype() -> str:
     return f"void pdav_reference(double t, {args})"
 
 
-def _control_body(sc: Scenario, precision: Precision) -> list[str]:
-    from pdav.model.arrays import pack_scenario
-
-    _, model, gains, _, _ = pack_scenario(sc)
+def _control_body(model, gains, precision: Precision) -> list[str]:
     tr = Trace(precision)
     be = build_backend(equations, c_primitives(tr))
     ins = [tr.vector(n, k) for n, k in CONTROL_ARGS]
@@ -80,10 +77,7 @@ def _control_body(sc: Scenario, precision: Precision) -> list[str]:
     return tr.emit_body([(f"u[{i}]", u[i]) for i in range(3)], [n for n, _ in CONTROL_ARGS])
 
 
-def _reference_body(sc: Scenario) -> tuple[list[str], list[str]]:
-    from pdav.model.arrays import pack_scenario
-
-    _, _, _, table, r_start = pack_scenario(sc)
+def _reference_body(table, r_start) -> tuple[list[str], list[str]]:
     tr = Trace("double")
     be = build_backend(equations, c_primitives(tr))
     t = tr.input("t")
@@ -123,6 +117,9 @@ def controller_c(sc: Scenario, digest: str | None = None) -> ControllerC:
     """The C export of ``sc``'s controller and reference (:class:`ControllerC`); ``digest``:
     the scenario's content hash (:func:`pdav.io.scenario.scenario_digest`, computed by the
     caller: the io layer sits above the model) for the files' banner."""
+    from pdav.model.arrays import pack_scenario
+
+    _, model, gains, table, r_start = pack_scenario(sc)  # once, for the three functions
     banner = _banner(sc, digest)
     protos = [control_prototype("double"), control_prototype("float"), _reference_prototype()]
     docs = [
@@ -146,7 +143,7 @@ def controller_c(sc: Scenario, digest: str | None = None) -> ControllerC:
             "",
         ]
     )
-    ref_body, tables = _reference_body(sc)
+    ref_body, tables = _reference_body(table, r_start)
     parts = [
         banner,
         '#include <math.h>\n\n#include "pdav_controller.h"\n',
@@ -155,12 +152,12 @@ def controller_c(sc: Scenario, digest: str | None = None) -> ControllerC:
         "",
         protos[0],
         "{",
-        *_control_body(sc, "double"),
+        *_control_body(model, gains, "double"),
         "}",
         "",
         protos[1],
         "{",
-        *_control_body(sc, "float"),
+        *_control_body(model, gains, "float"),
         "}",
         "",
         protos[2],

@@ -46,7 +46,7 @@ import numpy as np
 
 from pdav.errors import ParameterError
 
-__all__ = ["Precision", "Expr", "Trace", "CTable", "c_primitives", "CFunction"]
+__all__ = ["Precision", "Expr", "Trace", "CTable", "c_primitives"]
 
 Precision = Literal["double", "float"]
 
@@ -168,7 +168,6 @@ class Trace:
         self.nodes: dict[str, _Node] = {}
         self._cse: dict[str, Expr] = {}
         self.tables: dict[str, CTable] = {}
-        self.inputs: list[str] = []
         self._emitted: list[_Node] = []
 
     # --- building -------------------------------------------------------------------------
@@ -178,9 +177,6 @@ class Trace:
 
     def input(self, name: str) -> Expr:
         """A scalar argument of the generated function (``name`` is its C spelling)."""
-        base = name.split("[")[0]
-        if base not in self.inputs:
-            self.inputs.append(base)
         return Expr(self, name, _D)
 
     def vector(self, name: str, n: int) -> tuple[Expr, ...]:
@@ -361,12 +357,3 @@ def c_primitives(trace: Trace) -> dict[str, Callable[..., Any]]:
         "fmin": fmin,
         "fmax": fmax,
     }
-
-
-@dataclass(frozen=True)
-class CFunction:
-    """One generated C function: its prototype and its definition (C99 text)."""
-
-    prototype: str
-    definition: str
-    tables: tuple[str, ...]
