@@ -36,7 +36,7 @@ from pdav.model.dispersions import (
     parse_specification,
     sample_rng,
 )
-from pdav.model.params import Scenario
+from pdav.model.params import Scenario, plant_parameters
 
 __all__ = [
     "Campaign",
@@ -313,12 +313,10 @@ def _build(camp: Campaign, vals: dict[str, np.ndarray], index: int) -> Scenario:
     if "plant.inertia_moments" in vals or "plant.inertia_tilt" in vals:
         J = _inertia(base.plant.J, vals.get("plant.inertia_moments"), vals.get("plant.inertia_tilt"))
         plant_kw["inertia"] = tuple(map(tuple, J))
-    for key in ("mass", "arm"):
-        if f"plant.{key}" in vals:
-            plant_kw[key] = float(vals[f"plant.{key}"][0])
-    for key in ("propeller_torque", "thrust"):
-        if f"plant.{key}" in vals:
-            plant_kw[key] = tuple(vals[f"plant.{key}"])
+    for key, spec in plant_parameters().items():
+        if spec.dispersible and f"plant.{key}" in vals:
+            v = vals[f"plant.{key}"]
+            plant_kw[key] = float(v[0]) if spec.shape == () else tuple(float(x) for x in v)
     plant = R(base.plant, **plant_kw) if plant_kw else base.plant
     model = base.controller_plant if camp.settings.model == "nominal" else plant
     mis = {

@@ -17,8 +17,9 @@ Two independent computations of its Jacobian ``M``:
    :func:`pdav.integrate.sampled.period_map` the simulation runs);
 2. :func:`zoh_jacobian`: the zero-order-hold discretization (python-control
    ``sample_system(..., method="zoh")``, or the ``expm`` of ``[[A, B], [0, 0]]``) of the
-   body-frame linear plant written out by hand (:func:`body_plant_model`), closed with the
-   controller's gain ``K = du/dx`` at the sample.
+   body-frame linear plant (:func:`body_plant_model`: eq:eom_1 differentiated, without the
+   controller, the hold or the integrator), closed with the controller's gain ``K = du/dx``
+   at the sample.
 
 Linearizing the exact map and discretizing the linearized plant commute, so the two agree to
 the integrator's error (about 1e-10). ``eta_3`` (a turn about the pointing axis) is mapped
@@ -57,12 +58,13 @@ from jax import Array
 from pdav import so3
 from pdav.errors import ParameterError
 from pdav.integrate.sampled import HoldLayout, actuator_arrays, hold_layout, period_map
-from pdav.model.arrays import gain_arrays, pack_gains, pack_plant, plant_arrays
+from pdav.model.arrays import PlantArrays, gain_arrays, pack_gains, pack_plant, plant_arrays
 from pdav.model.backends import numpy_backend
 from pdav.model.control import control_torque
 from pdav.model.equilibria import constant_reference
 from pdav.model.implementation import MAX_DELAY_PERIODS, Actuator, Implementation
 from pdav.model.params import Plant, Scenario
+from pdav.model.plant import omega_dot
 
 __all__ = [
     "LoopPoint",
@@ -292,30 +294,38 @@ def exact_jacobian_fd(pt: LoopPoint, steps: int | None = None, rel_step: float =
 # --------------------------------------------------------------------------------------
 
 
+@jax.jit
+def _plant_jacobian(plant: Array, spin: Array) -> Array:
+    """``d omega_dot / d(eta, dw, tau)`` (3x9) of eq:eom_1 at ``R = exp(S(eta))``,
+    ``omega = spin e3 + dw`` and torque ``tau``, at zero (autodiff of the one model source)."""
+
+    def f(x):
+        return omega_dot(PlantArrays(plant), so3.expm_so3(x[:3]), spin * jnp.asarray(_E3) + x[3:6], x[6:])
+
+    return jax.jacfwd(f)(jnp.zeros(9))
+
+
 def body_plant_model(plant: Plant, spin: float, bandwidth_hz: float | None = None):
     """``(A, B)`` of the open-loop plant linearized at the desired equilibrium, body chart.
 
-    Written out by hand from eq:eom (not by autodiff, so that it is independent of the
-    model code): ``eta_dot = dw - S(omega_e) eta`` (the chart's rotation), ``J dw_dot = tau
-    + m g d (I - e3 e3^T) eta + (S(J omega_e) - S(omega_e) J) dw`` (gravity about the pivot
-    and the gyroscopic term; propeller torque and thrust are constant). With a lag of
-    ``bandwidth_hz`` the torque is a state, ``tau_dot = w_b (c - tau)``, and the input is
-    the command ``c``. Units: rad, rad/s, N m; ``A`` 1/s.
+    The chart's kinematics ``eta_dot = dw - S(omega_e) eta`` (``R = R_e exp(S(eta))`` with
+    ``R_e_dot = R_e S(omega_e)``), and eq:eom_1 differentiated (autodiff of
+    :func:`pdav.model.plant.omega_dot`: every torque of the model is in it, gravity about the
+    pivot, the gyroscopic term and the bearing friction). It is independent of the controller
+    and of the sampled map: the ZOH of it closed by ``K`` is the second computation of ``M``.
+    ``R_e^T E3 = e3`` at every instant of the equilibrium, so the model does not depend on
+    time. A test pins it to the hand-written form ``J dw_dot = tau + m g d (I - e3 e3^T) eta +
+    (S(J omega_e) - S(omega_e) J - diag(c)) dw``. With a lag of ``bandwidth_hz`` the torque is
+    a state, ``tau_dot = w_b (c - tau)``, and the input is the command ``c``. Units: rad,
+    rad/s, N m; ``A`` 1/s.
     """
-    J = plant.J
-    Ji = np.linalg.inv(J)
     w_e = spin * _E3
-
-    def hat(v):
-        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-    grav = plant.mass * plant.gravity * plant.arm * (np.eye(3) - np.outer(_E3, _E3))
+    jac = np.asarray(_plant_jacobian(jnp.asarray(pack_plant(plant_arrays(plant))), jnp.asarray(float(spin))))
     A = np.zeros((6, 6))
-    A[:3, :3] = -hat(w_e)
+    A[:3, :3] = -np.asarray(so3.hat(w_e))
     A[:3, 3:] = np.eye(3)
-    A[3:, :3] = Ji @ grav
-    A[3:, 3:] = Ji @ (hat(J @ w_e) - hat(w_e) @ J)
-    B = np.vstack([np.zeros((3, 3)), Ji])
+    A[3:, :] = jac[:, :6]
+    B = np.vstack([np.zeros((3, 3)), jac[:, 6:]])
     if bandwidth_hz is None:
         return A, B
     wb = 2.0 * math.pi * bandwidth_hz

@@ -8,7 +8,7 @@ is the dynamically consistent reference (docs/design.md item 3): ``R_c(t) = R_p(
 body rate ``omega_c`` whose spin component is ``omega_d``. The torque that motion needs is
 eq:eom_1 solved for ``u`` with the *true* plant,
 
-    u = J omega_c_dot + omega_c x J omega_c - M_p - S(d e3) F_p + S(d e3) m g R_c^T E3.
+    u = J omega_c_dot + omega_c x J omega_c - M_p - S(d e3) F_p + S(d e3) m g R_c^T E3 + diag(c) omega_c.
 
 Write in-plane body vectors as complex numbers ``v1 + i v2`` and ``J`` (with ``J13 = J23 = 0``)
 as ``J v = Jbar v + kappa conj(v)``. The in-plane body rate ``w = W e^{-i psi}`` turns at the
@@ -18,7 +18,9 @@ spin (``W`` is the slow pointing rate), and eq:eom_1 splits exactly into
     counter-rotating (e^{+i psi}): U_ctr = kappa conj(w_dot - i omega_3 w)
     axial (e^{2 i psi}):           u3    = Im(kappa conj(w)^2) + J33 omega_3_dot
 
-(``g_b`` the in-plane body components of ``E3``). Seen from the spinning body both in-plane
+and the bearing friction ``diag(c) omega`` adds ``(c1 + c2)/2 w`` to the co-rotating part,
+``(c1 - c2)/2 conj(w)`` to the counter-rotating one and ``c3 omega_3`` to ``u3``
+(``g_b`` is the in-plane body components of ``E3``). Seen from the spinning body both in-plane
 parts are lines at ``psi_dot / (2 pi)`` (the spin, ``omega_d / (2 pi)`` for the paper's
 segments, whose axes keep ``q_d . E_k = 0``), the axial one at ``2 psi_dot / (2 pi)``, and
 it exists only through the in-plane asymmetry ``kappa``: its amplitude is ``|kappa| |W|^2``.
@@ -109,15 +111,17 @@ def ideal_motion(sc: Scenario, t: np.ndarray) -> IdealMotion:
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
-def _ext(p: Plant, R: np.ndarray) -> np.ndarray:
-    """``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` (eq:eom_1's external torque), body, N m, at
-    attitudes ``R`` (n, 3, 3): :func:`pdav.model.equations.external_torque` over NumPy."""
+def _ext(p: Plant, R: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """eq:eom_1's external torque ``M_p + S(d e3) F_p - S(d e3) m g R^T E3 - diag(c) omega``,
+    body, N m, at attitudes ``R`` (n, 3, 3) and rates ``w`` (n, 3):
+    :func:`pdav.model.equations.external_torque` over NumPy."""
     from pdav.model.arrays import pack_plant, plant_arrays
     from pdav.model.backends import numpy_backend
 
     R = np.asarray(R, dtype=float)
     Rt = tuple(R[:, i, j] for i in range(3) for j in range(3))
-    ext = numpy_backend().external_torque(pack_plant(plant_arrays(p)), Rt)
+    wt = tuple(np.asarray(w, dtype=float)[:, i] for i in range(3))
+    ext = numpy_backend().external_torque(pack_plant(plant_arrays(p)), Rt, wt)
     return np.stack(np.broadcast_arrays(*ext), axis=-1)
 
 
@@ -149,7 +153,7 @@ def mismatch_response(sc: Scenario, t: np.ndarray, motion: IdealMotion | None = 
     dJ = Jm - J
     Jm_inv = np.linalg.inv(Jm)
     # J_model d = dJ omega_dot + omega x dJ omega - (ext_model - ext), along the motion
-    d = (wd @ dJ.T + np.cross(w, w @ dJ.T) - (_ext(mdl, m.R) - _ext(p, m.R))) @ Jm_inv.T
+    d = (wd @ dJ.T + np.cross(w, w @ dJ.T) - (_ext(mdl, m.R, w) - _ext(p, m.R, w))) @ Jm_inv.T
     g = sc.gains
     k, gam = g.Lambda / g.eta, g.gamma
     om = sc.reference.spin * _E3
@@ -158,8 +162,10 @@ def mismatch_response(sc: Scenario, t: np.ndarray, motion: IdealMotion | None = 
     # s_dot = -gamma s + eta d with s = Lambda P phi + eta phi_dot (eq:S, eq:eq, eq:eo linearised)
     c1, c0 = k * Pp + gam * np.eye(3), gam * k * Pp
     # d's own dependence on the error (dw = phi_dot + omega x phi), with omega ~ omega_d e3
-    g1 = Jm_inv @ (dJ @ W - np.asarray(so3.hat(dJ @ om)) + W @ dJ)
-    g0 = Jm_inv @ (-np.asarray(so3.hat(dJ @ om)) @ W + W @ dJ @ W)
+    # the friction error dC = C_model - C enters d as + J_model^-1 dC dw
+    dC = np.diag(mdl.friction) - np.diag(p.friction)
+    g1 = Jm_inv @ (dJ @ W - np.asarray(so3.hat(dJ @ om)) + W @ dJ + dC)
+    g0 = Jm_inv @ (-np.asarray(so3.hat(dJ @ om)) @ W + W @ dJ @ W + dC @ W)
     L = np.linalg.solve(J, Jm)  # (I - J_model^-1 dJ)^-1
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [-L @ (c0 - g0), -L @ (c1 - g1)]])
     B = np.vstack([np.zeros((3, 3)), L])
@@ -181,6 +187,7 @@ def mismatch_response(sc: Scenario, t: np.ndarray, motion: IdealMotion | None = 
         + np.cross(dw, w @ J.T)
         + np.cross(w, dw @ J.T)
         - p.mass * p.gravity * np.cross(p.arm * _E3, np.cross(phi, m.R[:, 2, :]))
+        + dw * np.asarray(p.friction)
     )
     return MismatchResponse(phi, du, d, np.linalg.eigvals(A))
 
@@ -223,7 +230,7 @@ def predict_torque(sc: Scenario, t: np.ndarray, *, mismatch: bool = True) -> Tor
     m = ideal_motion(sc, t)
     w, wd = m.omega, m.omega_dot
     g_body = m.R[:, 2, :]  # R^T E3
-    ext = _ext(p, m.R)
+    ext = _ext(p, m.R, w)
     u = wd @ J.T + np.cross(w, w @ J.T) - ext  # eq:eom_1 solved for u, true plant
     jbar, kappa, j33 = inplane_asymmetry(J)
     wc = w[:, 0] + 1j * w[:, 1]
@@ -232,7 +239,9 @@ def predict_torque(sc: Scenario, t: np.ndarray, *, mismatch: bool = True) -> Tor
     co = jbar * wdc + 1j * w[:, 2] * (jbar - j33) * wc + 1j * p.mass * p.gravity * p.arm * gc
     fixed = np.asarray(p.propeller_torque) + np.cross(p.arm * _E3, np.asarray(p.thrust))
     co = co - (fixed[0] + 1j * fixed[1])  # a body-fixed torque is a constant, not a line
-    counter = kappa * np.conj(wdc - 1j * w[:, 2] * wc)
+    c1, c2, c3 = p.friction  # diag(c) w = (c1 + c2)/2 w + (c1 - c2)/2 conj(w) in-plane
+    co = co + 0.5 * (c1 + c2) * wc
+    counter = kappa * np.conj(wdc - 1j * w[:, 2] * wc) + 0.5 * (c1 - c2) * np.conj(wc)
     axial = abs(kappa) * np.abs(wc) ** 2
     # w = W e^{-i psi} turns at psi_dot = omega_3 - (the pointing frame's own turn about q),
     # omega_d - c_k theta_dot for the consistent reference; omega_3 = omega_d is the carrier
@@ -241,14 +250,15 @@ def predict_torque(sc: Scenario, t: np.ndarray, *, mismatch: bool = True) -> Tor
     if mismatch and sc.controller_plant != p:
         response = mismatch_response(sc, t, m)
     if response is None:
+        steady3 = j33 * wd[:, 2] + c3 * w[:, 2] - fixed[2]  # u3 but for its 2 psi line
         peak = np.array(
             [
                 np.max(np.abs(co + np.conj(counter))),
                 np.max(np.abs(co - np.conj(counter))),
-                np.max(axial + np.abs(j33 * wd[:, 2] - fixed[2])),
+                np.max(axial + np.abs(steady3)),
             ]
         )
-        peak_norm = float(np.max(np.hypot(np.abs(co) + np.abs(counter), axial + np.abs(j33 * wd[:, 2]))))
+        peak_norm = float(np.max(np.hypot(np.abs(co) + np.abs(counter), axial + np.abs(steady3))))
         u_pred = u
     else:
         u_pred = u + response.du

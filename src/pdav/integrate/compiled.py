@@ -32,7 +32,6 @@ import types
 import numba as nb
 import numpy as np
 
-from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import batch_source, kernel_source, lgvi_source
 from pdav.model import backends, equations, layout
@@ -102,8 +101,7 @@ def _compile(f):
 def _digest() -> str:
     # every text that reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
-        so3_scalar, equations, layout, backends, _rebind, kernel_source, lgvi_source, batch_source,
-        sys.modules[__name__],
+        *backends.model_modules(), kernel_source, lgvi_source, batch_source, sys.modules[__name__],
     )  # fmt: skip
 
 
@@ -160,11 +158,11 @@ def _held_flow_field(t, R, w, args):
 
 @_jit_inline
 def _torque_at(R, w, plant, model, gains, rs):
-    """The LGVI's applied torque ``u + M_p + S(d e3)(F_p - m g R^T E3)`` (eq:u_1, eq:eom_1;
+    """The LGVI's applied torque ``u`` plus the plant's external torque (eq:u_1, eq:eom_1;
     :func:`pdav.integrate.lgvi.closed_loop_torque`) with the aux of :func:`_flow_at`."""
     r_d, q_d, q_d_dot, om_d, om_d_dot = rs
     u, err = _control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot)
-    return _add(u, _external_torque(plant, R)), _flow_distances(R, w, q_d, om_d, err[0])
+    return _add(u, _external_torque(plant, R, w)), _flow_distances(R, w, q_d, om_d, err[0])
 
 
 @_jit

@@ -230,7 +230,7 @@ def lgvi_step(f: Callable, t: Array, R: Array, w: Array, h: Array):
 
 
 def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:
-    """Applied torque on the true plant under PDAV: ``u + M_p + S(d e3)(F_p - m g R^T E3)``.
+    """Applied torque on the true plant under PDAV: ``u`` plus the external torque.
 
     ``u`` is eq:u_1 from the controller's model (:func:`pdav.control_torque`), the rest the
     plant's external torque (eq:eom_1, :func:`pdav.model.plant.external_torque`); ``la`` is a
@@ -238,7 +238,7 @@ def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:
     """
     ref = reference_state(la.ref, t)
     u, _ = control_torque(la.model, la.gains, R, w, ref)
-    return u + external_torque(la.plant, R), u
+    return u + external_torque(la.plant, R, w), u
 
 
 @partial(

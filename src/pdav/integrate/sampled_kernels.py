@@ -24,10 +24,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numba as nb
 import numpy as np
 
-from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import kernel_source, sampled_source
-from pdav.model import backends, equations, layout
+from pdav.model import backends, equations
 from pdav.model.backends import NUMBA_OPTIONS, numba_backend
 from pdav.model.implementation import noise_samples
 from pdav.model.params import Scenario
@@ -50,9 +49,7 @@ def _held_field(s, R, w, args):
 @functools.cache
 def _digest() -> str:
     # every module whose text reaches the compiled code: Numba's cache checks only the caller's file
-    return source_digest(
-        so3_scalar, equations, layout, backends, _rebind, kernel_source, sampled_source, sys.modules[__name__]
-    )
+    return source_digest(*backends.model_modules(), kernel_source, sampled_source, sys.modules[__name__])
 
 
 @functools.cache

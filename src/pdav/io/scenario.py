@@ -2,7 +2,8 @@
 
 Sections and keys (any left out take the paper's values)::
 
-    [plant]             inertia (3x3, kg m^2), mass, arm, gravity, propeller_torque, thrust
+    [plant]             inertia (3x3, kg m^2), mass, arm, gravity, propeller_torque, thrust,
+                        friction (N m s/rad, body axes; torque -diag(c) omega)
     [controller_model]  the plant the controller believes in; same keys as [plant],
                         each defaulting to the [plant] value
     [gains]             Lambda, eta, gamma

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from pdav.model import layout
-from pdav.model.params import Gains, Plant, Scenario
+from pdav.model.params import Gains, Plant, Scenario, plant_parameters
 
 if TYPE_CHECKING:  # JAX is imported where it is used: the NumPy path (xp=np) loads none
     import pdav._jax  # noqa: F401
@@ -22,6 +22,7 @@ __all__ = [
     "PlantArrays",
     "GainArrays",
     "plant_arrays",
+    "flat_plant_values",
     "gain_arrays",
     "pack_plant",
     "pack_gains",
@@ -40,13 +41,17 @@ def _jnp() -> Any:
 
 
 class PlantArrays(NamedTuple):
-    J: Array  # (3, 3) kg m^2
-    J_inv: Array  # (3, 3)
-    m: Array  # kg
-    d: Array  # m
-    g: Array  # m/s^2
-    M_p: Array  # (3,) N m, body
-    F_p: Array  # (3,) N, body
+    """The plant as the flat array of :mod:`pdav.model.layout` (``(..., PLANT_SIZE)``,
+    leading axes batch): the slots are derived from :class:`~pdav.model.params.Plant`'s
+    declaration, so nothing here names a parameter."""
+
+    flat: Array
+
+    @property
+    def J(self) -> Array:
+        """The inertia ``J`` (..., 3, 3) (kg m^2), read from its slot."""
+        at = layout.P_J
+        return self.flat[..., at : at + 9].reshape(self.flat.shape[:-1] + (3, 3))
 
 
 class GainArrays(NamedTuple):
@@ -58,16 +63,18 @@ class GainArrays(NamedTuple):
 def plant_arrays(p: Plant, xp: Any = None) -> PlantArrays:
     """The plant as JAX arrays (NumPy arrays for ``xp=numpy``: no JAX is imported)."""
     xp = _jnp() if xp is None else xp
-    j = np.asarray(p.inertia)
-    return PlantArrays(
-        J=xp.asarray(j),
-        J_inv=xp.asarray(np.linalg.inv(j)),
-        m=xp.asarray(p.mass),
-        d=xp.asarray(p.arm),
-        g=xp.asarray(p.gravity),
-        M_p=xp.asarray(p.propeller_torque),
-        F_p=xp.asarray(p.thrust),
-    )
+    return PlantArrays(xp.asarray(flat_plant_values(p)))
+
+
+def flat_plant_values(p: Plant) -> np.ndarray:
+    """Every declared parameter of ``p`` and its derived slots at their layout offsets."""
+    out = np.zeros(layout.PLANT_SIZE)
+    for name, spec in plant_parameters().items():
+        value = np.asarray(getattr(p, name), dtype=float)
+        for slot, v in ((name, value), *((d, fn(value)) for d, fn in spec.derived)):
+            at, size = layout.PLANT_SLOTS[slot]
+            out[at : at + size] = np.asarray(v, dtype=float).reshape(size)
+    return out
 
 
 def gain_arrays(g: Gains, xp: Any = None) -> GainArrays:
@@ -77,14 +84,8 @@ def gain_arrays(g: Gains, xp: Any = None) -> GainArrays:
 
 
 def pack_plant(p: PlantArrays) -> np.ndarray:
-    """The plant as the flat array of :mod:`pdav.model.layout` (``PLANT_SIZE`` float64)."""
-    out = np.zeros(layout.PLANT_SIZE)
-    out[layout.P_J : layout.P_J + 9] = np.asarray(p.J, dtype=float).reshape(9)
-    out[layout.P_J_INV : layout.P_J_INV + 9] = np.asarray(p.J_inv, dtype=float).reshape(9)
-    out[layout.P_MASS], out[layout.P_ARM], out[layout.P_GRAVITY] = float(p.m), float(p.d), float(p.g)
-    out[layout.P_M_P : layout.P_M_P + 3] = np.asarray(p.M_p, dtype=float)
-    out[layout.P_F_P : layout.P_F_P + 3] = np.asarray(p.F_p, dtype=float)
-    return out
+    """The plant as the flat float64 array of :mod:`pdav.model.layout` (``PLANT_SIZE``)."""
+    return np.array(p.flat, dtype=float)
 
 
 def pack_gains(g: GainArrays) -> np.ndarray:

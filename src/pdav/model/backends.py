@@ -26,13 +26,14 @@ from typing import Any
 
 from pdav import _rebind, so3_scalar
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
-from pdav.model import equations, layout
+from pdav.model import equations, layout, params
 
 __all__ = [
     "numba_backend",
     "jax_backend",
     "numpy_backend",
     "numba_primitives",
+    "model_modules",
     "NUMBA_OPTIONS",
     "NUMBA_INLINE",
 ]
@@ -49,6 +50,13 @@ NUMBA_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "fastmath": False
 #: measured on the paper scenario's RKMK4 kernel, inlining these five (plus the kernels'
 #: vector fields) makes a step 2.2x faster for ~2 s more compilation (cached on disk).
 NUMBA_INLINE = frozenset({"reference", "errors", "control_torque", "closed_loop_at", "closed_loop"})
+
+
+def model_modules() -> tuple[types.ModuleType, ...]:
+    """Every module whose text reaches a compiled build of the source (the layout's plant
+    offsets come from the declaration in :mod:`pdav.model.params`): the digest of compiled
+    names covers them all, since Numba's disk cache checks only a function's own file."""
+    return (so3_scalar, equations, layout, params, _rebind, sys.modules[__name__])
 
 
 @functools.cache
@@ -91,7 +99,7 @@ def numba_backend() -> types.SimpleNamespace:
 
     # Numba's cache checks only a function's own file: the digest covers every text that
     # reaches the compiled code (the layout's offsets are folded in as constants)
-    prefix = f"nb_{source_digest(so3_scalar, equations, layout, _rebind, sys.modules[__name__])}_"
+    prefix = f"nb_{source_digest(*model_modules())}_"
     jit, jit_inline = nb.njit(**NUMBA_OPTIONS), nb.njit(**NUMBA_OPTIONS, inline="always")
 
     def compile_fn(f):

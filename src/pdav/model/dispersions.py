@@ -46,6 +46,7 @@ import numpy as np
 
 from pdav.errors import ParameterError, ScenarioError
 from pdav.errors import short_repr as _r
+from pdav.model.params import plant_parameters
 
 __all__ = [
     "Normal",
@@ -146,15 +147,23 @@ class ParameterInfo:
     text: str
 
 
-#: What can be dispersed, in the order the draws are made (the order is part of the
-#: reproducibility promise: do not reorder, only append).
+def _plant_parameters() -> dict[str, ParameterInfo]:
+    """The plant's dispersible parameters, from their one declaration (:class:`Plant`)."""
+    return {
+        f"plant.{name}": ParameterInfo(spec.size, spec.unit, spec.label)
+        for name, spec in plant_parameters().items()
+        if spec.dispersible
+    }
+
+
+#: What can be dispersed, in the order the draws are made. Draws follow this order among
+#: the dispersed parameters only, so a new entry anywhere leaves every existing campaign's
+#: draws as they were; reordering existing entries would not (the plant's come in its
+#: declaration's order, after the inertia's).
 PARAMETERS: dict[str, ParameterInfo] = {
     "plant.inertia_moments": ParameterInfo(3, "kg m^2", "principal moments of J (in the order of eigh)"),
     "plant.inertia_tilt": ParameterInfo(3, "rad", "rotation vector tilting J's principal axes"),
-    "plant.mass": ParameterInfo(1, "kg", "mass"),
-    "plant.arm": ParameterInfo(1, "m", "pivot to centre of mass along e3"),
-    "plant.propeller_torque": ParameterInfo(3, "N m", "propeller drag torque, body axes"),
-    "plant.thrust": ParameterInfo(3, "N", "propeller thrust, body axes"),
+    **_plant_parameters(),
     "model.inertia_error": ParameterInfo(1, "1", "controller model J = (1 + e) J (Mismatch)"),
     "model.asymmetry_error": ParameterInfo(1, "1", "controller model in-plane asymmetry error (Mismatch)"),
     "model.arm_offset": ParameterInfo(1, "m", "controller model centre-of-mass error (Mismatch)"),

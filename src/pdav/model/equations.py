@@ -13,8 +13,10 @@ text is what both compilers accept unchanged:
 - Branches are written as ``select(cond, a, b)`` so that JAX can trace them; both sides are
   evaluated, so every expression is kept finite on both sides (the "safe" arguments below).
 
-Adding a term to the plant means editing :func:`external_torque` here; every backend
-follows. The array-level JAX API (:mod:`pdav.model.control`, :mod:`pdav.model.plant`,
+Adding a term to the plant means editing :func:`external_torque` here (a new parameter is
+declared once, as a field of :class:`pdav.model.params.Plant`, and read here by
+``plant_offset``); every backend, integrator and analysis follows (docs/design.md). The
+array-level JAX API (:mod:`pdav.model.control`, :mod:`pdav.model.plant`,
 :mod:`pdav.model.reference`, :mod:`pdav.model.closed_loop`) wraps these functions.
 
 The scalar geometry (hat-map algebra, Rodrigues eq:expm) lives in :mod:`pdav.so3_scalar` and
@@ -48,6 +50,7 @@ from pdav.model.layout import (
     SEG_PSI_BEFORE,
     SEG_STRIDE,
     SEG_T0,
+    plant_offset,
 )
 from pdav.so3_scalar import (
     add,
@@ -209,20 +212,27 @@ def commanded_omega_dot(psi, psi_dot, e_q, e_q_dot, s, alpha, gains):
     )  # eq:cld_1
 
 
-def external_torque(p, R):
-    """``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` about the pivot, body axes (N m; eq:eom_1).
+P_FRICTION = plant_offset("friction")  # 3, viscous bearing friction c (N m s/rad, body)
 
-    The thrust acts at the centre of mass ``d e3``.
+
+def external_torque(p, R, w):
+    """``M_p + S(d e3) F_p - S(d e3) m g R^T E3 - diag(c) omega`` about the pivot, body axes
+    (N m; eq:eom_1 and, not in the paper, the bearing's viscous friction).
+
+    The thrust acts at the centre of mass ``d e3``. This is the one place a torque on the
+    body is written: every integrator, the linearization and the control law read it.
     """
     m, d, g = p[P_MASS], p[P_ARM], p[P_GRAVITY]
     r = (0.0, 0.0, d)
     grav = (m * g * R[6], m * g * R[7], m * g * R[8])  # m g R^T E3
-    return sub(axpy(1.0, vec3(p, P_M_P), cross(r, vec3(p, P_F_P))), cross(r, grav))
+    friction = (p[P_FRICTION] * w[0], p[P_FRICTION + 1] * w[1], p[P_FRICTION + 2] * w[2])
+    return sub(sub(axpy(1.0, vec3(p, P_M_P), cross(r, vec3(p, P_F_P))), cross(r, grav)), friction)
 
 
 def known_torque(p, R, w):
-    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust."""
-    return sub(external_torque(p, R), cross(w, mv(mat9(p, P_J), w)))
+    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust
+    and friction: every torque but the control's."""
+    return sub(external_torque(p, R, w), cross(w, mv(mat9(p, P_J), w)))
 
 
 def control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot):

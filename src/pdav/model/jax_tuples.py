@@ -36,12 +36,7 @@ def from_mat(t: tuple) -> Array:
 
 def flat_plant(p) -> Array:
     """A :class:`~pdav.model.arrays.PlantArrays` as the layout's flat array (traceable)."""
-    J = jnp.asarray(p.J)
-    lead = J.shape[:-2]
-    scalars = jnp.stack(jnp.broadcast_arrays(jnp.asarray(p.m), jnp.asarray(p.d), jnp.asarray(p.g)), -1)
-    return jnp.concatenate(
-        [J.reshape(lead + (9,)), jnp.asarray(p.J_inv).reshape(lead + (9,)), scalars, p.M_p, p.F_p], axis=-1
-    )
+    return jnp.asarray(p.flat)
 
 
 def flat_gains(g) -> Array:

@@ -3,12 +3,17 @@
 :mod:`pdav.model.equations` reads parameters from flat float64 arrays by these offsets and
 :func:`pdav.model.arrays.pack_loop` writes them by the same offsets, so the packer and
 every kernel agree by construction (a test round-trips them). Integers only: Numba folds
-module-level integers into constants, JAX indexes with them statically.
+module-level integers into constants, JAX indexes with them statically. The plant's offsets
+are derived from its one declaration (:class:`pdav.model.params.Plant`), never typed here.
 """
 
 from __future__ import annotations
 
+from pdav.model.params import plant_parameters
+
 __all__ = [
+    "PLANT_SLOTS",
+    "plant_offset",
     "P_J",
     "P_J_INV",
     "P_MASS",
@@ -34,15 +39,39 @@ __all__ = [
     "ref_size",
 ]
 
-# plant (and the controller's model of it): 27 numbers
-P_J = 0  # 9, row-major inertia J (kg m^2)
-P_J_INV = 9  # 9, row-major J^-1
-P_MASS = 18  # m (kg)
-P_ARM = 19  # d (m), centre of mass at d e3 from the pivot
-P_GRAVITY = 20  # g (m/s^2)
-P_M_P = 21  # 3, propeller drag torque M_p (N m, body)
-P_F_P = 24  # 3, propeller thrust F_p (N, body), acting at d e3
-PLANT_SIZE = 27
+
+def _plant_slots() -> dict[str, tuple[int, int]]:
+    """``name -> (offset, size)`` of every plant slot: each declared parameter of
+    :class:`~pdav.model.params.Plant`, in field order, each followed by its derived slots."""
+    slots: dict[str, tuple[int, int]] = {}
+    at = 0
+    for name, spec in plant_parameters().items():
+        for slot in (name, *(d for d, _ in spec.derived)):
+            slots[slot] = (at, spec.size)
+            at += spec.size
+    return slots
+
+
+#: the plant (and the controller's model of it), derived from its one declaration
+PLANT_SLOTS: dict[str, tuple[int, int]] = _plant_slots()
+PLANT_SIZE = sum(size for _, size in PLANT_SLOTS.values())
+
+
+def plant_offset(name: str) -> int:
+    """Offset of the plant slot ``name`` (a :class:`~pdav.model.params.Plant` field or a
+    derived slot such as ``inertia_inv``) in the flat plant array. The model source reads a
+    parameter as ``P_NAME = plant_offset("name")`` at module level: an integer that Numba
+    folds into a constant and JAX indexes with statically."""
+    return PLANT_SLOTS[name][0]
+
+
+P_J = plant_offset("inertia")  # 9, row-major inertia J (kg m^2)
+P_J_INV = plant_offset("inertia_inv")  # 9, row-major J^-1
+P_MASS = plant_offset("mass")  # m (kg)
+P_ARM = plant_offset("arm")  # d (m), centre of mass at d e3 from the pivot
+P_GRAVITY = plant_offset("gravity")  # g (m/s^2)
+P_M_P = plant_offset("propeller_torque")  # 3, propeller drag torque M_p (N m, body)
+P_F_P = plant_offset("thrust")  # 3, propeller thrust F_p (N, body), acting at d e3
 
 # gains of eq:u
 G_LAMBDA = 0

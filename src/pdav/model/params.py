@@ -9,8 +9,9 @@ validated objects never meet a JAX tracer.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Literal
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields, replace
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -21,6 +22,8 @@ if TYPE_CHECKING:  # implementation.py imports this module's validators
 
 __all__ = [
     "Plant",
+    "PlantParameter",
+    "plant_parameters",
     "Gains",
     "Segment",
     "Reference",
@@ -144,9 +147,108 @@ def _vector(name: str, value: object, *, nonzero: bool = False) -> tuple[float, 
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
+def _check_inertia(name: str, value: object) -> tuple[tuple[float, ...], ...]:
+    try:
+        j = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, "must be a 3x3 list of numbers") from None
+    if j.shape != (3, 3):
+        raise ParameterError(name, value, "must be a 3x3 list of numbers")
+    if not np.all(np.isfinite(j)):
+        raise ParameterError(name, value, "every entry must be finite")
+    scale = float(np.max(np.abs(j)))
+    if not np.allclose(j, j.T, rtol=0.0, atol=1e-12 * max(scale, 1e-300)):
+        raise ParameterError(name, value, "must be symmetric")
+    moments = np.linalg.eigvalsh(j)
+    if not moments[0] > 0.0:
+        raise ParameterError(name, value, "must be positive definite")
+    a, b, c = moments
+    lo, hi = INERTIA_RANGE
+    if a < lo or c > hi:
+        raise ParameterError(
+            name,
+            f"principal moments {a:.3g} to {c:.3g}",
+            f"must lie within [{lo:g}, {hi:g}] kg m^2 (computable in float64)",
+        )
+    if c > a + b + 1e-12 * c:
+        raise ParameterError(
+            name,
+            value,
+            f"principal moments {moments.tolist()} violate the triangle inequality "
+            "(each must not exceed the sum of the other two)",
+        )
+    return tuple(tuple(float(x) for x in row) for row in j)
+
+
+def _check_nonnegative(name: str, value: object) -> float:
+    return _bounded(name, _nonnegative(name, value), MAX_MAGNITUDE)
+
+
+def _check_real(name: str, value: object) -> float:
+    return _bounded(name, _finite(name, value), MAX_MAGNITUDE)
+
+
+def _check_vector(name: str, value: object) -> tuple[float, float, float]:
+    v = _vector(name, value)
+    _bounded(name, float(np.max(np.abs(v))), MAX_MAGNITUDE)
+    return v
+
+
+def _check_dissipative(name: str, value: object) -> tuple[float, float, float]:
+    v = _check_vector(name, value)
+    if min(v) < 0.0:
+        # a negative coefficient feeds energy into the spin: no bearing does that
+        raise ParameterError(name, value, "every coefficient must be zero or positive (friction dissipates)")
+    return v
+
+
+@dataclass(frozen=True)
+class PlantParameter:
+    """The declaration of one plant parameter, read by everything derived from it.
+
+    The :class:`Plant` dataclass validates with ``check``; :mod:`pdav.model.layout` gives
+    each parameter (and each ``derived`` slot) its offset in the flat array the kernels
+    read, :func:`pdav.model.arrays.plant_arrays` packs them, the report's parameter table
+    prints ``label`` and ``unit``, and Monte Carlo may disperse it as ``plant.<name>``
+    when ``dispersible``.
+
+    Attributes:
+        label: the report's text, with the paper's symbol.
+        unit: SI unit of every component.
+        shape: ``()``, ``(3,)`` or ``(3, 3)``.
+        check: ``check(name, value)`` returns the normalized value (floats, tuples) or
+            raises :class:`ParameterError`.
+        dispersible: Monte Carlo may disperse it directly (the inertia is dispersed
+            through its principal moments and axes instead).
+        derived: more flat slots computed from the value, ``(slot name, function)``, each
+            of the parameter's shape (the inertia's inverse).
+    """
+
+    label: str
+    unit: str
+    shape: tuple[int, ...]
+    check: Callable[[str, object], object]
+    dispersible: bool = True
+    derived: tuple[tuple[str, Callable[[np.ndarray], np.ndarray]], ...] = ()
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+
+def _parameter(default: Any, **declaration: Any) -> Any:
+    """A :class:`Plant` field with its :class:`PlantParameter` declaration."""
+    return field(default=default, metadata={"plant": PlantParameter(**declaration)})
+
+
 @dataclass(frozen=True)
 class Plant:
     """The rigid body on its pivot (eq:eom).
+
+    Each field is declared once, with its unit, shape, validation and dispersion
+    (:class:`PlantParameter`, :func:`plant_parameters`): a parameter added here reaches the
+    scenario file, the flat layout of the kernels, the report and Monte Carlo with no
+    other edit; the term that uses it is written in :mod:`pdav.model.equations`.
 
     Attributes:
         inertia: ``J`` about the centre of mass in body axes (kg m^2), symmetric positive
@@ -155,59 +257,44 @@ class Plant:
         gravity: ``g`` (m/s^2). propeller_torque: drag torque ``M_p`` in body axes (N m).
         thrust: propeller thrust ``F_p`` in body axes (N); it acts at ``d e3``, so only
             its components across ``e3`` give a torque about the pivot.
+        friction: viscous bearing friction ``c`` (N m s/rad), body axes: the torque
+            ``-diag(c) omega`` (not in the paper; zero by default).
     """
 
-    inertia: tuple[tuple[float, ...], ...] = PAPER_INERTIA
-    mass: float = 0.05
-    arm: float = 0.05
-    gravity: float = 9.81
-    propeller_torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    thrust: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[tuple[float, ...], ...] = _parameter(
+        PAPER_INERTIA, label="inertia J (eq:Ji)", unit="kg m^2", shape=(3, 3), check=_check_inertia,
+        dispersible=False, derived=(("inertia_inv", np.linalg.inv),),
+    )  # fmt: skip
+    mass: float = _parameter(0.05, label="mass m", unit="kg", shape=(), check=_check_nonnegative)
+    arm: float = _parameter(
+        0.05, label="arm d (pivot to centre of mass along e3)", unit="m", shape=(), check=_check_real
+    )
+    gravity: float = _parameter(
+        9.81, label="gravity g", unit="m/s^2", shape=(), check=_check_real, dispersible=False
+    )
+    propeller_torque: tuple[float, float, float] = _parameter(
+        (0.0, 0.0, 0.0), label="propeller torque M_p (body)", unit="N m", shape=(3,), check=_check_vector
+    )
+    thrust: tuple[float, float, float] = _parameter(
+        (0.0, 0.0, 0.0), label="thrust F_p (body)", unit="N", shape=(3,), check=_check_vector
+    )
+    friction: tuple[float, float, float] = _parameter(
+        (0.0, 0.0, 0.0), label="bearing friction c (body, torque -diag(c) omega)", unit="N m s/rad",
+        shape=(3,), check=_check_dissipative,
+    )  # fmt: skip
 
     def __post_init__(self) -> None:
-        try:
-            j = np.asarray(self.inertia, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError("inertia", self.inertia, "must be a 3x3 list of numbers") from None
-        if j.shape != (3, 3):
-            raise ParameterError("inertia", self.inertia, "must be a 3x3 list of numbers")
-        if not np.all(np.isfinite(j)):
-            raise ParameterError("inertia", self.inertia, "every entry must be finite")
-        scale = float(np.max(np.abs(j)))
-        if not np.allclose(j, j.T, rtol=0.0, atol=1e-12 * max(scale, 1e-300)):
-            raise ParameterError("inertia", self.inertia, "must be symmetric")
-        moments = np.linalg.eigvalsh(j)
-        if not moments[0] > 0.0:
-            raise ParameterError("inertia", self.inertia, "must be positive definite")
-        a, b, c = moments
-        lo, hi = INERTIA_RANGE
-        if a < lo or c > hi:
-            raise ParameterError(
-                "inertia",
-                f"principal moments {a:.3g} to {c:.3g}",
-                f"must lie within [{lo:g}, {hi:g}] kg m^2 (computable in float64)",
-            )
-        if c > a + b + 1e-12 * c:
-            raise ParameterError(
-                "inertia",
-                self.inertia,
-                f"principal moments {moments.tolist()} violate the triangle inequality "
-                "(each must not exceed the sum of the other two)",
-            )
-        object.__setattr__(self, "inertia", tuple(tuple(float(x) for x in row) for row in j))
-        mass = _bounded("mass", _nonnegative("mass", self.mass), MAX_MAGNITUDE)
-        object.__setattr__(self, "mass", mass)
-        object.__setattr__(self, "arm", _bounded("arm", _finite("arm", self.arm), MAX_MAGNITUDE))
-        gravity = _bounded("gravity", _finite("gravity", self.gravity), MAX_MAGNITUDE)
-        object.__setattr__(self, "gravity", gravity)
-        for name in ("propeller_torque", "thrust"):
-            v = _vector(name, getattr(self, name))
-            _bounded(name, float(np.max(np.abs(v))), MAX_MAGNITUDE)
-            object.__setattr__(self, name, v)
+        for name, spec in plant_parameters().items():
+            object.__setattr__(self, name, spec.check(name, getattr(self, name)))
 
     @property
     def J(self) -> np.ndarray:  # the paper's symbol
         return np.asarray(self.inertia)
+
+
+def plant_parameters() -> dict[str, PlantParameter]:
+    """The declarations of :class:`Plant`'s fields, in their order (the flat layout's)."""
+    return {f.name: f.metadata["plant"] for f in fields(Plant)}
 
 
 @dataclass(frozen=True)

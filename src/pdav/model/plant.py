@@ -18,16 +18,16 @@ from pdav.model.jax_tuples import flat_plant, from_vec, mat, vec
 __all__ = ["external_torque", "omega_dot", "known_torque"]
 
 
-def external_torque(p: PlantArrays, R: Array) -> Array:
-    """Torque about the pivot from propeller drag, thrust and gravity, body axes (N m).
-
-    ``M_p + S(d e3) F_p - S(d e3) m g R^T E3`` (eq:eom_1; the thrust acts at ``d e3``).
-    """
-    return from_vec(jax_backend().external_torque(flat_plant(p), mat(R)))
+def external_torque(p: PlantArrays, R: Array, omega: Array) -> Array:
+    """Torque about the pivot from propeller drag, thrust, gravity and bearing friction,
+    body axes (N m): ``M_p + S(d e3) F_p - S(d e3) m g R^T E3 - diag(c) omega`` (eq:eom_1;
+    the thrust acts at ``d e3``)."""
+    return from_vec(jax_backend().external_torque(flat_plant(p), mat(R), vec(omega)))
 
 
 def known_torque(p: PlantArrays, R: Array, omega: Array) -> Array:
-    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust (N m)."""
+    """The paper's ``f = M_p - S(d e3) m g R^T E3 - S(omega) J omega`` (eq:u), plus thrust and
+    friction (N m)."""
     return from_vec(jax_backend().known_torque(flat_plant(p), mat(R), vec(omega)))
 
 

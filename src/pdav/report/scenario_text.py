@@ -17,7 +17,7 @@ import shlex
 from collections.abc import Iterable
 from functools import lru_cache
 
-from pdav.model.params import Scenario
+from pdav.model.params import Scenario, plant_parameters
 
 __all__ = [
     "GROUPS",
@@ -131,16 +131,11 @@ def parameter_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
     rows: list[tuple[str, str, str, str]] = []
 
     def plant_rows(group: str, pl) -> None:
-        rows.extend(
-            [
-                (group, "inertia J (eq:Ji)", "; ".join(_vec(r) for r in pl.inertia), "kg m^2"),
-                (group, "mass m", _fmt(pl.mass), "kg"),
-                (group, "arm d (pivot to centre of mass along e3)", _fmt(pl.arm), "m"),
-                (group, "gravity g", _fmt(pl.gravity), "m/s^2"),
-                (group, "propeller torque M_p (body)", _vec(pl.propeller_torque), "N m"),
-                (group, "thrust F_p (body)", _vec(pl.thrust), "N"),
-            ]
-        )
+        # one row per declared parameter (pdav.model.params.Plant): a new one appears here
+        for name, spec in plant_parameters().items():
+            v = getattr(pl, name)
+            text = {(): _fmt, (3,): _vec}.get(spec.shape, lambda m: "; ".join(_vec(r) for r in m))(v)
+            rows.append((group, spec.label, text, spec.unit))
 
     plant_rows("plant", p)
     if sc.controller_model is None:
