@@ -238,3 +238,27 @@ def test_monte_carlo_disperses_friction_and_redraws_negative_values():
         np.testing.assert_array_equal(d.values, d.scenario.plant.friction)
         assert d.scenario.controller_plant.friction == (0.0, 0.0, 0.0)  # the nominal model
     assert sum(d.rejections for d in draws) > 8
+
+
+def test_torque_lines_carry_the_friction():
+    """The torque-line prediction states eq:eom_1 in closed form (a harmonic split), so the
+    friction is written there by hand: here it is checked against the model. The split is
+    exact (``diag(c) w = (c1 + c2)/2 w + (c1 - c2)/2 conj(w)`` in-plane, ``c3 omega_3`` on
+    the axis); with the friction known the controller tracks the consistent reference
+    exactly and the simulated torque is the prediction to the integrator's error (1e-10 of
+    it measured, 1e-9 asserted); unknown, the first-order response's error is of the order
+    of the lag relative to the spin, 3.3e-5 (measured 1.7e-6 of the peak torque)."""
+    from pdav.analysis import torque_lines as tl
+
+    for sc, tol in ((KNOWN, 1e-9), (UNKNOWN, 3.3e-5)):
+        res = simulate(sc)
+        p = tl.predict_torque(sc, res.t)
+        scale = np.abs(res.u).max()
+        assert np.abs(p.u - res.u).max() < tol * scale
+        if sc is KNOWN:
+            m = tl.ideal_motion(sc, res.t)
+            _, kappa, j33 = tl.inplane_asymmetry(sc.plant.J)
+            assert np.abs(p.u[:, 0] + 1j * p.u[:, 1] - (p.co + p.counter)).max() <= 1e-12 * scale
+            w = m.omega[:, 0] + 1j * m.omega[:, 1]
+            u3 = np.imag(kappa * np.conj(w) ** 2) + j33 * m.omega_dot[:, 2] + C[2] * m.omega[:, 2]
+            assert np.abs(p.u[:, 2] - u3).max() <= 1e-12 * scale
