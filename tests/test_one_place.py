@@ -75,12 +75,12 @@ R0, w0 = initial_state(sc)
 n = 700
 field = lambda la, t, R, w: (closed_loop_rhs(la, t, R, w), jnp.zeros(()))
 R0j, w0j = jnp.asarray(R0), jnp.asarray(w0)
+out["jax rkmk4"] = float(sample_flow(field, la, 0.0, R0j, w0j, 1e-4, 1, n)[2][-1, 2])
 for m in ("rkmk4", "lgvi"):
-    out["jax " + m] = float(sample_flow(field, la, 0.0, R0j, w0j, 1e-4, 1, n, method=m)[2][-1, 2])
     _, w, *_ = flow_run(R0[None], w0[None], 0.0, 1e-4, 1e-9, n, pack(la), integrator=m)
     out["numba " + m] = float(w[0, 2])
 flow = lgvi_flow(closed_loop_torque, la, la.plant.J, 0.0, R0j, w0j, 1e-4, 1, n)
-out["jax lgvi (torque form)"] = float(flow.w[-1, 2])
+out["jax lgvi"] = float(flow.w[-1, 2])
 sampled = dataclasses.replace(sc, implementation=Implementation(sample_rate=5000.0))
 for engine in ("numba", "jax"):
     run = simulate_sampled(sampled, steps_per_sample=2, engine=engine)
@@ -116,7 +116,7 @@ def test_a_term_added_in_one_place_reaches_every_integrator_and_the_linearizatio
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     k3, j33 = res["K"][2], res["J"][2][2]
     lag = -k3 * 1000.0 / (500.0 * j33 + k3)  # -0.0329 rad/s
-    assert len(res["spin"]) == 9
+    assert len(res["spin"]) == 8
     for name, w3 in res["spin"].items():
         # 25 time constants of hold (e^-25) and RK4 at gamma h = 0.05: 1e-4 of the lag
         assert w3 - 1000.0 == pytest.approx(lag, rel=1e-4), name
