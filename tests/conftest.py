@@ -16,6 +16,30 @@ settings.register_profile("pdav", deadline=None, max_examples=40)
 settings.load_profile("pdav")
 
 
+#: The test files that take longest from a fresh clone (cold Numba and JAX caches), longest
+#: first (measured with ``--durations=0``). With ``--dist loadfile`` xdist hands whole files
+#: to the workers in collection order, so these go first: a long file picked up last would
+#: leave the other core idle while it runs.
+LONGEST_FIRST = (
+    "test_report_browser.py",
+    "test_sampling.py",
+    "test_montecarlo.py",
+    "test_backends.py",
+    "test_lgvi.py",
+    "test_batch.py",
+    "test_margins.py",
+    "test_sampled_kernels.py",
+    "test_manifold.py",
+    "test_friction.py",
+    "test_one_place.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
+
 @pytest.fixture(scope="session")
 def fresh_imports():
     """``run(code, roots) -> (stdout, loaded)``: ``code`` in a fresh interpreter, and which of

@@ -38,20 +38,23 @@ from pdav.model.implementation import Implementation
 from pdav.model.params import Integrator, Plant, Reference, Scenario, Segment
 
 C = (2e-7, 3e-7, 1e-6)  # N m s/rad: 1e-3 N m of drag on the spin axis at 1000 rad/s
-SPIN, HOLD = 1000.0, 0.1  # rad/s, s (50 time constants 1/gamma of s3)
+SPIN, HOLD = 1000.0, 0.06  # rad/s, s (30 time constants 1/gamma of s3)
 
 
 def _scenario(model_friction: tuple[float, float, float]) -> Scenario:
-    """A short consistent manoeuvre (30 deg about E1 in 0.1 s) and a hold, on the paper's
-    body with friction ``C``; the controller's model has ``model_friction``."""
+    """A short consistent manoeuvre (20 deg about E1, then about E3, 0.04 s each) and a
+    hold, on the paper's body with friction ``C``; the controller's model has
+    ``model_friction``. Two segments, as the paper's: the compiled programs of that shape
+    are shared with the other tests."""
     plant = Plant(friction=C)
+    segments = (Segment(axis=(1.0, 0.0, 0.0), angle_deg=20.0, duration=0.04),
+                Segment(axis=(0.0, 0.0, 1.0), angle_deg=20.0, duration=0.04))  # fmt: skip
     return Scenario(
         plant=plant,
         controller_model=dataclasses.replace(plant, friction=model_friction),
-        reference=Reference(kind="consistent", spin=SPIN, hold=HOLD,
-                            segments=(Segment(axis=(1.0, 0.0, 0.0), angle_deg=30.0, duration=0.1),)),
+        reference=Reference(kind="consistent", spin=SPIN, hold=HOLD, segments=segments),
         integrator=Integrator(step=5e-6, sample_rate=1000.0),
-    )  # fmt: skip
+    )
 
 
 KNOWN, UNKNOWN = _scenario(C), _scenario((0.0, 0.0, 0.0))
@@ -95,7 +98,7 @@ def unknown_rates():
 
 def test_every_integrator_shows_the_spin_lag_the_closed_loop_predicts(unknown_rates):
     """The controller that does not know the friction holds the spin ``|LAG|`` = 0.033 rad/s
-    low. After 50 time constants the transient is ``e^-50`` of it; the pointing error of the
+    low. After 30 time constants the transient is ``e^-30`` of it; the pointing error of the
     manoeuvre couples into the spin row at second order (~1e-8 relative): 1e-6 relative."""
     assert len(unknown_rates) == 7
     for name, w in unknown_rates.items():
@@ -117,7 +120,7 @@ def test_the_torque_that_holds_the_spin_rises_by_c3_omega_d():
 
 
 def test_sampled_loop_sees_the_friction_in_both_engines():
-    """The sampled loop at 4 kHz. The paper's body hangs 30 deg off vertical on the hold, so
+    """The sampled loop at 4 kHz. The paper's body hangs 20 deg off vertical on the hold, so
     the held command lags the gravity torque that turns with the spin and the spin error
     ripples by ~1e-8 rad/s with or without friction: the runs are compared with the same
     loop without friction. Unknown friction adds the continuous lag (at a constant state the
@@ -247,7 +250,7 @@ def test_torque_lines_carry_the_friction():
     the axis); with the friction known the controller tracks the consistent reference
     exactly and the simulated torque is the prediction to the integrator's error (1e-10 of
     it measured, 1e-9 asserted); unknown, the first-order response's error is of the order
-    of the lag relative to the spin, 3.3e-5 (measured 1.7e-6 of the peak torque)."""
+    of the lag relative to the spin, 3.3e-5 (measured 5.5e-7 of the peak torque)."""
     from pdav.analysis import torque_lines as tl
 
     for sc, tol in ((KNOWN, 1e-9), (UNKNOWN, 3.3e-5)):
