@@ -202,3 +202,66 @@ def test_jax_cache_folder_follows_the_environment(monkeypatch, tmp_path):
     assert cache_dir() == str(tmp_path / "pdav" / "jax")
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
     assert cache_dir() is None  # JAX reads its own variable
+
+
+#: Public names that are inputs, not results: the validated parameter sets, and the model's
+#: pytrees of arrays that JAX traces (NamedTuples, internal by the result convention).
+_INPUTS = {"Plant", "Gains", "Segment", "Reference", "Integrator", "Initial", "Scenario", "Mismatch",
+           "FlowSettings", "LoopArrays", "Errors", "ReferenceState", "Equilibrium"}  # fmt: skip
+
+
+def test_every_public_result_is_a_frozen_dataclass_with_to_dict():
+    """The one result convention (docs/design.md item 12): every class pdav exports that is
+    not an input or an exception is a frozen dataclass with ``to_dict``."""
+    import dataclasses
+    import inspect
+
+    results = []
+    for name in pdav.__all__:
+        obj = getattr(pdav, name)
+        if not inspect.isclass(obj) or issubclass(obj, BaseException) or name in _INPUTS:
+            continue
+        results.append(name)
+        assert dataclasses.is_dataclass(obj) and obj.__dataclass_params__.frozen, name
+        assert callable(getattr(obj, "to_dict", None)), name
+    assert {"SimulationResult", "BatchResult", "EigenStructure", "Floquet", "NutationEstimate"} <= set(
+        results
+    )
+
+
+def test_simulation_result_to_dict_and_to_xarray():
+    import json
+
+    from pdav.integrate.simulate import simulate
+    from pdav.io.scenario import scenario_to_dict
+    from pdav.model.params import Integrator, Reference, Scenario, Segment
+
+    sc = Scenario(reference=Reference(hold=0.01, segments=(Segment(angle_deg=5.0, duration=0.02),)),
+                  integrator=Integrator(step=1e-5, sample_rate=1000.0))  # fmt: skip
+    res = simulate(sc)
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["scenario"] == json.loads(json.dumps(scenario_to_dict(sc)))
+    assert len(d["t"]) == res.t.size == 31 and d["omega"][-1] == res.omega[-1].tolist()
+    assert d["method"] == "rkmk4" and d["steps"] == res.steps and d["orthogonality_error"] < 1e-13
+    ds = res.to_xarray()
+    assert ds["omega"].attrs["units"] == "rad s-1" and ds["u"].attrs["units"] == "N m"
+    assert ds["time"].attrs["units"] == "s" and ds.sizes["time"] == 31
+    assert json.loads(ds.attrs["scenario_json"]) == d["scenario"]
+
+
+def test_jsonable_results_of_the_linear_analyses():
+    """``to_dict`` of a NamedTuple-free result: complex numbers as ``[re, im]``, arrays as
+    lists, nested results as dicts; the values are those of the object."""
+    import json
+
+    import numpy as np
+
+    from pdav.analysis.frequency import nutation_estimate
+    from pdav.io.scenario import paper_scenario
+
+    est = nutation_estimate(paper_scenario())
+    d = json.loads(json.dumps(est.to_dict()))
+    assert d["nutation_hz"] == est.nutation_hz and d["lambda_1"] == [est.lambda_1.real, est.lambda_1.imag]
+    lam = np.array([complex(*p) for p in d["eigen"]["eigenvalues"]])
+    np.testing.assert_array_equal(lam, est.eigen.eigenvalues)
+    assert d["eigen"]["classification"] == est.eigen.classification

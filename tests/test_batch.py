@@ -329,3 +329,17 @@ def test_interrupt_in_progress_stops_the_threads(held, states, settings):
     # and the engine runs normally afterwards
     again = batch.batch_flow(held, R0[:2], w0[:2], s, threads=2)
     assert again.converged.shape == (2,)
+
+
+def test_result_to_dict_and_to_xarray(result):
+    """The result convention: ``to_dict`` holds the same numbers, ``to_xarray`` them with units."""
+    import json
+
+    d = json.loads(json.dumps(result.to_dict(), allow_nan=True))
+    assert d["steps"] == result.steps
+    np.testing.assert_array_equal(np.array(d["d_final"], dtype=float), result.d_final)
+    ds = result.to_xarray()
+    assert ds.sizes["trajectory"] == result.d_final.size
+    np.testing.assert_array_equal(ds["t_reach"].values, result.t_reach)
+    assert ds["t_reach"].attrs["units"] == "s" and ds["omega"].attrs["units"] == "rad s-1"
+    assert ds["d_final"].attrs["units"].startswith("1 + rad s-1")

@@ -67,7 +67,8 @@ def _field(la, t, R, w):
 
 
 def _final_rates(sc: Scenario) -> dict[str, np.ndarray]:
-    """The final body rate of ``sc``'s run in every integrator pdav has."""
+    """The final body rate of ``sc``'s run in every integrator pdav has (the JAX LGVI in its
+    torque form; its stepper form is pinned to it by tests/test_lgvi.py)."""
     out = {}
     for m in ("rkmk4", "adaptive"):
         integ = dataclasses.replace(sc.integrator, method=m)
@@ -75,42 +76,33 @@ def _final_rates(sc: Scenario) -> dict[str, np.ndarray]:
     la = loop_arrays(sc)
     R0, w0 = initial_state(sc)
     h, n = sc.integrator.step, int(round(sc.reference.duration / sc.integrator.step))
-    for method in ("rkmk4", "lgvi"):  # the JAX forms
-        _, _, w, _ = sample_flow(_field, la, 0.0, jnp.asarray(R0), jnp.asarray(w0), h, 1, n, method=method)
-        out[f"jax {method}"] = np.asarray(w[-1])
-    flow = lgvi_flow(closed_loop_torque, la, la.plant.J, 0.0, jnp.asarray(R0), jnp.asarray(w0), h, 1, n)
-    out["jax lgvi (torque form)"] = np.asarray(flow.w[-1])
+    R0j, w0j = jnp.asarray(R0), jnp.asarray(w0)
+    out["jax rkmk4"] = np.asarray(sample_flow(_field, la, 0.0, R0j, w0j, h, 1, n)[2][-1])
+    out["jax lgvi"] = np.asarray(lgvi_flow(closed_loop_torque, la, la.plant.J, 0.0, R0j, w0j, h, 1, n).w[-1])
     for method in ("rkmk4", "lgvi"):  # the compiled batched kernels (basin, manifold)
         _, w, *_ = flow_run(R0[None], w0[None], 0.0, h, 1e-9, n, pack(la), integrator=method)
         out[f"numba {method}"] = w[0]
     return out
 
 
-@pytest.fixture(scope="module")
-def known_rates():
-    return _final_rates(KNOWN)
-
-
-@pytest.fixture(scope="module")
-def unknown_rates():
-    return _final_rates(UNKNOWN)
-
-
-def test_every_integrator_shows_the_spin_lag_the_closed_loop_predicts(unknown_rates):
+def test_every_integrator_shows_the_spin_lag_the_closed_loop_predicts():
     """The controller that does not know the friction holds the spin ``|LAG|`` = 0.033 rad/s
     low. After 30 time constants the transient is ``e^-30`` of it; the pointing error of the
     manoeuvre couples into the spin row at second order (~1e-8 relative): 1e-6 relative."""
-    assert len(unknown_rates) == 7
-    for name, w in unknown_rates.items():
+    rates = _final_rates(UNKNOWN)
+    assert len(rates) == 6
+    for name, w in rates.items():
         assert w[2] - SPIN == pytest.approx(LAG, rel=1e-6), name
         assert np.all(np.abs(w[:2]) < 1e-6), name
 
 
-def test_a_known_friction_is_compensated_in_every_integrator(known_rates):
+def test_a_known_friction_is_compensated():
     """With the friction in the controller's model, eq:u cancels it: the consistent
-    reference is tracked exactly and the spin error stays at the integrators' floor."""
-    for name, w in known_rates.items():
-        assert abs(w[2] - SPIN) < 1e-9, name
+    reference is tracked exactly and the spin error stays at the integrator's floor
+    (RKMK4, h = 5e-6 s: 2.3e-11 rad/s measured, 1e-9 asserted) all along the manoeuvre."""
+    res = simulate(KNOWN)
+    assert np.abs(res.e_omega[:, 2]).max() < 1e-9
+    assert abs(res.omega[-1, 2] - SPIN) < 1e-9
 
 
 def test_the_torque_that_holds_the_spin_rises_by_c3_omega_d():

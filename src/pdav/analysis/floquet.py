@@ -32,8 +32,8 @@ the paper's ``lambda_3 = 0``, ``v3 = e3``, which eq:constr excludes.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import partial
-from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 from pdav._jax import jit_traced_cache
@@ -44,6 +44,7 @@ import numpy as np
 from jax import Array
 
 from pdav import so3
+from pdav._results import Result
 from pdav.analysis.linearize import classify, clean, paper_order, real_stable_basis
 from pdav.errors import ParameterError
 from pdav.integrate import sample_flow
@@ -166,7 +167,8 @@ def full_A(R: Array, omega: Array, ref_state, gains) -> Array:
     return jax.jacfwd(field)(jnp.zeros(6))
 
 
-class TrueLinearization(NamedTuple):
+@dataclass(frozen=True)
+class TrueLinearization(Result):
     """Time-invariant linearization of a spinning equilibrium (the true exponents).
 
     ``A`` (6x6) in the chart ``frame`` (see :func:`perturb` for the map back to ``(R,
@@ -331,7 +333,8 @@ def monodromy_fd(eq: Equilibrium, steps: int | None = None, rel_step: float = 1e
     return np.array(cols).T
 
 
-class Floquet(NamedTuple):
+@dataclass(frozen=True)
+class Floquet(Result):
     """Floquet analysis of one equilibrium over one spin period ``T = 2 pi / |omega_d|``.
 
     ``multipliers`` (eigenvalues of ``monodromy``) and ``exponents = log(mu) / T`` (1/s,

@@ -37,11 +37,13 @@ manoeuvre's low-frequency content cannot hide small lines. Euler convention: 3-1
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
 
+from pdav._results import Result
 from pdav.analysis.linearize import EigenStructure, frozen_eigen
 from pdav.analysis.metrics import (
     EULER_MIN_THETA_DEG,
@@ -87,7 +89,8 @@ PAPER_ESTIMATE_HZ = 319.18
 EULER_CONVENTION = "3-1-3, R = Rz(phi) Rx(theta) Rz(psi), R body->inertial, psi = atan2(R31, R32)"
 
 
-class NutationEstimate(NamedTuple):
+@dataclass(frozen=True)
+class NutationEstimate(Result):
     """eq:freqest at one spin. Frequencies in Hz, rates in rad/s.
 
     ``nutation_hz = (omega_d + mu_1) / (2 pi)``; ``precession_hz`` its precession-row

@@ -14,6 +14,7 @@ paper prints, Sec. des and Sec. anti); the true exponents of the spinning equili
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
@@ -25,6 +26,7 @@ import numpy as np
 from jax import Array
 
 from pdav import so3
+from pdav._results import Result
 from pdav.model.arrays import GainArrays
 from pdav.model.control import commanded_omega_dot, errors
 from pdav.model.equilibria import Equilibrium
@@ -211,7 +213,8 @@ PAPER_PHASE: dict[tuple[str, int], tuple[int, float]] = {
 }
 
 
-class EigenStructure(NamedTuple):
+@dataclass(frozen=True)
+class EigenStructure(Result):
     """Eigen-structure of a 6x6 linearization, modes in the paper's order.
 
     Order: the complex pairs' upper-half-plane members by decreasing imaginary part

@@ -87,10 +87,9 @@ def simulate_command(
     summary = tracking_summary(res, spec)
 
     def write(stage: Path) -> list[str]:
-        from pdav.io.dataset import simulation_dataset
         from pdav.plots.tracking import fig2_panels
 
-        write_netcdf(simulation_dataset(res), stage / "simulation.nc")
+        write_netcdf(res.to_xarray(), stage / "simulation.nc")
         return ["simulation.nc", *(p.name for p in fig2_panels(res, spec, stage))]
 
     def render(con) -> None:

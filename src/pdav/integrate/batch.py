@@ -42,11 +42,12 @@ import math
 import os
 from collections.abc import Callable
 from functools import partial
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pdav import so3_array
+from pdav._results import Result
 from pdav.errors import ParameterError
 from pdav.model.backends import jax_backend
 from pdav.model.params import Scenario
@@ -155,7 +156,8 @@ class FlowSettings:
         return int(round(self.horizon / self.step))
 
 
-class BatchResult(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class BatchResult(Result):
     """Per-trajectory reductions of a batched flow (NumPy arrays, leading axis = batch).
 
     ``t_reach``: first time (s) the eq:dmet distance to the desired state is below ``tol``
@@ -182,6 +184,37 @@ class BatchResult(NamedTuple):
     omega: np.ndarray
     orthogonality: np.ndarray
     steps: int
+
+    def to_xarray(self) -> Any:
+        """The reductions along a ``trajectory`` dimension, with units (eq:dmet adds the
+        dimensionless ``Psi`` to a rate in rad/s, as the paper does: its unit says so)."""
+        import xarray as xr
+
+        axis = ["1", "2", "3"]
+        dmet = "1 + rad s-1 (eq:dmet)"
+        spec = {
+            "t_reach": ("s", "first time eq:dmet to the desired state is below tol"),
+            "t_settle": ("s", "time after which eq:dmet stays below tol"),
+            "converged": ("1", "below tol at the horizon"),
+            "d_final": (dmet, "eq:dmet to the desired state at the horizon"),
+            "d_saddle_min": (dmet, "closest eq:dmet approach to the antipodal saddle"),
+            "t_saddle_min": ("s", "time of the closest approach to the saddle"),
+            "near_saddle": ("1", "closest approach below the saddle radius"),
+            "psi_max": ("1", "largest pointing error eq:psi"),
+            "orthogonality": ("1", "|R^T R - I|_F at the horizon"),
+        }
+        data = {k: ("trajectory", np.asarray(getattr(self, k)), {"units": u, "long_name": t})
+                for k, (u, t) in spec.items()}  # fmt: skip
+        data["R"] = (
+            ("trajectory", "row", "col"),
+            np.asarray(self.R),
+            {"units": "1", "long_name": "final attitude"},
+        )
+        data["omega"] = (("trajectory", "axis"), np.asarray(self.omega),
+                         {"units": "rad s-1", "long_name": "final body rate"})  # fmt: skip
+        return xr.Dataset(
+            data, coords={"axis": axis, "row": axis, "col": axis}, attrs={"steps": int(self.steps)}
+        )
 
 
 def dmet(q1: Array, w1: Array, q2: Array, w2: Array) -> Array:

@@ -20,13 +20,14 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from pdav import so3_array
 from pdav.errors import IntegrationError
 from pdav.model.arrays import pack_scenario
-from pdav.model.params import Scenario
+from pdav.model.params import Scenario, scenario_dict
 
 __all__ = ["SimulationResult", "simulate", "initial_state", "sample_diagnostics"]
 
@@ -35,7 +36,7 @@ Progress = Callable[[float, float], None]
 
 
 @dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult:  # to_dict of its own: the scenario as the scenario file's dict
     """A sampled closed-loop run. Arrays are NumPy float64; times in s, rates in rad/s.
 
     Attributes:
@@ -83,6 +84,75 @@ class SimulationResult:
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the scenario, the run's settings and figures, every series as lists."""
+        series = ("t", "R", "omega", "u", "Psi", "e_omega", "q", "q_d", "step_max")
+        return {
+            "scenario": scenario_dict(self.scenario),
+            "method": self.method,
+            "step": self.step,
+            "steps": self.steps,
+            "wall_time": self.wall_time,
+            "orthogonality_error": self.orthogonality_error,
+            **{k: np.asarray(getattr(self, k)).tolist() for k in series},
+        }
+
+    def to_xarray(self) -> Any:
+        """Time series of the run: states, references, errors, torque, Euler angles and
+        rates, with units (written as NetCDF by ``pdav simulate --out``)."""
+        import json
+
+        import xarray as xr
+
+        from pdav._version import __version__
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rates = self.euler_rates
+        axis = ["1", "2", "3"]
+
+        def var(data, dims, units, long_name):
+            return xr.Variable(dims, np.asarray(data), {"units": units, "long_name": long_name})
+
+        ds = xr.Dataset(
+            {
+                "R": var(self.R, ("time", "row", "col"), "1", "attitude, body to inertial"),
+                "omega": var(self.omega, ("time", "axis"), "rad s-1", "body angular velocity"),
+                "q": var(self.q, ("time", "axis"), "1", "pointing direction R e3 (inertial)"),
+                "q_d": var(self.q_d, ("time", "axis"), "1", "desired pointing direction (inertial)"),
+                "u": var(self.u, ("time", "axis"), "N m", "control torque (body)"),
+                "Psi_percent": var(
+                    100.0 * self.Psi / 2.0, ("time",), "%", "percentage pointing error 100 Psi/2"
+                ),
+                "e_omega": var(
+                    self.e_omega, ("time", "axis"), "rad s-1", "angular velocity error eq:eo (body)"
+                ),
+                "euler": var(
+                    self.euler, ("time", "angle"), "rad", "Euler 3-1-3 angles, R = Rz(phi) Rx(theta) Rz(psi)"
+                ),
+                "euler_rates": var(rates, ("time", "angle"), "rad s-1", "Euler 3-1-3 rates eq:omegaeuler"),
+                "step_max": var(
+                    self.step_max, ("time", "metric"), "mixed", "per-step maxima over each sample interval"
+                ),  # fmt: skip
+            },
+            coords={
+                "time": ("time", self.t, {"units": "s"}),
+                "axis": axis,
+                "row": axis,
+                "col": axis,
+                "angle": ["phi", "theta", "psi"],
+                "metric": ["Psi", "abs_e_omega3", "abs_u1", "abs_u2", "abs_u3", "norm_u"],
+            },
+            attrs={
+                "title": "pdav closed-loop PDAV simulation",
+                "pdav_version": __version__,
+                "method": self.method,
+                "step_s": self.step,
+                "steps": self.steps,
+                "scenario_json": json.dumps(scenario_dict(self.scenario)),
+            },
+        )
+        return ds
 
 
 def initial_state(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

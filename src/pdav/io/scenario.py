@@ -37,7 +37,17 @@ from typing import Any
 from pdav.errors import ParameterError, ScenarioError, short_path
 from pdav.errors import short_repr as _r
 from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
-from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
+from pdav.model.params import (
+    HARDWARE_SECTIONS,
+    Gains,
+    Initial,
+    Integrator,
+    Plant,
+    Reference,
+    Scenario,
+    Segment,
+    scenario_dict,
+)
 
 __all__ = [
     "load_scenario",
@@ -61,7 +71,7 @@ _SECTIONS: dict[str, type] = {
     "actuator": Actuator,
     "sensors": Sensors,
 }
-_HARDWARE = ("implementation", "actuator", "sensors")  # absent = the ideal continuous loop
+_HARDWARE = HARDWARE_SECTIONS  # absent = the ideal continuous loop
 _SEGMENT_KEYS = {f.name for f in dataclasses.fields(Segment)}
 _STRING_KEYS = {("reference", "kind"), ("integrator", "method")}
 
@@ -209,17 +219,9 @@ def paper_scenario() -> Scenario:
     return load_scenario(None)
 
 
-def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
-    """A JSON/TOML-ready dict of every parameter (the resolved scenario)."""
-    d = dataclasses.asdict(sc)
-    if d.get("controller_model") is None:
-        d.pop("controller_model", None)
-    if d["initial"]["omega"] is None:
-        d["initial"].pop("omega")
-    for name in _HARDWARE:  # absent sections leave the dict (and the digest) as before
-        if d.get(name) is None:
-            d.pop(name, None)
-    return d
+#: A JSON/TOML-ready dict of every parameter (the resolved scenario); written in the model
+#: layer (:func:`pdav.model.params.scenario_dict`) so that results there can carry it.
+scenario_to_dict = scenario_dict
 
 
 def scenario_digest(sc: Scenario) -> str:

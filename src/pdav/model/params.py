@@ -36,6 +36,8 @@ __all__ = [
     "integrator_name",
     "check_run_size",
     "check_spin_step",
+    "scenario_dict",
+    "HARDWARE_SECTIONS",
 ]
 
 #: eq:Ji, the CAD inertia of the out-runner shell and propeller (kg m^2).
@@ -86,7 +88,7 @@ MAX_DURATION = 1e7
 #: Most fixed steps of one run, and the fewest over a manoeuvre: fewer than 10 steps do
 #: not resolve it (a 1 s step over a 0.05 s manoeuvre is one step with zero torque).
 MAX_STEPS, MIN_STEPS = 1e10, 10
-#: Bytes a simulation keeps per output sample (measured: simulation_dataset, 304 B).
+#: Bytes a simulation keeps per output sample (measured: SimulationResult.to_xarray, 304 B).
 BYTES_PER_SAMPLE = 320
 #: A fixed step that turns the body more than this per step (rad) does not resolve the spin.
 MAX_TURN_PER_STEP = 0.1
@@ -458,6 +460,28 @@ class Scenario:
     def controller_plant(self) -> Plant:
         """The plant the controller believes in."""
         return self.plant if self.controller_model is None else self.controller_model
+
+
+#: the scenario's hardware sections: absent (None) means the ideal continuous loop
+HARDWARE_SECTIONS = ("implementation", "actuator", "sensors")
+
+
+def scenario_dict(sc: Scenario) -> dict[str, Any]:
+    """A JSON/TOML-ready dict of every parameter of the resolved scenario. What is absent
+    (no controller model, the default initial rate, a hardware section not given) is left
+    out, so that adding an optional section to pdav leaves existing scenarios' dicts, and
+    the digests taken of them, as they were."""
+    import dataclasses
+
+    d = dataclasses.asdict(sc)
+    if d.get("controller_model") is None:
+        d.pop("controller_model", None)
+    if d["initial"]["omega"] is None:
+        d["initial"].pop("omega")
+    for name in HARDWARE_SECTIONS:
+        if d.get(name) is None:
+            d.pop(name, None)
+    return d
 
 
 def check_run_size(

@@ -97,7 +97,6 @@ def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     """Sec. IV, Fig. 2: the tracking case, with the other reference kind beside it."""
     from pdav.analysis.metrics import spectra, tracking_summary
     from pdav.integrate.simulate import simulate
-    from pdav.io.dataset import simulation_dataset
     from pdav.io.output import write_netcdf
     from pdav.plots.tracking import fig2_panels
 
@@ -106,7 +105,7 @@ def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     res = simulate(sc, progress=lambda t, _: _tick(progress, int(1000 * t), int(1000 * total)))
     spec = spectra(res)
     summary = tracking_summary(res, spec)
-    write_netcdf(simulation_dataset(res), out / "simulation.nc")
+    write_netcdf(res.to_xarray(), out / "simulation.nc")
     atomic_write_text(out / "simulate.json", dumps_json(summary.to_dict()))
     paths = fig2_panels(res, spec, out)
     other_kind = "consistent" if sc.reference.kind == "paper" else "paper"
