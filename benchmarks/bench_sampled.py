@@ -28,8 +28,8 @@ import platform
 import numpy as np
 from bench_batch import best_of  # the best-of-N timer of the batch benchmark
 
-from pdav.integrate.sampled import simulate_sampled
 from pdav.integrate.sampled_batch import simulate_sampled_batch
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.io.scenario import paper_scenario
 from pdav.model.implementation import Actuator, Implementation, Sensors
 

@@ -196,3 +196,63 @@ def test_fixed_step_run_matches_adaptive_reference(kind):
     _close(fixed.omega, adapt.omega, 1e-8)
     _close(fixed.R, adapt.R, 1e-8)
     _close(fixed.u, adapt.u, 1e-6)
+
+
+def _global_names(code) -> set[str]:
+    """Every global a code object (and the code nested in it) may load."""
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if hasattr(c, "co_names"):
+            names |= _global_names(c)
+    return names
+
+
+@pytest.mark.parametrize("kind", ["numba", "jax", "numpy"])
+def test_no_backend_function_reaches_an_unrebound_primitive(kind):
+    """Every function of a built backend resolves its globals to the backend: a pdav
+    function it calls is the backend's own build, and no JAX or NumPy build reaches ``math``
+    (a helper that kept the source's globals would; Numba's primitives are ``math``'s)."""
+    import math
+    import types
+
+    from pdav.model import backends
+
+    backend = getattr(backends, f"{kind}_backend")()
+    checked = set()
+    for name, fn in vars(backend).items():
+        py = getattr(fn, "py_func", fn)  # a Numba dispatcher keeps the rebound function
+        if not isinstance(py, types.FunctionType) or not py.__module__.startswith("pdav"):
+            continue  # a primitive the source re-exports (select: jnp.where, np.where, ...)
+        for n in _global_names(py.__code__):
+            obj = py.__globals__.get(n)
+            if obj is None or isinstance(obj, int | float | str | tuple):
+                continue  # a builtin, or a constant (the layout's offsets)
+            assert not isinstance(obj, types.ModuleType), (name, n)
+            from_math = getattr(obj, "__module__", None) == "math" or any(
+                obj is v for v in vars(math).values()
+            )
+            assert kind == "numba" or not from_math, (name, n)
+            if getattr(obj, "__module__", "").startswith("pdav") and hasattr(backend, n):
+                assert obj is getattr(backend, n), (name, n)  # the backend's build, not the source's
+            checked.add((name, n))
+    # the model's own calls and the geometry's primitives were among those resolved
+    assert {("known_torque", "external_torque"), ("rodrigues_trig", "sin"), ("dmet", "sqrt")} <= checked
+
+
+def test_a_function_left_out_of_all_is_refused():
+    """build_backend refuses a source whose function is not in ``__all__`` (it would keep
+    the source's own ``math.sqrt``), naming it."""
+    import types
+
+    from pdav._rebind import build_backend, numpy_primitives
+
+    src = types.ModuleType("pdav_test_source")
+    exec("from math import sqrt\n__all__ = ['norm']\ndef helper(x):\n    return sqrt(x)\n"
+         "def norm(x):\n    return helper(x * x)\n", vars(src))  # fmt: skip
+    sys_modules = __import__("sys").modules
+    sys_modules["pdav_test_source"] = src
+    try:
+        with pytest.raises(ValueError, match="helper not in __all__"):
+            build_backend(src, numpy_primitives())
+    finally:
+        del sys_modules["pdav_test_source"]

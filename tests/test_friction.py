@@ -28,7 +28,7 @@ from pdav.errors import ParameterError, ScenarioError
 from pdav.integrate import sample_flow
 from pdav.integrate.compiled import flow_run, pack
 from pdav.integrate.lgvi import closed_loop_torque, lgvi_flow
-from pdav.integrate.sampled import simulate_sampled
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.integrate.simulate import initial_state, simulate
 from pdav.io.scenario import parse_scenario, scenario_to_dict, scenario_toml
 from pdav.model.closed_loop import closed_loop_rhs, loop_arrays

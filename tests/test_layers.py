@@ -1,4 +1,5 @@
-"""The layers of pdav, read from the source: imports only go downward, and only cli/ imports cli/.
+"""The layers of pdav, read from the source: imports only go downward, only cli/ imports cli/,
+and no modules import each other in a loop (inside a layer, where the ranks allow it).
 
 Ranks (docs/design.md item 8): the ground modules at ``src/pdav/*.py`` (``so3``, ``errors``,
 ``_version``, ``_jax``, ...) < ``model`` < ``integrate`` < ``io`` < ``analysis`` < ``plots`` <
@@ -109,3 +110,85 @@ def test_report_studies_does_not_import_cli():
     """Once a known violation (kept as a strict xfail while it was being fixed): the report
     took result assembly from cli/."""
     assert not [v for v in _violations() if v[0] == "report/studies.py" and v[2].startswith("pdav.cli")]
+
+
+def _type_checking_lines(path: Path) -> set[int]:
+    """Lines of the imports under ``if TYPE_CHECKING:`` (for the type checker only: never run)."""
+    lines: set[int] = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            for inner in node.body:
+                for sub in ast.walk(inner):
+                    if isinstance(sub, ast.Import | ast.ImportFrom):
+                        lines.add(sub.lineno)
+    return lines
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """``module -> modules it imports`` (lazy imports count; type-only ones do not)."""
+    modules = {_module_name(p) for p in SRC.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for path in sorted(SRC.rglob("*.py")):
+        name = _module_name(path)
+        if name == "pdav":
+            continue
+        skip = _type_checking_lines(path)
+        graph[name] = {
+            t for line, t in _imports(path) if line not in skip and t in modules and t not in (name, "pdav")
+        }
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, it = work[-1]
+            w = next(it, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(sorted(graph.get(w, ())))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert _cycles(graph) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycle_inside_a_layer():
+    """No two modules import each other, directly or around a loop (a lazy import inside a
+    function counts: it is a dependency; an import under ``if TYPE_CHECKING:`` does not)."""
+    cycles = _cycles(_import_graph())
+    assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)

@@ -53,7 +53,7 @@ from pdav.integrate.simulate import simulate, initial_state
 from pdav.integrate import sample_flow
 from pdav.integrate.compiled import flow_run, pack
 from pdav.integrate.lgvi import closed_loop_torque, lgvi_flow
-from pdav.integrate.sampled import simulate_sampled
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
 from pdav.model.equilibria import equilibrium
 from pdav.analysis.linear_model import broken_loop

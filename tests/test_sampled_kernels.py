@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from pdav.integrate.sampled import simulate_sampled
 from pdav.integrate.sampled_batch import simulate_sampled_batch
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.integrate.sampled_reference import simulate_sampled_adaptive
 from pdav.io.scenario import paper_scenario
 from pdav.model.implementation import Actuator, Implementation, Sensors

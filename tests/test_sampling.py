@@ -25,7 +25,8 @@ from pdav.analysis.sampling import (
     zoh_jacobian,
 )
 from pdav.errors import ParameterError, ScenarioError
-from pdav.integrate.sampled import actuator_arrays, held_flow, hold_layout, simulate_sampled
+from pdav.integrate.sampled import actuator_arrays, held_flow, hold_layout
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.io.scenario import paper_scenario, parse_scenario, scenario_digest, scenario_to_dict
 from pdav.model.arrays import plant_arrays
 from pdav.model.equilibria import equilibrium

@@ -104,8 +104,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "SamplingResult": ("pdav.analysis.sampling", "SamplingResult"),
     "sampling_analysis": ("pdav.analysis.sampling", "sampling_analysis"),
     "sampling_sweep": ("pdav.analysis.sampling", "sampling_sweep"),
-    "SampledResult": ("pdav.integrate.sampled", "SampledResult"),
-    "simulate_sampled": ("pdav.integrate.sampled", "simulate_sampled"),
+    "SampledResult": ("pdav.integrate.sampled_loop", "SampledResult"),
+    "simulate_sampled": ("pdav.integrate.sampled_loop", "simulate_sampled"),
     # the controller on the flight computer: C export and software in the loop (issue 23)
     "ControllerC": ("pdav.model.c_controller", "ControllerC"),
     "controller_c": ("pdav.model.c_controller", "controller_c"),
@@ -254,7 +254,7 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.errors import IntegrationError, ParameterError, PdavError, ScenarioError
     from pdav.integrate.batch import BatchResult, FlowSettings, batch_flow
     from pdav.integrate.lgvi import lgvi_flow, lgvi_step
-    from pdav.integrate.sampled import SampledResult, simulate_sampled
+    from pdav.integrate.sampled_loop import SampledResult, simulate_sampled
     from pdav.integrate.simulate import SimulationResult, simulate
     from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
     from pdav.model.c_controller import ControllerC, controller_c

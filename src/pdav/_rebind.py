@@ -32,6 +32,20 @@ def build_backend(
     the compiled functions' qualified names distinct per build (Numba keys its on-disk
     cache by them).
     """
+    # a function of the source left out of __all__ would keep the source's own globals
+    # (math.sqrt under JAX, the NumPy backend's scalar math under Numba): refuse it. A
+    # placeholder that a build does not fill (its body only raises NotImplementedError)
+    # has no globals to keep.
+    stale = sorted(
+        n for n, v in vars(source).items()
+        if isinstance(v, types.FunctionType) and v.__module__ == source.__name__
+        and n not in source.__all__ and n not in primitives
+        and v.__code__.co_names != ("NotImplementedError",)
+    )  # fmt: skip
+    if stale:
+        raise ValueError(
+            f"{source.__name__}: {', '.join(stale)} not in __all__; a backend would not rebind them"
+        )
     # globals of every module the listed functions come from (a source may re-export another
     # source's functions, as the model re-exports the geometry), then the source's own
     namespace: dict[str, Any] = {}

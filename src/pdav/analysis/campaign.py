@@ -83,7 +83,7 @@ class Campaign:
             return None
         if self.settings.steps_per_sample is not None:
             return self.settings.steps_per_sample
-        from pdav.integrate.sampled import default_steps_per_sample
+        from pdav.integrate.sampled_layout import default_steps_per_sample
 
         return int(default_steps_per_sample(self.base))
 

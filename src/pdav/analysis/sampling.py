@@ -614,7 +614,7 @@ def confirm_boundary(pt: LoopPoint, critical_hz: float, factors: tuple[float, fl
     transient can grow first: the map is not normal), at least :data:`CONFIRM_SAMPLES`
     samples, rounded up to a power of two (each length compiles once).
     """
-    from pdav.integrate.sampled import simulate_sampled
+    from pdav.integrate.sampled_loop import simulate_sampled
 
     out = []
     for fct in factors:

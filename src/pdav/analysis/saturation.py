@@ -2,7 +2,7 @@
 
 :func:`torque_margin`: the torque limit (N m, the same on every axis, or the scenario's
 ``torque_limit`` vector scaled) below which the scenario's manoeuvre fails, by bisection
-on simulations of the sampled loop (:func:`pdav.integrate.sampled.simulate_sampled`). A run
+on simulations of the sampled loop (:func:`pdav.integrate.sampled_loop.simulate_sampled`). A run
 *fails* when the pointing error ``arccos(1 - Psi)`` exceeds ``tolerance_deg`` anywhere, or
 the state stops being finite. The bisection assumes that a larger limit never fails where
 a smaller one succeeds (saturation removes authority monotonically); the two runs that
@@ -26,7 +26,7 @@ import numpy as np
 import xarray as xr
 
 from pdav.errors import ParameterError
-from pdav.integrate.sampled import SampledResult, simulate_sampled
+from pdav.integrate.sampled_loop import SampledResult, simulate_sampled
 from pdav.model.implementation import Actuator, Implementation, Sensors
 from pdav.model.params import Scenario
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from functools import lru_cache, partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
@@ -39,16 +39,14 @@ from jax import Array
 
 from pdav import so3
 from pdav.integrate.lie_rk import rkmk4_step
-from pdav.integrate.sampled_loop import (
+from pdav.integrate.sampled_layout import (
     SAMPLED_ENGINES,
     HoldLayout,
     SampledEngine,
-    SampledResult,
     actuator_vector,
     default_steps_per_sample,
     hold_layout,
     sensor_vector,
-    simulate_sampled,
 )
 from pdav.model.arrays import PlantArrays
 from pdav.model.backends import jax_backend
@@ -67,8 +65,7 @@ __all__ = [
     "actuator_state",
     "held_flow",
     "period_map",
-    "SampledResult",
-    "simulate_sampled",
+    "run_jax",
     "default_steps_per_sample",
     "SampledEngine",
     "SAMPLED_ENGINES",
@@ -193,7 +190,10 @@ def _run(la, act, sens, R0, w0, noise, T, f, lay: HoldLayout, n_samples: int):  
     return out, (R, w, err.Psi, err.e_omega)
 
 
-def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResult:
+def run_jax(sc: Scenario, n: int, lay: HoldLayout) -> dict[str, Any]:
+    """``n`` periods of ``sc``'s sampled loop by the ``lax.scan``: the fields of a
+    :class:`~pdav.integrate.sampled_loop.SampledResult` but its scenario and step count
+    (what :func:`~pdav.integrate.sampled_loop.simulate_sampled` with ``engine="jax"`` runs)."""
     from pdav.integrate.simulate import initial_state
 
     impl = sc.implementation
@@ -210,8 +210,7 @@ def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResul
     wall = time.perf_counter() - tic
     R, w, psi, e_w, u, tau, tpk, w_m = (np.asarray(x) for x in out)
     R_n, w_n, psi_n, e_n = (np.asarray(x) for x in last)
-    return SampledResult(
-        scenario=sc,
+    return dict(
         t=np.arange(n + 1) * impl.period,
         R=np.concatenate([R, R_n[None]]),
         omega=np.concatenate([w, w_n[None]]),
@@ -221,7 +220,6 @@ def _simulate_jax(sc: Scenario, n: int, m: int, lay: HoldLayout) -> SampledResul
         torque=tau,
         torque_peak=tpk,
         omega_meas=w_m,
-        steps_per_sample=m,
         wall_time=wall,
     )
 

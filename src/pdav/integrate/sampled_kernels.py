@@ -97,7 +97,7 @@ class PackedRun(types.SimpleNamespace):
 
 def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
     """Pack the sampled loop of ``sc`` for ``n`` periods of ``steps`` RKMK4 steps each."""
-    from pdav.integrate.sampled_loop import actuator_vector, hold_layout, sensor_vector
+    from pdav.integrate.sampled_layout import actuator_vector, hold_layout, sensor_vector
     from pdav.integrate.simulate import initial_state
     from pdav.model.arrays import pack_scenario
 

@@ -55,8 +55,9 @@ def _adaptive_hold(rtol: float, atol: float):
 def simulate_sampled_adaptive(sc: Scenario, *, duration: float, rtol: float = 1e-12, atol: float = 1e-12):
     """The sampled loop of ``sc`` over ``duration`` s with adaptive holds (DOP853, ``rtol``,
     ``atol`` on ``R`` and ``omega`` in rad/s). Returns a
-    :class:`~pdav.integrate.sampled.SampledResult` like :func:`~pdav.integrate.sampled.simulate_sampled`
-    (``steps_per_sample`` is 0: the steps are the integrator's own)."""
+    :class:`~pdav.integrate.sampled_loop.SampledResult` like
+    :func:`~pdav.integrate.sampled_loop.simulate_sampled` (``steps_per_sample`` is 0: the
+    steps are the integrator's own)."""
     from pdav.integrate.sampled_kernels import pack_run
     from pdav.integrate.sampled_loop import SampledResult
 

@@ -40,6 +40,7 @@ from pdav.io.scenario import scenario_digest, scenario_to_dict
 from pdav.model.params import Scenario
 from pdav.report.html import render_report
 from pdav.report.model import Section, section_from_dict
+from pdav.report.run_study import run_study
 
 __all__ = ["ReproduceResult", "reproduce", "study_key"]
 
@@ -181,19 +182,6 @@ def _prune(out: Path, keys: set[str]) -> None:
             os.unlink(e.path)
 
 
-def _run_study(study, name: str, sc: Scenario, stage: Path, on_step) -> Section:
-    """Call ``study``, handing it a sub-step callback if it takes one."""
-    import inspect
-
-    try:
-        takes = "progress" in inspect.signature(study).parameters
-    except (TypeError, ValueError):
-        takes = False
-    if takes and on_step is not None:
-        return study(sc, stage, progress=lambda done, total: on_step(name, done, total))
-    return study(sc, stage)
-
-
 def _show_every_png(sec: Section, stage: Path, written: set[str]) -> Section:
     """``sec`` with every PNG the study wrote among its figures (caption from the PNG)."""
     import dataclasses
@@ -202,16 +190,10 @@ def _show_every_png(sec: Section, stage: Path, written: set[str]) -> Section:
     extra = sorted(n for n in written if n.endswith(".png") and n not in shown)
     if not extra:
         return sec
-    from pdav.plots._common import caption
     from pdav.report.model import Figure
+    from pdav.report.study_files import png_caption
 
-    def text(n: str) -> str:
-        try:
-            return caption(stage / n) or n
-        except (OSError, SyntaxError, ValueError, AttributeError):  # not a PNG PIL can read
-            return n
-
-    figs = [Figure(n, "(no counterpart)", text(n)) for n in extra]
+    figs = [Figure(n, "(no counterpart)", png_caption(stage / n) or n) for n in extra]
     return dataclasses.replace(sec, figures=[*sec.figures, *figs])
 
 
@@ -260,7 +242,7 @@ def _computed_here(study, name: str, sc: Scenario, stage: Path, key: str, on_ste
     """Run one study in this process: its section, with every PNG it wrote shown, stored in
     the cache under ``key`` with the files it wrote."""
     before = _files(stage)
-    sec = _run_study(study, name, sc, stage, on_step)
+    sec = run_study(study, name, sc, stage, on_step)
     return _kept(sec, stage, key, _files(stage) - before)
 
 
@@ -427,7 +409,7 @@ def reproduce(
         summary["cached"] = cached
         atomic_write_text(stage / "summary.json", dumps_json(summary) + "\n")
         from pdav.report.scenario_text import differences, parameter_rows, scenario_toml
-        from pdav.report.studies import SCENARIO_FILE
+        from pdav.report.study_files import SCENARIO_FILE
 
         atomic_write_text(stage / SCENARIO_FILE, scenario_toml(sc))
         diff = differences(sc)

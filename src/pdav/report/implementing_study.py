@@ -76,7 +76,7 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
     from pdav.analysis.implementing import BASIN_HORIZON, STEPS, implementing_pdav, sweep_option
     from pdav.plots.implementing import write_noise_figure, write_torque_basin_figure
     from pdav.plots.sampling import write_sampling_figure
-    from pdav.report.studies import SCENARIO_FILE, _captioned
+    from pdav.report.study_files import SCENARIO_FILE, captioned
 
     cmd = Commands.for_scenario(sc, SCENARIO_FILE)
 
@@ -286,19 +286,19 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
         ),
     ]
     figures = [
-        _captioned(
+        captioned(
             out,
             "sampling.png",
             "(no counterpart: the paper assumes a continuous controller)",
             "critical ZOH rate against the spin, with the nutation estimate and the continuous exponents",
         ),
-        _captioned(
+        captioned(
             out,
             "torque_basin.png",
             "(no counterpart)",
             "fraction of initial attitudes converging against the torque limit",
         ),
-        _captioned(
+        captioned(
             out,
             "gyro_noise.png",
             "(no counterpart)",

@@ -34,7 +34,7 @@ def montecarlo_study(
     """Run ``campaign`` (a :class:`pdav.analysis.campaign.Campaign`) into ``out``."""
     from pdav.analysis.montecarlo import run_montecarlo, write_montecarlo
     from pdav.plots.montecarlo import write_montecarlo_figures
-    from pdav.report.studies import SCENARIO_FILE, _captioned
+    from pdav.report.study_files import SCENARIO_FILE, captioned
 
     res = run_montecarlo(campaign, None, progress=progress)
     data = write_montecarlo(res, out, worst_prefix=WORST_PREFIX)
@@ -87,10 +87,8 @@ def montecarlo_study(
         f"reproduce them; the other sections read {SCENARIO_FILE}, this one the campaign {campaign_file}."
     )
     figures = [
-        _captioned(out, "montecarlo_metrics.png", "not in the paper", "each metric against its limit"),
-        _captioned(
-            out, "montecarlo_sensitivity.png", "not in the paper", "the two most sensitive parameters"
-        ),
+        captioned(out, "montecarlo_metrics.png", "not in the paper", "each metric against its limit"),
+        captioned(out, "montecarlo_sensitivity.png", "not in the paper", "the two most sensitive parameters"),
     ]
     return Section(
         key="montecarlo",

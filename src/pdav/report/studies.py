@@ -21,6 +21,7 @@ from pdav.model.params import Scenario
 from pdav.report.implementing_study import implementing_study
 from pdav.report.model import Figure, Finding, Row, Section, bound, difference
 from pdav.report.scenario_text import Commands, banner, describe_manoeuvre, eq, paper_applies
+from pdav.report.study_files import SCENARIO_FILE, captioned
 
 __all__ = [
     "simulate_study",
@@ -34,7 +35,6 @@ __all__ = [
 ]
 
 #: the resolved scenario, written beside the report; the "Shown by" commands read it
-SCENARIO_FILE = "scenario.toml"
 
 #: a study's sub-step callback: ``progress(done, total)``, in the study's own steps
 Progress = Callable[[int, int], None]
@@ -73,19 +73,6 @@ def study_weights(sc: Scenario, studies: Mapping[str, Callable] | None = None) -
 
 def _cmd(sc: Scenario) -> Commands:
     return Commands.for_scenario(sc, SCENARIO_FILE)
-
-
-def _captioned(out: Path, name: str, paper: str, fallback: str) -> Figure:
-    """A figure whose pdav caption is the one its PNG carries (what to see in it)."""
-    text = ""
-    if name.endswith(".png") and (out / name).is_file():
-        from pdav.plots._common import caption
-
-        try:
-            text = caption(out / name)
-        except (OSError, SyntaxError, ValueError, AttributeError):  # not a PNG PIL can read
-            text = ""
-    return Figure(name, paper, text or fallback)
 
 
 def _tick(progress: Progress | None, done: int, total: int) -> None:
@@ -173,7 +160,7 @@ def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
         "fig2d_torque.png": "control torque u1, u2, u3 and |u| in body axes (N m)",
     }
     figures = [
-        _captioned(out, p.name, paper_captions.get(p.name, "(no counterpart)"), fallback.get(p.name, p.name))
+        captioned(out, p.name, paper_captions.get(p.name, "(no counterpart)"), fallback.get(p.name, p.name))
         for p in paths
     ]
     lit, cons = (summary, other) if sc.reference.kind == "paper" else (other, summary)
@@ -254,7 +241,7 @@ def _spectrum_figures(
     atomic_write_text(out / "spectra_lines.plotly.json", pfig.to_json())
     paper = "Fig. 2c bottom: precession and nutation frequency by FFT (318.6454 Hz)"
     return [
-        _captioned(
+        captioned(
             out,
             "spectra_lines.png",
             paper,
@@ -535,7 +522,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
         ),
     ]
     figures = [
-        _captioned(
+        captioned(
             out,
             "stability_sweep.png",
             "(no counterpart: the paper analyses omega_d = 1000 rad/s only)",
@@ -720,7 +707,7 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
         ("focus_distance_desired.png", "Fig. 5f: eq:dmet along the forward flow",
          "distance d to the desired equilibrium, forward from the points"),
     ]  # fmt: skip
-    figures = [_captioned(out, name, p, c) for name, p, c in spec if (out / name).is_file()]
+    figures = [captioned(out, name, p, c) for name, p, c in spec if (out / name).is_file()]
     un = [t.unstable_component for t in trs]
     findings = [
         Finding(

@@ -102,7 +102,7 @@ def _init(progress_queue, parent: int) -> None:
 
 
 def _work(name: str, study, sc: Scenario, folder: str) -> tuple[Section, list]:
-    from pdav.report.build import _run_study
+    from pdav.report.run_study import run_study
 
     last = [0.0]
 
@@ -117,7 +117,7 @@ def _work(name: str, study, sc: Scenario, folder: str) -> tuple[Section, list]:
     # a study's warnings go back with its section, to be shown as the parent shows its own
     # (after the command, one line each), not on the worker's stderr under the bar
     with warnings.catch_warnings(record=True) as caught:
-        sec = _run_study(study, name, sc, Path(folder), step)
+        sec = run_study(study, name, sc, Path(folder), step)
     return sec, [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
 
 
