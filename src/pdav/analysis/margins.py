@@ -46,9 +46,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from pdav import so3
 from pdav.analysis.linear_model import broken_loop
 from pdav.errors import ParameterError
+from pdav.integrate.lie_rk import rkmk4_step
 from pdav.model import plant as plant_mod
 from pdav.model.arrays import plant_arrays
 from pdav.model.control import control_torque
@@ -504,40 +504,15 @@ def perturbed_rate(lm: LoopModel, p: Perturbation) -> float:
     return float(np.max(np.linalg.eigvals(np.vstack([top, bottom])).real))
 
 
-def _rkmk4_aug_step(f, t, R, w, z, h):  # noqa: N803
-    """One RKMK4 step of ``R_dot = R S(w)``, ``(w, z)_dot = f`` (``z`` the states of ``F``).
-
-    :func:`pdav.integrate.lie_rk.rkmk4_step` carries only ``(R, w)``; this is the same
-    method with ``z`` advanced by the same classical RK4 stages (a test pins it to
-    ``rkmk4_step`` when ``F = I``).
-    """
-    k1w, k1z = f(t, R, w, z)
-    u2 = 0.5 * h * w
-    w2, z2 = w + 0.5 * h * k1w, z + 0.5 * h * k1z
-    k2w, k2z = f(t + 0.5 * h, so3.times_expm(R, u2), w2, z2)
-    k2u = so3.dexpinv(u2, w2)
-    u3 = 0.5 * h * k2u
-    w3, z3 = w + 0.5 * h * k2w, z + 0.5 * h * k2z
-    k3w, k3z = f(t + 0.5 * h, so3.times_expm(R, u3), w3, z3)
-    k3u = so3.dexpinv(u3, w3)
-    u4 = h * k3u
-    w4, z4 = w + h * k3w, z + h * k3z
-    k4w, k4z = f(t + h, so3.times_expm(R, u4), w4, z4)
-    k4u = so3.dexpinv(u4, w4)
-    u = (h / 6.0) * (w + 2.0 * k2u + 2.0 * k3u + k4u)
-    w1 = w + (h / 6.0) * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-    z1 = z + (h / 6.0) * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
-    return so3.times_expm(R, u), w1, z1
-
-
 def _field(eq: Equilibrium, plant, model, u_eq, p: Perturbation):
     """The closed loop with ``F`` between the control law and the plant (constant reference)."""
 
-    def f(t, R, w, z):  # noqa: N803
+    def f(t, R, y):  # noqa: N803  (y = (omega, z): the rate and F's states)
+        w, z = y
         u, _ = control_torque(model, eq.gains, R, w, eq.ref_state)  # eq:u
         v = u - u_eq
         applied = u_eq + p.c * z + p.d * v
-        return plant_mod.omega_dot(plant, R, w, applied), v - p.a * z  # eq:eom_1
+        return (plant_mod.omega_dot(plant, R, w, applied), v - p.a * z), None  # eq:eom_1
 
     return f
 
@@ -550,7 +525,7 @@ def _flow(eq, plant, model, u_eq, p, x0, h, n_samples, steps_per_sample):
 
     def inner(carry, _):
         i, R, w, z = carry  # noqa: N806
-        R1, w1, z1 = _rkmk4_aug_step(f, i * h, R, w, z, h)  # noqa: N806
+        R1, (w1, z1), _ = rkmk4_step(f, i * h, R, (w, z), h, rate=lambda y: y[0])  # noqa: N806
         return (i + 1, R1, w1, z1), None
 
     def outer(carry, _):

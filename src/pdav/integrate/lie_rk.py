@@ -14,9 +14,11 @@ A negative step integrates backward in time.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
+import jax
 from jax import Array
 
 from pdav import so3
@@ -27,22 +29,34 @@ __all__ = ["rkmk4_step"]
 VectorField = Callable[[Array, Array, Array], tuple[Array, object]]
 
 
-def rkmk4_step(f: VectorField, t: Array, R: Array, w: Array, h: Array):
-    """One RKMK4 step of ``R_dot = R S(w)``, ``w_dot = f``; returns ``(R1, w1, aux)``."""
+def rkmk4_step(f: VectorField, t: Array, R: Array, w: Any, h: Array, *, rate: Callable | None = None):
+    """One RKMK4 step of ``R_dot = R S(omega)``, ``w_dot = f``; returns ``(R1, w1, aux)``.
+
+    ``w`` is the body rate ``omega``, or with ``rate`` any pytree of arrays that holds it
+    (``omega = rate(w)``): the states that ride along (the margins' filter state beside the
+    rate) advance by the same classical RK4 stages, so there is one RKMK4 for both.
+    """
+    body = (lambda y: y) if rate is None else rate
+
+    def axpy(a, x, y):  # x + a y, leaf by leaf
+        return jax.tree_util.tree_map(lambda xi, yi: xi + a * yi, x, y)
+
     k1w, aux = f(t, R, w)
-    k1u = w
+    k1u = body(w)
     u2 = 0.5 * h * k1u
-    w2 = w + 0.5 * h * k1w
+    w2 = axpy(0.5 * h, w, k1w)
     k2w, _ = f(t + 0.5 * h, so3.times_expm(R, u2), w2)
-    k2u = so3.dexpinv(u2, w2)
+    k2u = so3.dexpinv(u2, body(w2))
     u3 = 0.5 * h * k2u
-    w3 = w + 0.5 * h * k2w
+    w3 = axpy(0.5 * h, w, k2w)
     k3w, _ = f(t + 0.5 * h, so3.times_expm(R, u3), w3)
-    k3u = so3.dexpinv(u3, w3)
+    k3u = so3.dexpinv(u3, body(w3))
     u4 = h * k3u
-    w4 = w + h * k3w
+    w4 = axpy(h, w, k3w)
     k4w, _ = f(t + h, so3.times_expm(R, u4), w4)
-    k4u = so3.dexpinv(u4, w4)
+    k4u = so3.dexpinv(u4, body(w4))
     u = (h / 6.0) * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-    w1 = w + (h / 6.0) * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    w1 = jax.tree_util.tree_map(
+        lambda x, a, b, c, d: x + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d), w, k1w, k2w, k3w, k4w
+    )
     return so3.times_expm(R, u), w1, aux
