@@ -163,7 +163,8 @@ def test_pack_follows_the_layout():
 
 @pytest.mark.parametrize("kind", ["paper", "consistent"])
 def test_fixed_step_run_matches_adaptive_reference(kind):
-    """Whole runs on a scenario with every term on (mismatch, thrust, propeller torque):
+    """Whole runs on a scenario with every term on (mismatch, thrust, propeller torque,
+    friction the model gets wrong):
     the Numba RKMK4 path against diffrax's Dopri8 through the JAX backend.
 
     Tolerances: RKMK4 at h = 2e-6 s has a global error ~(omega h)^4 ~ 1e-11 relative over
@@ -171,10 +172,13 @@ def test_fixed_step_run_matches_adaptive_reference(kind):
     margin; the torque is the difference of large terms (J times 1e5 rad/s^2 accelerations,
     a 1e-10 relative state error becomes ~1e-7 of the torque), hence 1e-6.
     """
-    plant = Plant(propeller_torque=(2e-4, -1e-4, 3e-3), thrust=(0.3, -0.2, 4.0), arm=0.06)
-    model = dataclasses.replace(
-        plant, inertia=tuple(tuple(1.05 * x for x in row) for row in plant.inertia), arm=0.055
+    plant = Plant(
+        propeller_torque=(2e-4, -1e-4, 3e-3), thrust=(0.3, -0.2, 4.0), arm=0.06, friction=(1e-6, 2e-6, 3e-6)
     )
+    model = dataclasses.replace(
+        plant, inertia=tuple(tuple(1.05 * x for x in row) for row in plant.inertia), arm=0.055,
+        friction=(0.0, 1e-6, 2e-6),
+    )  # fmt: skip
     ref = Reference(
         kind=kind,
         spin=800.0,

@@ -205,7 +205,9 @@ def test_rk4_and_lgvi_agree(sc, saddle):
     a, b = r.approach, saddle.forward_from_sample.approach
     ok = pts.unstable_norm > 1e-10
     assert np.allclose(a.time_leaving_saddle[ok], b.time_leaving_saddle[ok], rtol=1e-3)
-    assert np.allclose(a.min_distance_to_saddle, b.min_distance_to_saddle, rtol=0.5)
+    # the closest approach is taken at step instants: halving h moves it by 2e-5 (relative)
+    # in RKMK4; the two integrators agree to 6e-6 at this h
+    assert np.allclose(a.min_distance_to_saddle, b.min_distance_to_saddle, rtol=1e-4)
     assert r.newton_residual == 0.0 and saddle.forward_from_sample.newton_residual < 1e-14
     assert saddle.backward.orthogonality < 1e-13
     assert saddle.backward.max_angle_per_step < 0.006  # |omega| h = 1000 * 5e-6 at most
