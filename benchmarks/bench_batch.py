@@ -142,11 +142,11 @@ def bench_batched(
 
 
 def bench_manifold_flows(cores: int, points: int = 10) -> list[dict]:
-    """The manifold's flows on the one batched loop (``pdav.analysis.manifold.flow``: saddle
+    """The manifold's flows on the one batched loop (``pdav.analysis.flows.manifold.flow``: saddle
     reduction, samples stored): the paper's saddle points, forward over 0.095 s (the CLI's
     ``t_forward``), LGVI at h = 1.25e-6 s and RKMK4 at 5e-6 s, on one thread and on one per
     core. Steps/s count every point's steps over the call's wall time (best of 3)."""
-    from pdav.analysis import manifold as mf
+    from pdav.analysis.flows import manifold as mf
 
     sc = pdav.Scenario()
     pts = mf.saddle_points(sc, points)

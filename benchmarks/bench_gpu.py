@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import pdav
-from pdav.analysis.basin import fibonacci_sphere
+from pdav.analysis.flows.basin import fibonacci_sphere
 from pdav.integrate import batch, compiled
 from pdav.model.closed_loop import loop_arrays
 from pdav.model.params import Reference

@@ -5,7 +5,7 @@ the backward flows leave the saddle at ~13 ms and then escape (|omega| ~ 3e4 rad
 0.045 s, ~4e5 rad/s at 0.05 s, beyond any fixed step of 5e-6 s; pdav refuses such a flow).
 From 1e-9 they leave ~14 ms later and stay resolved over the whole 0.05 s.
 
-pdav integrates all points together (``pdav.analysis.manifold.flow``: pdav's one batched
+pdav integrates all points together (``pdav.analysis.flows.manifold.flow``: pdav's one batched
 Numba loop, a thread per core, eq:dmet reduced on the fly) with the LGVI and
 with RKMK4 at the scenario step h = 5e-6 s (10,000 steps per flow). Baselines measured in
 this same process on a few of the same points and scaled to 1,000:
@@ -33,7 +33,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import pdav  # noqa: F401  (float64)
-from pdav.analysis import manifold as mf
+from pdav.analysis.flows import manifold as mf
 from pdav.integrate.scipy_rhs import closed_loop_ode
 from pdav.model.params import Scenario
 

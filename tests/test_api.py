@@ -173,7 +173,7 @@ def _jax_line_first(rel: str) -> bool:
 
 def test_jax_modules_are_found():
     mods = _jax_modules()
-    assert "so3.py" in mods and "analysis/floquet.py" in mods  # the scan is not vacuous
+    assert "so3.py" in mods and "analysis/linear/floquet.py" in mods  # the scan is not vacuous
 
 
 @pytest.mark.parametrize(
@@ -256,7 +256,7 @@ def test_jsonable_results_of_the_linear_analyses():
 
     import numpy as np
 
-    from pdav.analysis.frequency import nutation_estimate
+    from pdav.analysis.linear.frequency import nutation_estimate
     from pdav.io.scenario import paper_scenario
 
     est = nutation_estimate(paper_scenario())

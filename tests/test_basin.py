@@ -7,7 +7,7 @@ import pytest
 from _cli import run_pdav
 
 import pdav
-from pdav.analysis import basin
+from pdav.analysis.flows import basin
 from pdav.errors import ParameterError
 from pdav.integrate import batch
 from pdav.integrate.cluster import open_client

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pdav
-from pdav.analysis.basin import fibonacci_sphere
+from pdav.analysis.flows.basin import fibonacci_sphere
 from pdav.errors import ParameterError
 from pdav.integrate import batch, sample_flow
 from pdav.model.params import Reference

@@ -269,7 +269,7 @@ def test_reference_export_equals_the_model(compiled):
 def test_software_in_the_loop_equals_the_python_loop(compiled):
     """``c``: the sampled loop with the compiled controller called at every sample equals the
     Python sampled loop to 1e-9 relative; ``c32`` flies it too and reports beside it."""
-    from pdav.analysis.controller_in_loop import controller_in_loop
+    from pdav.analysis.sampled.controller_in_loop import controller_in_loop
 
     sc, _ = compiled
     res = controller_in_loop(sc, "c")

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from pdav import so3, so3_array
-from pdav.analysis.metrics import _local_floor, amplitude_spectrum, find_peaks, hann_interpolate
+from pdav.analysis.tracking.metrics import _local_floor, amplitude_spectrum, find_peaks, hann_interpolate
 from pdav.io.scenario import paper_scenario
 from pdav.model.arrays import pack_loop, pack_scenario
 from pdav.model.closed_loop import loop_arrays
@@ -75,7 +75,8 @@ JAX = ("jax", "jaxlib", "diffrax")
 def test_simulate_and_its_metrics_import_no_jax(fresh_imports):
     code = (
         "from pdav.integrate.simulate import simulate; "
-        "from pdav.analysis.metrics import tracking_summary; from pdav.io.scenario import paper_scenario; "
+        "from pdav.analysis.tracking.metrics import tracking_summary; "
+        "from pdav.io.scenario import paper_scenario; "
         "s = tracking_summary(simulate(paper_scenario(), duration=0.05)); print(s.steps)"
     )
     out, loaded = fresh_imports(code, JAX)
@@ -86,7 +87,7 @@ def test_the_sampled_loop_and_its_summary_import_no_jax(fresh_imports):
     """`pdav simulate` on a scenario with [implementation] runs the Numba kernel: no JAX."""
     code = (
         "import dataclasses; from pdav.integrate.sampled_loop import simulate_sampled; "
-        "from pdav.analysis.sampled_summary import sampled_summary; "
+        "from pdav.analysis.sampled.sampled_summary import sampled_summary; "
         "from pdav.io.scenario import paper_scenario; "
         "from pdav.model.implementation import Implementation, Actuator; "
         "sc = dataclasses.replace(paper_scenario(), implementation=Implementation(2000.0, delay=1e-4), "
@@ -190,7 +191,7 @@ def test_traced_cache_equals_jit_and_skips_tracing_in_a_new_process(monkeypatch,
 def test_cached_jacobians_are_bitwise_those_of_jit(monkeypatch, tmp_path):
     pytest.importorskip("flatbuffers")
     monkeypatch.setenv("PDAV_JAX_CACHE", str(tmp_path))
-    from pdav.analysis.linearize import autodiff_A, paper_A
+    from pdav.analysis.linear.linearize import autodiff_A, paper_A
     from pdav.model.equilibria import equilibrium
 
     for which in ("desired", "antipodal"):

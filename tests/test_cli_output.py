@@ -42,7 +42,7 @@ def test_linearize_table_fits_80_columns(capsys):
 
 
 def test_linearize_json_is_the_result_objects_dict(capsys):
-    from pdav.analysis.linearize_report import linearize_report
+    from pdav.analysis.linear.linearize_report import linearize_report
     from pdav.io.scenario import paper_scenario
 
     main(["linearize", "--json"])
@@ -74,9 +74,9 @@ def test_manifold_shoot_help_reads(capsys):
 
 def test_frequency_at_another_spin_looks_for_the_line_predicted_there():
     """At omega_d = 600 rad/s the line searched for is eq:freqest's, not the paper's 318.6454 Hz."""
-    from pdav.analysis.actuator import with_spin_and_duration
-    from pdav.analysis.frequency import PAPER_FFT_HZ, nutation_estimate
-    from pdav.analysis.frequency_report import frequency_report
+    from pdav.analysis.linear.frequency import PAPER_FFT_HZ, nutation_estimate
+    from pdav.analysis.linear.frequency_report import frequency_report
+    from pdav.analysis.tracking.actuator import with_spin_and_duration
     from pdav.io.scenario import paper_scenario
 
     sc = paper_scenario()

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from pdav import so3
-from pdav.analysis.floquet import coordinates, floquet, full_A, perturb, true_linearization
-from pdav.analysis.linearize import autodiff_A, clean, frozen_eigen
-from pdav.analysis.stability import measurement_window, nonlinear_rate
+from pdav.analysis.linear.floquet import coordinates, floquet, full_A, perturb, true_linearization
+from pdav.analysis.linear.linearize import autodiff_A, clean, frozen_eigen
+from pdav.analysis.linear.stability import measurement_window, nonlinear_rate
 from pdav.errors import ParameterError
 from pdav.io.scenario import paper_scenario
 from pdav.model.equilibria import equilibrium
@@ -18,7 +18,7 @@ from pdav.model.params import Gains, Scenario
 
 # One step count for every case keeps a single compiled monodromy (gains and spin are
 # traced). With it max|lambda| h <= 0.01 in all cases below (RK4 error ~1e-9, see
-# pdav.analysis.floquet.default_steps).
+# pdav.analysis.linear.floquet.default_steps).
 STEPS = 1344
 
 CASES = [
@@ -227,7 +227,7 @@ def test_frozen_instability_threshold_is_sqrt_gamma_lambda_over_eta(gains):
     s^2 + (a + gamma - i w) s + (a gamma - w^2 - i w (a + gamma)) with a = Lambda/eta; a root
     s = i y needs y = w and w^2 = a gamma: the frozen analysis calls the desired equilibrium
     unstable for |omega_d| > sqrt(gamma Lambda / eta), the true exponents never do."""
-    from pdav.analysis.stability import refine_critical_spin
+    from pdav.analysis.linear.stability import refine_critical_spin
 
     sc = Scenario(gains=gains)
     wc = float(np.sqrt(gains.gamma * gains.Lambda / gains.eta))

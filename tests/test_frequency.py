@@ -1,4 +1,4 @@
-"""eq:freqest and its derivation (pdav.analysis.frequency), the Hann peak interpolation, the measured
+"""eq:freqest and its derivation (pdav.analysis.linear.frequency), the Hann peak interpolation, the measured
 lines of a tracking run, and the `pdav frequency` / `pdav actuator-chart` commands."""
 
 import dataclasses
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from pdav.analysis import frequency as fq
-from pdav.analysis.actuator import with_spin_and_duration
-from pdav.analysis.metrics import amplitude_spectrum, find_peaks
+from pdav.analysis.linear import frequency as fq
+from pdav.analysis.tracking.actuator import with_spin_and_duration
+from pdav.analysis.tracking.metrics import amplitude_spectrum, find_peaks
 from pdav.cli import main
 from pdav.integrate.simulate import simulate
 from pdav.io.scenario import paper_scenario

@@ -22,8 +22,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdav.analysis.linear_model import broken_loop
-from pdav.analysis.sampling import body_plant_model, controller_gain, exact_jacobian, loop_point, zoh_jacobian
+from pdav.analysis.linear.linear_model import broken_loop
+from pdav.analysis.sampled.sampling import (
+    body_plant_model,
+    controller_gain,
+    exact_jacobian,
+    loop_point,
+    zoh_jacobian,
+)
 from pdav.errors import ParameterError, ScenarioError
 from pdav.integrate import sample_flow
 from pdav.integrate.compiled import flow_run, pack
@@ -221,7 +227,7 @@ def test_scenario_file_round_trip_report_row_and_dispersion():
 def test_monte_carlo_disperses_friction_and_redraws_negative_values():
     """A normal offset about 0 is negative on some axis 7 times in 8: each such draw is an
     unphysical bearing, refused by Plant's own validation and redrawn (counted)."""
-    from pdav.analysis.campaign import draw_sample, parse_campaign
+    from pdav.analysis.robustness.campaign import draw_sample, parse_campaign
 
     camp = parse_campaign(tomllib.loads(
         '[campaign]\nsamples = 8\n[dispersions]\n"plant.friction" = '
@@ -243,7 +249,7 @@ def test_torque_lines_carry_the_friction():
     exactly and the simulated torque is the prediction to the integrator's error (1e-10 of
     it measured, 1e-9 asserted); unknown, the first-order response's error is of the order
     of the lag relative to the spin, 3.3e-5 (measured 5.5e-7 of the peak torque)."""
-    from pdav.analysis import torque_lines as tl
+    from pdav.analysis.tracking import torque_lines as tl
 
     for sc, tol in ((KNOWN, 1e-9), (UNKNOWN, 3.3e-5)):
         res = simulate(sc)

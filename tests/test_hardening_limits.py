@@ -13,7 +13,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from pdav.analysis.basin import convergence_arrays, convergence_map
+from pdav.analysis.flows.basin import convergence_arrays, convergence_map
 from pdav.cli import main
 from pdav.errors import ParameterError, PdavError
 from pdav.integrate.batch import FlowSettings

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pdav.analysis import sweep
+from pdav.analysis.robustness import sweep
 from pdav.cli import main
 from pdav.errors import OutputError, PdavError, ScenarioError
 from pdav.io import output

@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from pdav.analysis.iosys import STATE_LABELS, closed_loop_system, state_from_vector, state_vector
+from pdav.analysis.linear.iosys import STATE_LABELS, closed_loop_system, state_from_vector, state_vector
 from pdav.integrate.simulate import initial_state, simulate
 from pdav.io.scenario import paper_scenario
 

@@ -9,9 +9,9 @@ import control
 import numpy as np
 import pytest
 
-from pdav.analysis.floquet import match_eigenvalues, perturb, true_linearization
-from pdav.analysis.linear_model import broken_loop, linear_model
-from pdav.analysis.linearize import frozen_eigen
+from pdav.analysis.linear.floquet import match_eigenvalues, perturb, true_linearization
+from pdav.analysis.linear.linear_model import broken_loop, linear_model
+from pdav.analysis.linear.linearize import frozen_eigen
 from pdav.errors import ParameterError
 from pdav.io.scenario import paper_scenario
 from pdav.model.control import errors

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pdav import so3
-from pdav.analysis.linearize import autodiff_A, clean, frozen_eigen, jacobian_check, paper_A
+from pdav.analysis.linear.linearize import autodiff_A, clean, frozen_eigen, jacobian_check, paper_A
 from pdav.errors import ParameterError
 from pdav.io.scenario import paper_scenario
 from pdav.model.arrays import GainArrays

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from pdav import so3
-from pdav.analysis import manifold as mf
-from pdav.analysis.floquet import true_linearization
+from pdav.analysis.flows import manifold as mf
+from pdav.analysis.linear.floquet import true_linearization
 from pdav.cli import main
 from pdav.errors import ParameterError
 from pdav.model.equilibria import equilibrium

@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdav.analysis import margins as mg
-from pdav.analysis.floquet import coordinates, perturb, true_linearization
+from pdav.analysis.linear.floquet import coordinates, perturb, true_linearization
+from pdav.analysis.robustness import margins as mg
 from pdav.cli import main
 from pdav.integrate import sample_flow
 from pdav.io.scenario import paper_scenario

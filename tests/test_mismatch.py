@@ -6,8 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pdav.analysis import torque_lines as mm
-from pdav.analysis.actuator import with_spin_and_duration
+from pdav.analysis.tracking import torque_lines as mm
+from pdav.analysis.tracking.actuator import with_spin_and_duration
 from pdav.errors import ParameterError, ScenarioError
 from pdav.integrate.simulate import simulate
 from pdav.io.scenario import load_scenario, paper_scenario

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from _cli import run_pdav
 
-from pdav.analysis.montecarlo import (
+from pdav.analysis.robustness.montecarlo import (
     draw_sample,
     evaluate_scenarios,
     load_campaign,
@@ -359,7 +359,7 @@ def test_default_campaign_is_the_paper_on_hardware(tmp_path):
     """The shipped campaign: the paper's vehicle and manoeuvre (paper.toml unchanged) at
     4 kHz, about 2.9x the critical zero-order-hold rate 1386 Hz of docs/implementation.md,
     with realistic spreads that give physical vehicles without redraws."""
-    from pdav.analysis.montecarlo import is_campaign
+    from pdav.analysis.robustness.montecarlo import is_campaign
     from pdav.io.scenario import paper_scenario
 
     camp = load_campaign(None)

@@ -56,7 +56,7 @@ from pdav.integrate.lgvi import closed_loop_torque, lgvi_flow
 from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.model.closed_loop import closed_loop_rhs, loop_arrays
 from pdav.model.equilibria import equilibrium
-from pdav.analysis.linear_model import broken_loop
+from pdav.analysis.linear.linear_model import broken_loop
 
 K = (1e-6, 2e-6, 1e-6)
 plant = Plant(test_damping=K)

@@ -101,8 +101,8 @@ def test_torque_envelopes_bound_the_oscillation_and_u3_has_its_own_axis(res, fig
 
 
 def test_rates_mark_the_band_and_its_floor(res, figs):
-    from pdav.analysis.frequency import PAPER_FFT_HZ
-    from pdav.analysis.metrics import spectra
+    from pdav.analysis.linear.frequency import PAPER_FFT_HZ
+    from pdav.analysis.tracking.metrics import spectra
 
     axes = _axes_2d(figs["fig2c_rates"])
     assert axes[0].get_ylabel() == "phi_dot (rad/s)" and axes[1].get_ylabel() == "theta_dot (rad/s)"
@@ -143,7 +143,7 @@ def _sweep_ds(spins):
 
 def test_frozen_crossing_formula_matches_the_frozen_eigenvalues():
     # independent check of sqrt(gamma Lambda/eta): brentq on the frozen eq:mat eigenvalues
-    from pdav.analysis.stability import refine_critical_spin
+    from pdav.analysis.linear.stability import refine_critical_spin
     from pdav.plots.stability import frozen_crossing
 
     sc = paper_scenario()
@@ -246,7 +246,7 @@ def test_the_four_distance_plots_have_distinct_titles_a_colour_bar_and_units():
 
 
 def test_basin_figure_has_no_empty_panel():
-    from pdav.analysis.basin import fibonacci_sphere
+    from pdav.analysis.flows.basin import fibonacci_sphere
     from pdav.plots.basin import map_figure
 
     p = fibonacci_sphere(60)
@@ -317,7 +317,7 @@ def test_actuator_chart_ticks_zorder_and_legend_colours():
 
 
 def test_spectra_lines_have_units_and_distinct_titles():
-    from pdav.analysis.metrics import Spectrum
+    from pdav.analysis.tracking.metrics import Spectrum
     from pdav.plots.spectra import spectra_lines_figure
 
     f = np.linspace(0.0, 1000.0, 4001)

@@ -43,8 +43,8 @@ def test_reproduce_on_a_campaign_adds_the_section_and_its_numbers_are_the_campai
     from typer.testing import CliRunner
 
     import pdav.report.studies as studies
-    from pdav.analysis.campaign import load_campaign
-    from pdav.analysis.montecarlo import run_montecarlo
+    from pdav.analysis.robustness.campaign import load_campaign
+    from pdav.analysis.robustness.montecarlo import run_montecarlo
     from pdav.cli import app
     from pdav.io.output import dumps_json
 
@@ -90,7 +90,7 @@ def test_a_plain_scenario_has_no_monte_carlo_section(tmp_path, monkeypatch):
 
 def test_the_cache_key_names_the_campaign_file(campaign_file):
     # the section's text names the file: the same campaign under another name is another entry
-    from pdav.analysis.campaign import load_campaign
+    from pdav.analysis.robustness.campaign import load_campaign
     from pdav.report.montecarlo_study import campaign_study
 
     camp = load_campaign(campaign_file)

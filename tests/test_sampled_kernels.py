@@ -186,7 +186,7 @@ def test_pdav_simulate_runs_the_sampled_loop_of_a_scenario_with_hardware(tmp_pat
 
     from typer.testing import CliRunner
 
-    from pdav.analysis.sampled_summary import sampled_summary
+    from pdav.analysis.sampled.sampled_summary import sampled_summary
     from pdav.cli import app
     from pdav.cli.simulate import apply_overrides
     from pdav.io.scenario import load_scenario

@@ -11,8 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdav.analysis.floquet import full_A, true_linearization
-from pdav.analysis.sampling import (
+from pdav.analysis.linear.floquet import full_A, true_linearization
+from pdav.analysis.sampled.sampling import (
     body_plant_model,
     controller_gain,
     critical_sample_rate,
@@ -325,7 +325,7 @@ def test_gyro_reading_is_bias_plus_seeded_noise_clipped_to_the_range(paper):
 def test_torque_margin_brackets_a_failure(paper):
     """The bisection's two bracketing runs: the smaller limit fails, the larger succeeds,
     within rtol; the unlimited run succeeds with the peak demand above the found limit."""
-    from pdav.analysis.saturation import torque_margin
+    from pdav.analysis.sampled.saturation import torque_margin
 
     tm = torque_margin(_short(paper), steps_per_sample=8, rtol=0.02)
     assert tm.unlimited_error_deg <= tm.max_error_deg <= tm.tolerance_deg < tm.failing_error_deg
@@ -335,7 +335,7 @@ def test_torque_margin_brackets_a_failure(paper):
 
 def test_noise_effect_is_zero_noise_exact_and_grows_with_the_density(paper):
     """Density 0 reproduces the noiseless run exactly; the error grows with the density."""
-    from pdav.analysis.saturation import noise_effect, pointing_error_deg
+    from pdav.analysis.sampled.saturation import noise_effect, pointing_error_deg
 
     sc = _short(paper)
     ne = noise_effect(sc, [0.0, 1e-2], steps_per_sample=8)
@@ -351,7 +351,7 @@ def test_steady_noise_effect_is_zero_without_noise_and_linear_in_the_density(pap
     without noise (u_e = 0), so the error is 0; with noise the loop responds linearly, so a
     tenfold density gives a tenfold angle. The angles are below 1e-3 rad, where the
     nonlinear terms are that small relative to the linear ones: 1e-3 relative is room."""
-    from pdav.analysis.saturation import noise_effect
+    from pdav.analysis.sampled.saturation import noise_effect
 
     ne = noise_effect(_short(paper), [0.0, 1e-4, 1e-3], steps_per_sample=8, steady=True)
     assert ne.max_deg[0] == 0.0 and ne.rms_deg[0] == 0.0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pdav import Integrator
-from pdav.analysis.metrics import amplitude_spectrum, find_peaks, spectra, tracking_summary
+from pdav.analysis.tracking.metrics import amplitude_spectrum, find_peaks, spectra, tracking_summary
 from pdav.integrate.simulate import simulate
 from pdav.io.scenario import paper_scenario
 

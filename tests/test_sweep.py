@@ -10,8 +10,8 @@ import pytest
 from _cli import run_pdav
 
 import pdav
-from pdav.analysis import sweep
-from pdav.analysis.basin import convergence_map
+from pdav.analysis.flows.basin import convergence_map
+from pdav.analysis.robustness import sweep
 from pdav.cli import main
 from pdav.errors import ScenarioError
 from pdav.integrate.batch import FlowSettings
@@ -156,8 +156,8 @@ def test_cli_bad_spins(capsys):
 
 
 def test_exponents_analysis_over_spin(tmp_path):
-    """Exponents per grid point equal those of pdav.analysis.floquet at that spin, in grid order."""
-    from pdav.analysis.floquet import true_linearization
+    """Exponents per grid point equal those of pdav.analysis.linear.floquet at that spin, in grid order."""
+    from pdav.analysis.linear.floquet import true_linearization
     from pdav.model.equilibria import equilibrium
 
     spins = {"reference.spin": [500.0, 1000.0, 2000.0]}

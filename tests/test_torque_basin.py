@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from pdav.analysis.basin import convergence_map, fibonacci_sphere
-from pdav.analysis.torque_basin import auto_limits, limit_vectors, torque_basin
+from pdav.analysis.flows.basin import convergence_map, fibonacci_sphere
+from pdav.analysis.flows.torque_basin import auto_limits, limit_vectors, torque_basin
 from pdav.errors import ParameterError
 from pdav.integrate.batch import FlowSettings
 from pdav.io.output import dumps_json
@@ -124,7 +124,7 @@ def test_the_report_sweep_is_the_one_pdav_sampling_draws(spin):
     """The section's "Shown by" command must give its spins: the scenario's among them."""
     import dataclasses
 
-    from pdav.analysis.implementing import round_up, sweep_option, sweep_spins
+    from pdav.analysis.sampled.implementing import round_up, sweep_option, sweep_spins
     from pdav.cli.linearize import parse_range
 
     sc = paper_scenario()
@@ -150,7 +150,7 @@ def test_cli_writes_the_map_and_its_figure(tmp_path, capsys):
 def test_slicing_the_points_changes_nothing(maps, monkeypatch):
     """The points run in slices (bounded memory); every run is independent, so slices of 3
     give the map of one batch bit for bit."""
-    import pdav.analysis.torque_basin as tb
+    import pdav.analysis.flows.torque_basin as tb
 
     _, coarse, _ = maps
     monkeypatch.setattr(tb, "SLICE_POINTS", 3)

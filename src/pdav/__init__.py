@@ -68,49 +68,49 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "lgvi_step": ("pdav.integrate.lgvi", "lgvi_step"),
     "lgvi_flow": ("pdav.integrate.lgvi", "lgvi_flow"),
     # analyses
-    "convergence_map": ("pdav.analysis.basin", "convergence_map"),
-    "convergence_arrays": ("pdav.analysis.basin", "convergence_arrays"),
-    "ConvergenceMap": ("pdav.analysis.basin", "ConvergenceMap"),
-    "fibonacci_sphere": ("pdav.analysis.basin", "fibonacci_sphere"),
-    "psi0_statistics": ("pdav.analysis.basin", "psi0_statistics"),
-    "load_sweep_spec": ("pdav.analysis.sweep", "load_sweep_spec"),
-    "run_sweep": ("pdav.analysis.sweep", "run_sweep"),
-    "monte_carlo": ("pdav.analysis.montecarlo", "run_montecarlo"),
-    "load_campaign": ("pdav.analysis.montecarlo", "load_campaign"),
-    "MonteCarloResult": ("pdav.analysis.montecarlo", "MonteCarloResult"),
-    "paper_A": ("pdav.analysis.linearize", "paper_A"),
-    "autodiff_A": ("pdav.analysis.linearize", "autodiff_A"),
-    "EigenStructure": ("pdav.analysis.linearize", "EigenStructure"),
-    "frozen_eigen": ("pdav.analysis.linearize", "frozen_eigen"),
-    "TrueLinearization": ("pdav.analysis.floquet", "TrueLinearization"),
-    "true_linearization": ("pdav.analysis.floquet", "true_linearization"),
-    "Floquet": ("pdav.analysis.floquet", "Floquet"),
-    "floquet": ("pdav.analysis.floquet", "floquet"),
-    "perturb": ("pdav.analysis.floquet", "perturb"),
-    "NutationEstimate": ("pdav.analysis.frequency", "NutationEstimate"),
-    "nutation_estimate": ("pdav.analysis.frequency", "nutation_estimate"),
-    "measure": ("pdav.analysis.frequency", "measure"),
-    "predict_torque": ("pdav.analysis.torque_lines", "predict_torque"),
-    "actuator_demand": ("pdav.analysis.actuator", "actuator_demand"),
-    "saddle_points": ("pdav.analysis.manifold", "saddle_points"),
-    "focus_points": ("pdav.analysis.manifold", "focus_points"),
-    "manifold_study": ("pdav.analysis.manifold", "study"),
+    "convergence_map": ("pdav.analysis.flows.basin", "convergence_map"),
+    "convergence_arrays": ("pdav.analysis.flows.basin", "convergence_arrays"),
+    "ConvergenceMap": ("pdav.analysis.flows.basin", "ConvergenceMap"),
+    "fibonacci_sphere": ("pdav.analysis.flows.basin", "fibonacci_sphere"),
+    "psi0_statistics": ("pdav.analysis.flows.basin", "psi0_statistics"),
+    "load_sweep_spec": ("pdav.analysis.robustness.sweep", "load_sweep_spec"),
+    "run_sweep": ("pdav.analysis.robustness.sweep", "run_sweep"),
+    "monte_carlo": ("pdav.analysis.robustness.montecarlo", "run_montecarlo"),
+    "load_campaign": ("pdav.analysis.robustness.montecarlo", "load_campaign"),
+    "MonteCarloResult": ("pdav.analysis.robustness.montecarlo", "MonteCarloResult"),
+    "paper_A": ("pdav.analysis.linear.linearize", "paper_A"),
+    "autodiff_A": ("pdav.analysis.linear.linearize", "autodiff_A"),
+    "EigenStructure": ("pdav.analysis.linear.linearize", "EigenStructure"),
+    "frozen_eigen": ("pdav.analysis.linear.linearize", "frozen_eigen"),
+    "TrueLinearization": ("pdav.analysis.linear.floquet", "TrueLinearization"),
+    "true_linearization": ("pdav.analysis.linear.floquet", "true_linearization"),
+    "Floquet": ("pdav.analysis.linear.floquet", "Floquet"),
+    "floquet": ("pdav.analysis.linear.floquet", "floquet"),
+    "perturb": ("pdav.analysis.linear.floquet", "perturb"),
+    "NutationEstimate": ("pdav.analysis.linear.frequency", "NutationEstimate"),
+    "nutation_estimate": ("pdav.analysis.linear.frequency", "nutation_estimate"),
+    "measure": ("pdav.analysis.linear.frequency", "measure"),
+    "predict_torque": ("pdav.analysis.tracking.torque_lines", "predict_torque"),
+    "actuator_demand": ("pdav.analysis.tracking.actuator", "actuator_demand"),
+    "saddle_points": ("pdav.analysis.flows.manifold", "saddle_points"),
+    "focus_points": ("pdav.analysis.flows.manifold", "focus_points"),
+    "manifold_study": ("pdav.analysis.flows.manifold", "study"),
     # python-control and the sampled loop (implementing PDAV on hardware)
-    "LinearModel": ("pdav.analysis.linear_model", "LinearModel"),
-    "linear_model": ("pdav.analysis.linear_model", "linear_model"),
-    "closed_loop_system": ("pdav.analysis.iosys", "closed_loop_system"),
-    "Margins": ("pdav.analysis.margins", "Margins"),
-    "margins": ("pdav.analysis.margins", "margins"),
-    "SamplingResult": ("pdav.analysis.sampling", "SamplingResult"),
-    "sampling_analysis": ("pdav.analysis.sampling", "sampling_analysis"),
-    "sampling_sweep": ("pdav.analysis.sampling", "sampling_sweep"),
+    "LinearModel": ("pdav.analysis.linear.linear_model", "LinearModel"),
+    "linear_model": ("pdav.analysis.linear.linear_model", "linear_model"),
+    "closed_loop_system": ("pdav.analysis.linear.iosys", "closed_loop_system"),
+    "Margins": ("pdav.analysis.robustness.margins", "Margins"),
+    "margins": ("pdav.analysis.robustness.margins", "margins"),
+    "SamplingResult": ("pdav.analysis.sampled.sampling", "SamplingResult"),
+    "sampling_analysis": ("pdav.analysis.sampled.sampling", "sampling_analysis"),
+    "sampling_sweep": ("pdav.analysis.sampled.sampling", "sampling_sweep"),
     "SampledResult": ("pdav.integrate.sampled_loop", "SampledResult"),
     "simulate_sampled": ("pdav.integrate.sampled_loop", "simulate_sampled"),
     # the controller on the flight computer: C export and software in the loop (issue 23)
     "ControllerC": ("pdav.model.c_controller", "ControllerC"),
     "controller_c": ("pdav.model.c_controller", "controller_c"),
-    "ControllerInLoop": ("pdav.analysis.controller_in_loop", "ControllerInLoop"),
-    "controller_in_loop": ("pdav.analysis.controller_in_loop", "controller_in_loop"),
+    "ControllerInLoop": ("pdav.analysis.sampled.controller_in_loop", "ControllerInLoop"),
+    "controller_in_loop": ("pdav.analysis.sampled.controller_in_loop", "controller_in_loop"),
 }
 
 #: Submodules and subpackages reachable as attributes (``pdav.so3``, ``pdav.errors``, ...).
@@ -229,28 +229,28 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides these
     from pdav import so3
-    from pdav.analysis.actuator import actuator_demand
-    from pdav.analysis.basin import (
+    from pdav.analysis.flows.basin import (
         ConvergenceMap,
         convergence_arrays,
         convergence_map,
         fibonacci_sphere,
         psi0_statistics,
     )
-    from pdav.analysis.controller_in_loop import ControllerInLoop, controller_in_loop
-    from pdav.analysis.floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization
-    from pdav.analysis.frequency import NutationEstimate, measure, nutation_estimate
-    from pdav.analysis.iosys import closed_loop_system
-    from pdav.analysis.linear_model import LinearModel, linear_model
-    from pdav.analysis.linearize import EigenStructure, autodiff_A, frozen_eigen, paper_A
-    from pdav.analysis.manifold import focus_points, saddle_points
-    from pdav.analysis.manifold import study as manifold_study
-    from pdav.analysis.margins import Margins, margins
-    from pdav.analysis.montecarlo import MonteCarloResult, load_campaign
-    from pdav.analysis.montecarlo import run_montecarlo as monte_carlo
-    from pdav.analysis.sampling import SamplingResult, sampling_analysis, sampling_sweep
-    from pdav.analysis.sweep import load_sweep_spec, run_sweep
-    from pdav.analysis.torque_lines import predict_torque
+    from pdav.analysis.flows.manifold import focus_points, saddle_points
+    from pdav.analysis.flows.manifold import study as manifold_study
+    from pdav.analysis.linear.floquet import Floquet, TrueLinearization, floquet, perturb, true_linearization
+    from pdav.analysis.linear.frequency import NutationEstimate, measure, nutation_estimate
+    from pdav.analysis.linear.iosys import closed_loop_system
+    from pdav.analysis.linear.linear_model import LinearModel, linear_model
+    from pdav.analysis.linear.linearize import EigenStructure, autodiff_A, frozen_eigen, paper_A
+    from pdav.analysis.robustness.margins import Margins, margins
+    from pdav.analysis.robustness.montecarlo import MonteCarloResult, load_campaign
+    from pdav.analysis.robustness.montecarlo import run_montecarlo as monte_carlo
+    from pdav.analysis.robustness.sweep import load_sweep_spec, run_sweep
+    from pdav.analysis.sampled.controller_in_loop import ControllerInLoop, controller_in_loop
+    from pdav.analysis.sampled.sampling import SamplingResult, sampling_analysis, sampling_sweep
+    from pdav.analysis.tracking.actuator import actuator_demand
+    from pdav.analysis.tracking.torque_lines import predict_torque
     from pdav.errors import IntegrationError, ParameterError, PdavError, ScenarioError
     from pdav.integrate.batch import BatchResult, FlowSettings, batch_flow
     from pdav.integrate.lgvi import lgvi_flow, lgvi_step

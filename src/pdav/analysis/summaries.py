@@ -34,12 +34,12 @@ __all__ = [
 
 @dataclass(frozen=True)
 class StabilitySweepReport:
-    """Frozen (paper) against true exponents over omega_d (see :mod:`pdav.analysis.stability`)."""
+    """Frozen (paper) against true exponents over omega_d (see :mod:`pdav.analysis.linear.stability`)."""
 
-    dataset: Any  # xarray.Dataset of pdav.analysis.stability.stability_sweep
+    dataset: Any  # xarray.Dataset of pdav.analysis.linear.stability.stability_sweep
     critical_spins: tuple[float, ...]  # rad/s where the frozen desired equilibrium turns unstable
     false_instability_spins: tuple[float, ...]  # rad/s: frozen-unstable, nonlinearly stable
-    rows: tuple[Mapping[str, Any], ...]  # pdav.analysis.stability.sweep_table
+    rows: tuple[Mapping[str, Any], ...]  # pdav.analysis.linear.stability.sweep_table
 
     @property
     def spins(self) -> np.ndarray:
@@ -67,9 +67,14 @@ def stability_sweep_report(
     refine: bool = True,
     progress: Callable[[int, int], None] | None = None,
 ) -> StabilitySweepReport:
-    """:func:`pdav.analysis.stability.stability_sweep` with the frozen critical spins,
+    """:func:`pdav.analysis.linear.stability.stability_sweep` with the frozen critical spins,
     refined by bisection between grid points when ``refine``."""
-    from pdav.analysis.stability import critical_spins, refine_critical_spin, stability_sweep, sweep_table
+    from pdav.analysis.linear.stability import (
+        critical_spins,
+        refine_critical_spin,
+        stability_sweep,
+        sweep_table,
+    )
 
     ds = stability_sweep(sc, np.asarray(spins, dtype=float), with_floquet=with_floquet, progress=progress)
     w = ds["omega_d"].values
@@ -88,7 +93,7 @@ def stability_sweep_report(
 class BasinReport:
     """A convergence map over the sphere of initial pointing directions."""
 
-    result: Any  # pdav.analysis.basin.ConvergenceMap (NumPy arrays)
+    result: Any  # pdav.analysis.flows.basin.ConvergenceMap (NumPy arrays)
     points: int
     step: float  # s
     tol: float  # eq:dmet distance counted as converged
@@ -99,7 +104,7 @@ class BasinReport:
 
     @functools.cached_property
     def dataset(self):
-        """The map as the :class:`xarray.Dataset` of :func:`pdav.analysis.basin.convergence_map`
+        """The map as the :class:`xarray.Dataset` of :func:`pdav.analysis.flows.basin.convergence_map`
         (built on first use: summaries need no xarray)."""
         return self.result.to_xarray()
 
@@ -145,11 +150,11 @@ def basin_report(
     progress: Callable[[int, int], None] | None = None,
     startup_s: float = 0.0,
 ) -> BasinReport:
-    """:func:`pdav.analysis.basin.convergence_map` and its Psi(0) statistics.
+    """:func:`pdav.analysis.flows.basin.convergence_map` and its Psi(0) statistics.
 
     ``startup_s``: seconds spent before the call that count in the wall time (the CLI passes
     what starting its Dask cluster took, so a distributed run's start-up is counted)."""
-    from pdav.analysis.basin import convergence_arrays, psi0_statistics
+    from pdav.analysis.flows.basin import convergence_arrays, psi0_statistics
 
     t0 = time.perf_counter() - startup_s
     m = convergence_arrays(
@@ -171,10 +176,10 @@ def basin_report(
 
 @dataclass(frozen=True)
 class SweepReport:
-    """A finished (or resumed) parameter sweep (see :mod:`pdav.analysis.sweep`)."""
+    """A finished (or resumed) parameter sweep (see :mod:`pdav.analysis.robustness.sweep`)."""
 
-    spec: Any  # pdav.analysis.sweep.SweepSpec
-    run: Any  # pdav.analysis.sweep.SweepRun
+    spec: Any  # pdav.analysis.robustness.sweep.SweepSpec
+    run: Any  # pdav.analysis.robustness.sweep.SweepRun
     scheduler: str
 
     def to_dict(self) -> dict[str, Any]:
@@ -221,9 +226,9 @@ def sweep_report(
     scheduler: str = "none",
     progress: Callable[[int, int], None] | None = None,
 ) -> SweepReport:
-    """Run (or resume) the sweep ``spec`` (a :class:`pdav.analysis.sweep.SweepSpec`, or the
+    """Run (or resume) the sweep ``spec`` (a :class:`pdav.analysis.robustness.sweep.SweepSpec`, or the
     path of its TOML file) into ``out``."""
-    from pdav.analysis.sweep import load_sweep_spec, run_sweep
+    from pdav.analysis.robustness.sweep import load_sweep_spec, run_sweep
 
     if isinstance(spec, (str, Path)):
         spec = load_sweep_spec(spec)
@@ -234,7 +239,7 @@ def sweep_report(
 class ActuatorDemandReport:
     """Peak torque per axis and its frequency content over segment durations x spins."""
 
-    dataset: Any  # xarray.Dataset of pdav.analysis.actuator.actuator_demand
+    dataset: Any  # xarray.Dataset of pdav.analysis.tracking.actuator.actuator_demand
 
     @property
     def durations(self) -> tuple[float, ...]:
@@ -264,6 +269,6 @@ def actuator_demand_report(
     *,
     progress: Callable[[int, int], None] | None = None,
 ) -> ActuatorDemandReport:
-    from pdav.analysis.actuator import actuator_demand
+    from pdav.analysis.tracking.actuator import actuator_demand
 
     return ActuatorDemandReport(actuator_demand(sc, durations, spins, progress=progress))

@@ -162,8 +162,8 @@ def basin_command(
 
 
 def _torque_basin(sc, text: str, sample_rate, points: int, horizon: float, tol: float, out, json_) -> None:
-    """``pdav basin --torque-limits``: :func:`pdav.analysis.torque_basin.torque_basin`."""
-    from pdav.analysis.torque_basin import torque_basin
+    """``pdav basin --torque-limits``: :func:`pdav.analysis.flows.torque_basin.torque_basin`."""
+    from pdav.analysis.flows.torque_basin import torque_basin
 
     limits = None if text.strip() == "auto" else parse_spins(text, "--torque-limits", "N m")
     console = Console(stderr=True)

@@ -23,7 +23,7 @@ def _positive(name: str, value: float | None) -> float | None:
 
 
 def _render_frequency(rep, con) -> None:
-    from pdav.analysis.frequency import EULER_CONVENTION, PAPER_ESTIMATE_HZ
+    from pdav.analysis.linear.frequency import EULER_CONVENTION, PAPER_ESTIMATE_HZ
 
     est = rep.estimate
     con.print(
@@ -71,8 +71,8 @@ def frequency_command(
     json_: bool = JsonOption,
 ) -> None:
     """Nutation/precession estimate (eq:freqest) against the measured spectral lines."""
-    from pdav.analysis.actuator import with_spin_and_duration
-    from pdav.analysis.frequency_report import frequency_report
+    from pdav.analysis.linear.frequency_report import frequency_report
+    from pdav.analysis.tracking.actuator import with_spin_and_duration
 
     sc = with_spin_and_duration(get_scenario(scenario), spin=_positive("--omega-d", omega_d))
     console = Console(stderr=True)
@@ -105,8 +105,8 @@ def actuator_chart_command(
     """Peak torque per axis and its frequency content over segment durations and spins."""
     check_out(out)
 
-    from pdav.analysis.actuator import DEFAULT_DURATIONS, DEFAULT_SPINS, demand_table
     from pdav.analysis.summaries import actuator_demand_report
+    from pdav.analysis.tracking.actuator import DEFAULT_DURATIONS, DEFAULT_SPINS, demand_table
 
     d = _floats("--durations", durations, DEFAULT_DURATIONS)
     w = _floats("--spins", spins, DEFAULT_SPINS)

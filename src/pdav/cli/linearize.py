@@ -12,7 +12,7 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from pdav.analysis.linearize_report import MULTIPLIER_GUARD, multiplier_error
+from pdav.analysis.linear.linearize_report import MULTIPLIER_GUARD, multiplier_error
 from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
 from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
@@ -55,7 +55,7 @@ def linearize_command(
     """Eigen-structure of an equilibrium: the paper's frozen A beside the true exponents."""
     if omega_d is not None and (not math.isfinite(omega_d) or omega_d == 0.0):
         raise ParameterError("--omega-d", omega_d, "must be a finite, nonzero spin in rad/s")
-    from pdav.analysis.linearize_report import linearize_report
+    from pdav.analysis.linear.linearize_report import linearize_report
 
     rep = linearize_report(get_scenario(scenario), which, omega_d, with_floquet=with_floquet)
 

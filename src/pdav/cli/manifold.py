@@ -67,7 +67,7 @@ def manifold_command(
         )
     if equilibrium == "desired" and shoot > 0.0:
         raise ParameterError("--shoot", shoot, "applies to --equilibrium antipodal only (the saddle)")
-    from pdav.analysis import manifold as mf
+    from pdav.analysis.flows import manifold as mf
 
     sc = get_scenario(scenario)
     console = Console(stderr=True)

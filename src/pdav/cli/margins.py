@@ -64,7 +64,7 @@ def margins_command(
     if omega_d is not None and (not math.isfinite(omega_d) or omega_d == 0.0):
         raise ParameterError("--omega-d", omega_d, "must be a finite, nonzero spin in rad/s")
     check_out(out)
-    from pdav.analysis.margins import margins
+    from pdav.analysis.robustness.margins import margins
 
     sc = get_scenario(scenario)
     console = Console(stderr=True)

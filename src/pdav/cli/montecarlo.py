@@ -1,4 +1,4 @@
-"""``pdav montecarlo``: a dispersion campaign (see :mod:`pdav.analysis.montecarlo`)."""
+"""``pdav montecarlo``: a dispersion campaign (see :mod:`pdav.analysis.robustness.montecarlo`)."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def montecarlo_command(
 ) -> None:
     """Draw uncertain vehicles, fly each, and estimate the probability of meeting the spec."""
     check_out(out)
-    from pdav.analysis.montecarlo import load_campaign, run_montecarlo, write_montecarlo
+    from pdav.analysis.robustness.montecarlo import load_campaign, run_montecarlo, write_montecarlo
     from pdav.integrate.cluster import open_client
 
     camp = load_campaign(scenario)

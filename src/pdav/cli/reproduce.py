@@ -21,14 +21,14 @@ def reproduce_command(
 ) -> None:
     """Run every study of the paper and write OUT/report.html, summary.json, figures and data."""
     check_out(out)
-    from pdav.analysis.campaign import is_campaign
+    from pdav.analysis.robustness.campaign import is_campaign
     from pdav.report import reproduce
     from pdav.report.studies import STUDIES, study_weights
     from pdav.report.workers import report_workers
 
     studies = dict(STUDIES)
     if is_campaign(scenario):  # a scenario with [dispersions]: its Monte Carlo section too
-        from pdav.analysis.campaign import load_campaign
+        from pdav.analysis.robustness.campaign import load_campaign
         from pdav.report.montecarlo_study import campaign_study
 
         camp = load_campaign(scenario)

@@ -35,7 +35,7 @@ def sampling_command(
 ) -> None:
     """Linear stability of the sampled (zero-order-hold) loop at the desired equilibrium."""
     check_out(out)
-    from pdav.analysis.sampling import sampling_analysis, sampling_sweep
+    from pdav.analysis.sampled.sampling import sampling_analysis, sampling_sweep
     from pdav.cli.linearize import parse_range
 
     sc = get_scenario(scenario)  # also warns when the gyro range is below the spin

@@ -65,7 +65,7 @@ def simulate_command(
 ) -> None:
     """Simulate the closed-loop PDAV tracking manoeuvre and report the paper's metrics."""
     check_out(out)
-    from pdav.analysis.metrics import spectra, tracking_summary
+    from pdav.analysis.tracking.metrics import spectra, tracking_summary
     from pdav.integrate.simulate import simulate
 
     sc = apply_overrides(get_scenario(scenario), reference, segment_duration, step)
@@ -117,7 +117,7 @@ def _sampled(sc: Scenario, out: Path | None, json_: bool) -> None:
     """``pdav simulate`` on a scenario with ``[implementation]``: the sampled loop
     (zero-order hold, delay, actuator, gyro; docs/implementation.md), its metrics at the
     sample instants."""
-    from pdav.analysis.sampled_summary import sampled_summary
+    from pdav.analysis.sampled.sampled_summary import sampled_summary
     from pdav.integrate.sampled_loop import simulate_sampled
 
     res = simulate_sampled(sc)
@@ -152,7 +152,7 @@ def _sampled(sc: Scenario, out: Path | None, json_: bool) -> None:
 
 def _in_loop(sc: Scenario, controller: str, out: Path | None, json_: bool) -> None:
     """``pdav simulate --controller c|c32``: the C export in the sampled loop, beside pdav's law."""
-    from pdav.analysis.controller_in_loop import controller_in_loop
+    from pdav.analysis.sampled.controller_in_loop import controller_in_loop
 
     console = Console(stderr=True)
     with console.status(f"compiling the C export and flying it ({controller}) beside pdav's law"):

@@ -1,4 +1,4 @@
-"""``pdav sweep SPEC.toml``: a resumable parameter sweep (see :mod:`pdav.analysis.sweep`)."""
+"""``pdav sweep SPEC.toml``: a resumable parameter sweep (see :mod:`pdav.analysis.robustness.sweep`)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,9 @@ __all__ = ["sweep_command"]
 
 @app.command("sweep")
 def sweep_command(
-    spec_file: Path = typer.Argument(..., help="Sweep specification (TOML, see pdav.analysis.sweep)."),
+    spec_file: Path = typer.Argument(
+        ..., help="Sweep specification (TOML, see pdav.analysis.robustness.sweep)."
+    ),
     scheduler: str = SchedulerOption,
     workers: int | None = WorkersOption,
     out: Path = typer.Option(Path("sweep-out"), "--out", help="Folder for chunks/ and sweep.nc (resumable)."),
@@ -28,8 +30,8 @@ def sweep_command(
     chunks = Path(out) / "chunks"
     if chunks.exists() and not chunks.is_dir():
         raise PdavError(f"{chunks} is not a folder: the sweep keeps its chunks there; use another --out")
+    from pdav.analysis.robustness.sweep import load_sweep_spec
     from pdav.analysis.summaries import sweep_report
-    from pdav.analysis.sweep import load_sweep_spec
     from pdav.integrate.cluster import open_client
     from pdav.io.output import atomic_write_text, dumps_json
 

@@ -17,7 +17,7 @@ Two engines give the same numbers to rounding (``FlowSettings.engine``):
 
 - ``numba`` (the default): pdav's one batched loop (:mod:`pdav.integrate.batch_source`),
   built by :mod:`pdav.integrate.compiled` with this module's reduction (``flow_*`` of
-  :mod:`pdav.integrate.kernel_source`); :mod:`pdav.analysis.manifold` uses the same loop
+  :mod:`pdav.integrate.kernel_source`); :mod:`pdav.analysis.flows.manifold` uses the same loop
   with its saddle reduction and stored samples. One compiled loop per trajectory with the
   state in registers; chunks run on threads (the kernel releases the GIL) or Dask workers.
 - ``jax``: the stepper of ``STEPPERS[method]`` vmapped over a chunk inside one

@@ -20,7 +20,7 @@ One sample period ``[t_k, t_{k+1})`` of the loop (semantics in
    rate-limit corner inside a step lowers the order of that one step only.
 
 :func:`period_map` is that period as a pure function (used by
-:mod:`pdav.analysis.sampling` for the exact one-sample map and its Jacobian);
+:mod:`pdav.analysis.sampled.sampling` for the exact one-sample map and its Jacobian);
 :func:`simulate_sampled` runs it with ``lax.scan`` over a whole manoeuvre.
 """
 

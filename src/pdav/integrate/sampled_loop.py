@@ -135,7 +135,7 @@ def simulate_sampled(
     ``sample_rate`` (Hz) overrides the scenario's. The run starts with no command in flight
     and the actuator at rest (``z = 0``). ``engine``: ``"numba"`` (the compiled kernel of
     :mod:`pdav.integrate.sampled_kernels`, fast) or ``"jax"`` (the ``lax.scan`` of
-    :mod:`pdav.integrate.sampled`, the form that :mod:`pdav.analysis.sampling`
+    :mod:`pdav.integrate.sampled`, the form that :mod:`pdav.analysis.sampled.sampling`
     differentiates); the two agree to rounding. ``controller``: ``"pdav"`` (eq:u from the
     model source), ``"c"`` or ``"c32"``: the scenario's C export (``pdav export c``) compiled
     in double or float and called at every sample (software in the loop; Numba engine only).

@@ -1,7 +1,7 @@
 """Dispersions, specification and campaign settings of a Monte Carlo campaign (issue 16).
 
 Three optional tables of a scenario file (or of a campaign file that names a scenario,
-see :mod:`pdav.analysis.montecarlo`); ``docs/montecarlo.md`` has the full semantics::
+see :mod:`pdav.analysis.robustness.montecarlo`); ``docs/montecarlo.md`` has the full semantics::
 
     [campaign]        scenario (path), samples, seed, duration (s), steps_per_sample,
                       chunk_samples, worst, model = "nominal" | "plant"

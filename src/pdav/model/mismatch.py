@@ -1,6 +1,6 @@
 """Model mismatch: how the controller's plant model differs from the true plant.
 
-:class:`Mismatch` states it in three numbers (see :mod:`pdav.analysis.torque_lines` for
+:class:`Mismatch` states it in three numbers (see :mod:`pdav.analysis.tracking.torque_lines` for
 the torque lines it produces):
 
 - ``inertia_error`` ``e``: ``J_model = (1 + e) J_asym`` (a relative error of every moment);

@@ -2,7 +2,7 @@
 
 One row of maps per spin (settling time, closest approach to the saddle, largest pointing
 error, on longitude/latitude of ``q(0)``), then the statistics against ``Psi(0)``
-(:func:`pdav.analysis.basin.psi0_statistics`) and the distribution of settling times per spin.
+(:func:`pdav.analysis.flows.basin.psi0_statistics`) and the distribution of settling times per spin.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from pdav.analysis.basin import psi0_statistics
+from pdav.analysis.flows.basin import psi0_statistics
 from pdav.io.output import atomic_write_text
 from pdav.plots._common import save_png, set_caption
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from pdav.analysis.saturation import NoiseEffect
-from pdav.analysis.torque_basin import TorqueBasin
+from pdav.analysis.flows.torque_basin import TorqueBasin
+from pdav.analysis.sampled.saturation import NoiseEffect
 from pdav.plots._common import save_png, set_caption
 
 __all__ = ["torque_basin_figure", "write_torque_basin_figure", "noise_figure", "write_noise_figure"]

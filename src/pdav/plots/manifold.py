@@ -1,6 +1,6 @@
 """The figures of a flow study near an equilibrium (the paper's Figs. 3-5).
 
-:func:`manifold_figures` writes, for a :class:`pdav.analysis.manifold` study, the backward
+:func:`manifold_figures` writes, for a :class:`pdav.analysis.flows.manifold` study, the backward
 flow (snapshots, both sides of S^2 and, for the focus study, the paper's Fig. 5e detail near
 ``-q_d``), the forward flows, the two eq:dmet distance plots and interactive HTML, each PNG
 with its caption embedded (:func:`pdav.plots.caption`).
@@ -32,7 +32,7 @@ def _median_ms(x) -> str:
 
 def manifold_figure_set(st) -> dict[str, Figure]:
     """The study's figures, ``file name -> matplotlib Figure`` (each with its caption)."""
-    from pdav.analysis.manifold import FIG3_TIMES, FIG5_TIMES, LEAVE_DISTANCE
+    from pdav.analysis.flows.manifold import FIG3_TIMES, FIG5_TIMES, LEAVE_DISTANCE
 
     anti = st.points.equilibrium == "antipodal"
     # look at the equilibrium the points start from, then from the opposite side

@@ -1,5 +1,5 @@
 """Monte Carlo figures: each metric's distribution against its limit, and the two most
-sensitive dispersed parameters coloured by pass/fail (:mod:`pdav.analysis.montecarlo`)."""
+sensitive dispersed parameters coloured by pass/fail (:mod:`pdav.analysis.robustness.montecarlo`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from pdav.plots._common import save_png, set_caption
 
 if TYPE_CHECKING:
-    from pdav.analysis.montecarlo import MonteCarloResult
+    from pdav.analysis.robustness.montecarlo import MonteCarloResult
 
 __all__ = ["metrics_figure", "sensitivity_figure", "write_montecarlo_figures"]
 

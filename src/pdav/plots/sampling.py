@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from pdav.analysis.sampling import SamplingSweep
+from pdav.analysis.sampled.sampling import SamplingSweep
 from pdav.plots._common import save_png, set_caption
 
 __all__ = ["sampling_figure", "write_sampling_figure"]

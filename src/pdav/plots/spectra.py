@@ -2,7 +2,7 @@
 
 One panel per signal, zoomed on the band that holds the paper's FFT line and the eq:freqest
 estimate; each panel says in its title whether a line stands out of the band's floor at the
-marked line (the test of :func:`pdav.analysis.frequency.paper_line_report`: a local maximum
+marked line (the test of :func:`pdav.analysis.linear.frequency.paper_line_report`: a local maximum
 100 times above the band's median, within one bin), and its y axis carries the signal's unit.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from pdav.analysis.frequency import paper_line_report
+from pdav.analysis.linear.frequency import paper_line_report
 from pdav.plots._common import save_png, set_caption
 
 __all__ = ["SHORT_TITLES", "signal_unit", "spectra_lines_figure", "spectra_lines_png", "DEFAULT_SIGNALS"]

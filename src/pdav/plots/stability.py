@@ -7,7 +7,7 @@ crossing itself. For the desired equilibrium that crossing is known in closed fo
 ``omega_d = sqrt(gamma Lambda / eta)`` (1020.6 rad/s for the paper's gains; the frozen
 Re lambda_1 changes sign there), so it is computed from the gains in the dataset's attributes
 rather than interpolated; elsewhere the sign change is interpolated linearly
-(:func:`pdav.analysis.stability.critical_spins`).
+(:func:`pdav.analysis.linear.stability.critical_spins`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from pdav.analysis.stability import critical_spins
+from pdav.analysis.linear.stability import critical_spins
 from pdav.plots._common import save_png, set_caption
 
 __all__ = ["frozen_crossing", "false_instability_spans", "sweep_figure_mpl", "sweep_figure"]

@@ -13,7 +13,7 @@ Why the panels look as they do:
   over a few spin periods at the peak shows the oscillation itself, and u3 (a thousand times
   smaller) has its own axis.
 - Fig. 2c: the Euler 3-1-3 rates are shown only where theta is above
-  :data:`pdav.analysis.metrics.EULER_MIN_THETA_DEG` (eq:omegaeuler divides by sin(theta),
+  :data:`pdav.analysis.tracking.metrics.EULER_MIN_THETA_DEG` (eq:omegaeuler divides by sin(theta),
   and the run starts at theta = 0); the excluded start is shaded and said. The spectra mark
   the band around the line being looked for (the paper's 318.6454 Hz FFT line when the
   scenario spins at the paper's 1000 rad/s, else the eq:freqest estimate for the scenario)
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from pdav.analysis.metrics import EULER_MIN_THETA_DEG, Spectrum, spectra
+from pdav.analysis.tracking.metrics import EULER_MIN_THETA_DEG, Spectrum, spectra
 from pdav.integrate.simulate import SimulationResult
 from pdav.plots._common import save_png, set_caption
 
@@ -36,7 +36,7 @@ __all__ = ["fig2", "fig2_panels", "pointing_figure", "errors_figure", "rates_fig
 
 #: the spin (rad/s) at which the paper measured its 318.6454 Hz line
 PAPER_SPIN = 1000.0
-#: half-width (Hz) of the band searched around the line (as pdav.analysis.frequency.paper_line_report)
+#: half-width (Hz) of the band searched around the line (as pdav.analysis.linear.frequency.paper_line_report)
 BAND_HALFWIDTH_HZ = 5.0
 
 
@@ -99,7 +99,7 @@ def errors_figure(res: SimulationResult) -> Figure:
 
 def _line_to_mark(res: SimulationResult, line_hz: float | None) -> tuple[float, str]:
     """The frequency (Hz) whose band Fig. 2c marks, and its legend label."""
-    from pdav.analysis.frequency import PAPER_FFT_HZ, nutation_estimate
+    from pdav.analysis.linear.frequency import PAPER_FFT_HZ, nutation_estimate
 
     if line_hz is not None:
         return float(line_hz), f"line looked for, {line_hz:.4g} Hz"
@@ -115,7 +115,7 @@ def rates_figure(
 ) -> Figure:
     """Fig. 2c: precession and nutation rates (rad/s) and their spectra, with the band of the
     line looked for (``line_hz``, Hz; default see the module docstring) and its floor marked."""
-    from pdav.analysis.frequency import paper_line_report
+    from pdav.analysis.linear.frequency import paper_line_report
 
     spec = spectra(res) if spec is None else spec
     hz, hz_label = _line_to_mark(res, line_hz)
@@ -298,7 +298,7 @@ def fig2(
     """The four Fig. 2 panels as matplotlib figures, ``name -> Figure`` (names as the PNG files
     without ``.png``); each carries its caption (:func:`pdav.plots.caption`).
 
-    ``spec``: spectra from :func:`pdav.analysis.metrics.spectra` (computed when omitted);
+    ``spec``: spectra from :func:`pdav.analysis.tracking.metrics.spectra` (computed when omitted);
     ``line_hz``: the line (Hz) whose band Fig. 2c marks (see the module docstring).
     """
     spec = spectra(res) if spec is None else spec

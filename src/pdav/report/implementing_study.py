@@ -4,7 +4,7 @@ What a vehicle needs to run this scenario's PDAV loop on hardware: the critical
 zero-order-hold rate against the spin, the delay margin and the lowest actuator lag
 bandwidth at a hardware rate, the torque limit the manoeuvre survives, the fraction of
 initial attitudes that converge under a torque limit, and the pointing error the gyro noise
-causes. Every number comes from :func:`pdav.analysis.implementing.implementing_pdav` for the
+causes. Every number comes from :func:`pdav.analysis.sampled.implementing.implementing_pdav` for the
 report's scenario; every sentence is built from them (the paper gives none of these).
 """
 
@@ -33,7 +33,7 @@ def _vec(v) -> str:
 
 def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
     """Whether the C export in single precision flies this scenario as well as pdav's law
-    (``run(sc, "c32")``, default :func:`pdav.analysis.controller_in_loop.controller_in_loop`):
+    (``run(sc, "c32")``, default :func:`pdav.analysis.sampled.controller_in_loop.controller_in_loop`):
     only for a scenario with real hardware (``[implementation]``), and only where a C
     compiler exists."""
     shown = cmd("simulate", "--controller", "c32", "--json")
@@ -41,7 +41,7 @@ def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
     if sc.implementation is None:
         return [Row(f"{what}: single precision suffices?", "", "not run", "",
                     "the scenario has no [implementation] section (its loop rate)")]  # fmt: skip
-    from pdav.analysis.controller_in_loop import controller_in_loop
+    from pdav.analysis.sampled.controller_in_loop import controller_in_loop
     from pdav.integrate.c_controller import CompilerError
 
     try:
@@ -73,7 +73,7 @@ def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
 
 def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
     """Sample rate, delay, actuator and sensor requirements of this scenario's loop."""
-    from pdav.analysis.implementing import BASIN_HORIZON, STEPS, implementing_pdav, sweep_option
+    from pdav.analysis.sampled.implementing import BASIN_HORIZON, STEPS, implementing_pdav, sweep_option
     from pdav.plots.implementing import write_noise_figure, write_torque_basin_figure
     from pdav.plots.sampling import write_sampling_figure
     from pdav.report.study_files import SCENARIO_FILE, captioned

@@ -31,8 +31,8 @@ WORST_PREFIX = "montecarlo_worst_"
 def montecarlo_study(
     campaign, sc, out: Path, progress=None, *, campaign_file: str = "campaign.toml"
 ) -> Section:
-    """Run ``campaign`` (a :class:`pdav.analysis.campaign.Campaign`) into ``out``."""
-    from pdav.analysis.montecarlo import run_montecarlo, write_montecarlo
+    """Run ``campaign`` (a :class:`pdav.analysis.robustness.campaign.Campaign`) into ``out``."""
+    from pdav.analysis.robustness.montecarlo import run_montecarlo, write_montecarlo
     from pdav.plots.montecarlo import write_montecarlo_figures
     from pdav.report.study_files import SCENARIO_FILE, captioned
 

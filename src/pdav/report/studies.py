@@ -82,7 +82,7 @@ def _tick(progress: Progress | None, done: int, total: int) -> None:
 
 def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Sec. IV, Fig. 2: the tracking case, with the other reference kind beside it."""
-    from pdav.analysis.metrics import spectra, tracking_summary
+    from pdav.analysis.tracking.metrics import spectra, tracking_summary
     from pdav.integrate.simulate import simulate
     from pdav.io.output import write_netcdf
     from pdav.plots.tracking import fig2_panels
@@ -259,8 +259,8 @@ def _spectrum_figures(
 
 def frequency_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Sec. VI: the nutation estimate eq:freqest against every measured line."""
-    from pdav.analysis.frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ
-    from pdav.analysis.frequency_report import frequency_report
+    from pdav.analysis.linear.frequency import PAPER_ESTIMATE_HZ, PAPER_FFT_HZ
+    from pdav.analysis.linear.frequency_report import frequency_report
 
     cmd = _cmd(sc)
     total = sc.reference.duration
@@ -381,7 +381,7 @@ def frequency_study(sc: Scenario, out: Path, progress: Progress | None = None) -
             cmd("frequency", "--json") + "  (key derivation_vs_expm)",
         ),
     ]
-    from pdav.analysis.frequency import EULER_CONVENTION
+    from pdav.analysis.linear.frequency import EULER_CONVENTION
 
     return Section(
         key="frequency",
@@ -427,7 +427,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
     """Secs. V-VII: eq:mat at both equilibria, frozen (paper) against the true exponents."""
     import numpy as np
 
-    from pdav.analysis.linearize_report import linearize_report
+    from pdav.analysis.linear.linearize_report import linearize_report
     from pdav.analysis.summaries import stability_sweep_report
     from pdav.io.output import write_netcdf
     from pdav.plots.stability import sweep_figure
@@ -582,7 +582,7 @@ def _thin(q, spin, n: int = SPHERE_SAMPLES):
 
 def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
     """Sec. VIII: flows near the saddle's stable manifold and into the desired focus."""
-    from pdav.analysis import manifold as mf
+    from pdav.analysis.flows import manifold as mf
     from pdav.io.output import write_netcdf
     from pdav.plots.manifold import manifold_figures
     from pdav.plots.sphere import sphere_figure

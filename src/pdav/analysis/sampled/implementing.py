@@ -1,19 +1,19 @@
 """The numbers of the report's "Implementing PDAV" section, in one result (issue 14 item 5).
 
 :func:`implementing_pdav` gathers: the critical zero-order-hold rate against the spin
-(:func:`pdav.analysis.sampling.sampling_sweep`, each boundary confirmed by simulation), the
+(:func:`pdav.analysis.sampled.sampling.sampling_sweep`, each boundary confirmed by simulation), the
 analysis at the scenario's spin, and at one hardware rate (the scenario's
 ``[implementation]`` rate, else twice the critical rate): the delay margin with an ideal
 actuator, the lowest actuator lag bandwidth without delay, the torque limit below which the
-scenario's manoeuvre fails (:func:`pdav.analysis.saturation.torque_margin`), the basin under
-a torque limit (:func:`pdav.analysis.torque_basin.torque_basin`) and the pointing error
-against the gyro noise (:func:`pdav.analysis.saturation.noise_effect`, steady hold).
+scenario's manoeuvre fails (:func:`pdav.analysis.sampled.saturation.torque_margin`), the basin under
+a torque limit (:func:`pdav.analysis.flows.torque_basin.torque_basin`) and the pointing error
+against the gyro noise (:func:`pdav.analysis.sampled.saturation.noise_effect`, steady hold).
 
 Chosen for cost (the section is part of ``pdav reproduce``): three spins from a quarter of
 the scenario's to 1.75 times it, evenly spaced so that the scenario's is one of them and
 ``pdav sampling --omega-d`` draws the same sweep (:func:`sweep_spins`, :func:`sweep_option`);
 the margins are bisected to :data:`RTOL`; the simulations take
-:func:`pdav.analysis.torque_basin.sampled_steps` RKMK4 steps per period (``h`` times the
+:func:`pdav.analysis.flows.torque_basin.sampled_steps` RKMK4 steps per period (``h`` times the
 loop's fastest rate 0.05: RK4's relative error per step about 3e-9).
 """
 
@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdav.analysis.sampling import (
+from pdav.analysis.flows.torque_basin import TorqueBasin, round_significant, sampled_steps, torque_basin
+from pdav.analysis.sampled.sampling import (
     SamplingResult,
     SamplingSweep,
     loop_point,
@@ -34,8 +35,7 @@ from pdav.analysis.sampling import (
     sampling_analysis,
     sampling_sweep,
 )
-from pdav.analysis.saturation import NoiseEffect, TorqueMargin, noise_effect, torque_margin
-from pdav.analysis.torque_basin import TorqueBasin, round_significant, sampled_steps, torque_basin
+from pdav.analysis.sampled.saturation import NoiseEffect, TorqueMargin, noise_effect, torque_margin
 from pdav.errors import ParameterError
 from pdav.model.implementation import Implementation
 from pdav.model.params import Scenario

@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import xarray as xr
 
-from pdav.analysis.metrics import amplitude_spectrum, find_peaks
-from pdav.analysis.torque_lines import predict_torque
+from pdav.analysis.tracking.metrics import amplitude_spectrum, find_peaks
+from pdav.analysis.tracking.torque_lines import predict_torque
 from pdav.errors import ParameterError
 from pdav.integrate.simulate import simulate
 from pdav.model.params import Scenario

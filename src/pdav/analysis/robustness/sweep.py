@@ -28,7 +28,7 @@ Every table is checked when the spec is read (:data:`ANALYSIS_OPTIONS`): an unkn
 option, or a value of the wrong type or range, is a :class:`pdav.ScenarioError` before any
 grid point runs.
 
-The convergence analysis holds the reference at ``R_d = I`` (:func:`pdav.analysis.basin.basin_scenario`)
+The convergence analysis holds the reference at ``R_d = I`` (:func:`pdav.analysis.flows.basin.basin_scenario`)
 unless ``keep_reference = true``, so ``reference.segment_duration`` only matters with that
 option or with ``analysis = "tracking"`` (the scenario's manoeuvre from its initial state).
 
@@ -63,7 +63,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import xarray as xr
 
-from pdav.analysis.basin import convergence_arrays, psi0_statistics
+from pdav.analysis.flows.basin import convergence_arrays, psi0_statistics
 from pdav.errors import ParameterError, PdavError, ScenarioError
 from pdav.errors import short_repr as _r
 from pdav.integrate.batch import FlowSettings, batch_flow
@@ -123,7 +123,7 @@ PARAMETERS: dict[str, Callable[[Scenario, float], Scenario]] = {
 
 
 def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
-    """A small convergence map per grid point, summarised (see :mod:`pdav.analysis.basin`)."""
+    """A small convergence map per grid point, summarised (see :mod:`pdav.analysis.flows.basin`)."""
     keep = bool(opts.get("keep_reference", False))
     m = convergence_arrays(
         sc, int(opts.get("points", 64)), opts.get("spins"), settings, keep_reference=keep, warn=False
@@ -169,13 +169,14 @@ def _tracking(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tup
 
 def _exponents(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
     """Frozen (the paper's eq:mat) and true (time-invariant body-frame) exponents at both
-    equilibria (eq:des, eq:anti), from :mod:`pdav.analysis.linearize` and :mod:`pdav.analysis.floquet`.
+    equilibria (eq:des, eq:anti), from :mod:`pdav.analysis.linear.linearize` and
+    :mod:`pdav.analysis.linear.floquet`.
 
     These linearize eq:cld, which depends on the gains and the spin only: the model
     mismatch parameters do not enter (use the convergence analysis for those).
     """
-    from pdav.analysis.floquet import true_linearization
-    from pdav.analysis.linearize import frozen_eigen
+    from pdav.analysis.linear.floquet import true_linearization
+    from pdav.analysis.linear.linearize import frozen_eigen
     from pdav.model.equilibria import equilibrium
 
     out: dict[str, float] = {}
@@ -358,7 +359,7 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
 
 def _check_size(spec: SweepSpec) -> None:
     """Refuse, before any work, a grid or per-point batch this machine cannot compute."""
-    from pdav.analysis.basin import check_batch_size
+    from pdav.analysis.flows.basin import check_batch_size
     from pdav.model.params import MAX_STEPS
 
     if spec.n_points > 10_000_000:

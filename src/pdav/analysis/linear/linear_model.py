@@ -6,13 +6,13 @@ eq:cle in one of two charts (docs/linear_models.md):
 ``frame="frozen"``
     The paper's eq:mat at ``t = 0``: ``x = (xi, dw)``, ``R = exp(S(xi)) R_e``, ``xi``
     (rad) an *inertial* rotation vector, ``omega = omega_e + dw`` (rad/s, body). ``A`` is
-    :func:`pdav.analysis.linearize.paper_A` (rounding residues removed as in
-    :func:`~pdav.analysis.linearize.frozen_eigen`), so its poles are the paper's frozen
+    :func:`pdav.analysis.linear.linearize.paper_A` (rounding residues removed as in
+    :func:`~pdav.analysis.linear.linearize.frozen_eigen`), so its poles are the paper's frozen
     eigenvalues. Along the spinning equilibrium this ``A`` is periodic; its eigenvalues are
     not the characteristic exponents.
 ``frame="body"``
     The time-invariant linearization in the co-rotating body chart of
-    :func:`pdav.analysis.floquet.perturb`: ``R = R_e(t) exp(S(eta))`` (``eta`` rad, body),
+    :func:`pdav.analysis.linear.floquet.perturb`: ``R = R_e(t) exp(S(eta))`` (``eta`` rad, body),
     ``omega = omega_e + dw``. Its poles are the true exponents (``-Lambda/eta`` x2,
     ``-gamma`` x3 and the symmetry's 0 at the desired equilibrium).
 
@@ -25,7 +25,7 @@ angle, so rad to first order; ``e_q3 = 0`` identically because ``e_q`` is normal
 omega - R^T R_d omega_d`` (eq:eo, rad/s), the spin error. ``D = 0``.
 
 Every matrix comes from ``jax.jacfwd`` of pdav's own code: ``A`` (frozen) from eq:mat as
-implemented in :func:`~pdav.analysis.linearize.paper_A` (which equals the autodiff Jacobian
+implemented in :func:`~pdav.analysis.linear.linearize.paper_A` (which equals the autodiff Jacobian
 of eq:cld, tests/test_linearize.py); ``A`` (body) from the plant :func:`pdav.model.plant.
 omega_dot` driven by :func:`pdav.model.control.control_torque` (:func:`broken_loop`); ``B``
 from ``omega_dot`` in ``u``; ``C`` from :func:`pdav.model.control.errors`.
@@ -88,7 +88,7 @@ def _chart(eq: Equilibrium, body: Array, x: Array) -> tuple[Array, Array, Array]
     """``(R, omega, rot_dot)`` of chart coordinates ``x`` at ``t = 0``.
 
     ``body`` (a traced boolean, so that one compilation serves both charts) selects the
-    frame. ``frame="body"`` is the chart of :func:`pdav.analysis.floquet.perturb`; ``rot_dot`` is
+    frame. ``frame="body"`` is the chart of :func:`pdav.analysis.linear.floquet.perturb`; ``rot_dot`` is
     ``eta_dot`` of ``R_dot = R S(omega)`` in it (as in floquet's ``_true_A``): ``exp(S(eta))^-1
     d/dt exp(S(eta)) = S(omega - exp(S(eta))^T omega_e)``, solved by ``dexp^-1``.
     ``frame="frozen"`` is eq:delR/eq:delo; its ``rot_dot`` is not used (the paper's ``xi``
@@ -195,7 +195,7 @@ def broken_loop(eq: Equilibrium, scenario: Scenario, frame: str = "body") -> Bro
 
 def _clean(m: np.ndarray, scale: float) -> np.ndarray:
     """Entries below ``1e-12 scale`` set to zero: the rounding residues of ``exp(pi S(e1))``
-    (``sin(pi) * 1e6``), for the reason given in :func:`pdav.analysis.linearize.clean`."""
+    (``sin(pi) * 1e6``), for the reason given in :func:`pdav.analysis.linear.linearize.clean`."""
     return np.where(np.abs(m) < 1e-12 * scale, 0.0, m)
 
 
@@ -296,7 +296,7 @@ def linear_model(
             raise ParameterError(
                 "frame", frame, "eq:mat assumes the controller's model is the plant; use frame='body'"
             )
-        from pdav.analysis.linearize import clean, paper_A
+        from pdav.analysis.linear.linearize import clean, paper_A
 
         A = clean(np.asarray(paper_A(eq.R, eq.omega, eq.ref_state, eq.gains)))  # eq:mat
         # the xi row of eq:mat (eq:Ddelqint_3) is kinematics and holds no torque

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdav.analysis.sampled_summary import SampledSummary, sampled_summary
+from pdav.analysis.sampled.sampled_summary import SampledSummary, sampled_summary
 from pdav.errors import ParameterError
 from pdav.model.params import Scenario
 

@@ -1,9 +1,10 @@
 """What ``pdav linearize`` computes at one equilibrium, as one result object.
 
-:func:`linearize_report` evaluates the paper's frozen eq:mat (:func:`pdav.analysis.linearize.frozen_eigen`),
+:func:`linearize_report` evaluates the paper's frozen eq:mat
+(:func:`pdav.analysis.linear.linearize.frozen_eigen`),
 checks it against automatic differentiation, and computes the true exponents of the spinning
 equilibrium two ways (time-invariant linearization in body coordinates and Floquet
-multipliers over one spin period, :mod:`pdav.analysis.floquet`). ``to_dict()`` is exactly
+multipliers over one spin period, :mod:`pdav.analysis.linear.floquet`). ``to_dict()`` is exactly
 the ``--json`` object of ``pdav linearize``.
 """
 
@@ -54,12 +55,12 @@ def multiplier_error(multipliers, exponents_t) -> float:
 class LinearizeReport:
     """Frozen (paper) against true eigen-structure of one equilibrium (rates in 1/s).
 
-    ``frozen``: :class:`pdav.analysis.linearize.EigenStructure` of eq:mat at ``t = 0``;
-    ``body`` / ``inertial``: :class:`pdav.analysis.floquet.TrueLinearization`; ``floquet``:
-    :class:`pdav.analysis.floquet.Floquet` (``None`` when not asked for: its ``to_dict()``
+    ``frozen``: :class:`pdav.analysis.linear.linearize.EigenStructure` of eq:mat at ``t = 0``;
+    ``body`` / ``inertial``: :class:`pdav.analysis.linear.floquet.TrueLinearization`; ``floquet``:
+    :class:`pdav.analysis.linear.floquet.Floquet` (``None`` when not asked for: its ``to_dict()``
     values are then ``None`` with a note); ``jacobian``: the printed A against autodiff;
     ``closed_form``: the true exponents in closed form
-    (:func:`pdav.analysis.floquet.closed_form_exponents`), a check on ``body``.
+    (:func:`pdav.analysis.linear.floquet.closed_form_exponents`), a check on ``body``.
     """
 
     which: str
@@ -70,7 +71,7 @@ class LinearizeReport:
     floquet: Any
     jacobian: Any
     multiplier_vs_body_rel_error: float
-    #: ``frame -> LinearModel`` (:func:`pdav.analysis.linear_model.linear_model`): x_dot = A x + B d,
+    #: ``frame -> LinearModel`` (:func:`pdav.analysis.linear.linear_model.linear_model`): x_dot = A x + B d,
     #: y = C x + D d in the frozen and the body chart
     state_space: Any = None
     closed_form: Any = None  # np.ndarray of the closed-form exponents, paper order
@@ -183,9 +184,9 @@ def linearize_report(
     ``with_floquet=False`` skips the monodromy (a JAX compilation through the integrator,
     seconds per process); the true exponents are still checked against their closed form.
     """
-    from pdav.analysis.floquet import closed_form_exponents, floquet, true_linearization
-    from pdav.analysis.linear_model import linear_model
-    from pdav.analysis.linearize import frozen_eigen, jacobian_check
+    from pdav.analysis.linear.floquet import closed_form_exponents, floquet, true_linearization
+    from pdav.analysis.linear.linear_model import linear_model
+    from pdav.analysis.linear.linearize import frozen_eigen, jacobian_check
     from pdav.model.equilibria import equilibrium
 
     eq = equilibrium(scenario, which, spin=spin)

@@ -1,7 +1,7 @@
 """Stability margins of the PDAV loop broken at the plant input (issue 15 item 3).
 
 The loop (docs/linear_models.md, Sec. 3). At the desired equilibrium, in the co-rotating
-body chart of :func:`pdav.analysis.linear_model.broken_loop`, the plant eq:eom with the
+body chart of :func:`pdav.analysis.linear.linear_model.broken_loop`, the plant eq:eom with the
 torque as its input is ``x_dot = A_p x + B_p u`` and the control law eq:u, which has no
 state of its own, is the static state feedback ``u = K x``; both come from ``jax.jacfwd``
 of pdav's plant and control law. Broken at the plant input the loop transfer is
@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from pdav.analysis.linear_model import broken_loop
+from pdav.analysis.linear.linear_model import broken_loop
 from pdav.errors import ParameterError
 from pdav.integrate.lie_rk import rkmk4_step
 from pdav.model import plant as plant_mod
@@ -518,7 +518,7 @@ def _field(eq: Equilibrium, plant, model, u_eq, p: Perturbation):
 
 
 def _flow(eq, plant, model, u_eq, p, x0, h, n_samples, steps_per_sample):
-    from pdav.analysis.floquet import coordinates, perturb
+    from pdav.analysis.linear.floquet import coordinates, perturb
 
     f = _field(eq, plant, model, u_eq, p)
     R0, w0 = perturb(eq, x0, "body")
@@ -555,7 +555,7 @@ def perturbed_flows(
     """Nonlinear closed loop near the desired equilibrium with ``F`` at the plant input.
 
     One run per perturbation in ``ps``, all from body-chart coordinates ``x0``
-    (:func:`pdav.analysis.floquet.perturb`) with ``z = 0``; returns the sample times (s)
+    (:func:`pdav.analysis.linear.floquet.perturb`) with ``z = 0``; returns the sample times (s)
     and the body-chart coordinates there (len(ps), n_samples, 6). pdav's plant
     (:func:`pdav.model.plant.omega_dot`) and control law
     (:func:`pdav.model.control.control_torque`), the constant reference of Sec. eig, RKMK4

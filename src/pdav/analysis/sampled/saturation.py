@@ -11,7 +11,7 @@ bracket the answer are reported, so the assumption can be seen to hold there.
 :func:`noise_effect`: the pointing error (max and RMS over the final hold, degrees) for a
 list of gyro noise densities, same seed, everything else as in the scenario. With
 ``steady=True`` only the hold is simulated, from the desired equilibrium with the reference
-held at ``R_d = I`` (:func:`pdav.analysis.basin.basin_scenario`): the noise alone, without the
+held at ``R_d = I`` (:func:`pdav.analysis.flows.basin.basin_scenario`): the noise alone, without the
 manoeuvre's transient, at a ninth of the cost for the paper's manoeuvre.
 """
 
@@ -161,7 +161,7 @@ class NoiseEffect:
     """Pointing error (deg) against gyro noise density (rad/s/sqrt(Hz)) over the final
     ``hold_s`` seconds of the manoeuvre: ``max_deg`` and ``rms_deg`` per density, and the
     Hann-windowed amplitude spectrum of ``Psi`` there (``psi_spectrum``, density x
-    ``freq_hz``; :func:`pdav.analysis.metrics.amplitude_spectrum`)."""
+    ``freq_hz``; :func:`pdav.analysis.tracking.metrics.amplitude_spectrum`)."""
 
     densities: np.ndarray
     max_deg: np.ndarray
@@ -206,14 +206,14 @@ def noise_effect(
     base = sc.sensors if sc.sensors is not None else Sensors()
     hold = sc.reference.hold
     if steady:
-        from pdav.analysis.basin import basin_scenario
+        from pdav.analysis.flows.basin import basin_scenario
 
         sc = basin_scenario(sc, hold)
         on_target = dataclasses.replace(
             sc.initial, rotation_vector=(0.0, 0.0, 0.0), omega=(0.0, 0.0, sc.reference.spin)
         )
         sc = dataclasses.replace(sc, initial=on_target)
-    from pdav.analysis.metrics import amplitude_spectrum
+    from pdav.analysis.tracking.metrics import amplitude_spectrum
 
     mx, rms, spec = np.zeros(d.size), np.zeros(d.size), []
     freq = np.zeros(0)

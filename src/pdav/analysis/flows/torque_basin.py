@@ -3,12 +3,12 @@
 
 :func:`torque_basin` starts the *sampled* loop (:mod:`pdav.integrate.sampled`, run by
 :func:`pdav.integrate.sampled_batch.simulate_sampled_batch`) from the initial attitudes of the
-continuous basin map (:mod:`pdav.analysis.basin`: a Fibonacci lattice of pointing directions
+continuous basin map (:mod:`pdav.analysis.flows.basin`: a Fibonacci lattice of pointing directions
 ``q(0)`` on ``S^2``, ``R(0)`` the shortest arc from ``e3``, ``omega(0) = spin_d e3``, the
-reference held at ``R_d = I`` by :func:`pdav.analysis.basin.basin_scenario`) once per torque
+reference held at ``R_d = I`` by :func:`pdav.analysis.flows.basin.basin_scenario`) once per torque
 limit, and reports the fraction that converge.
 
-Converged, as in the continuous map (:func:`pdav.analysis.basin.convergence_map`): the eq:dmet
+Converged, as in the continuous map (:func:`pdav.analysis.flows.basin.convergence_map`): the eq:dmet
 distance ``d = Psi + |omega - omega_d|`` to the desired state is below ``tol`` at the horizon,
 here evaluated at the last recorded sample ``t_N = N T`` (``N = ceil(horizon / T)``; the run
 ends on a sample). A run whose state stops being finite counts as not converged.
@@ -16,9 +16,9 @@ ends on a sample). A run whose state stops being finite counts as not converged.
 The loop: the scenario's ``[implementation]`` (rate and delay) and the lag and rate limit of
 its ``[actuator]``, with the torque limit replaced by each limit tried; the sensors are ideal
 (noise and bias off), so that the map isolates the torque limit
-(:func:`pdav.analysis.saturation.noise_effect` covers the gyro). Without an
+(:func:`pdav.analysis.sampled.saturation.noise_effect` covers the gyro). Without an
 ``[implementation]`` section the rate is :data:`RATE_FACTOR` times the critical
-zero-order-hold rate (:func:`pdav.analysis.sampling.critical_sample_rate`), so the sampled
+zero-order-hold rate (:func:`pdav.analysis.sampled.sampling.critical_sample_rate`), so the sampled
 loop is well inside its stable range and the map shows the limit, not the rate.
 
 What holds exactly, whatever the dynamics: a run whose unlimited commands stay within a limit
@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from pdav.analysis.basin import basin_scenario, basin_states, desired_state, fibonacci_sphere
+from pdav.analysis.flows.basin import basin_scenario, basin_states, desired_state, fibonacci_sphere
 from pdav.errors import ParameterError
 from pdav.model.implementation import Actuator, Implementation
 from pdav.model.params import Scenario
@@ -91,9 +91,9 @@ H_LAG = 0.2
 
 def sampled_steps(sc: Scenario, impl: Implementation) -> int:
     """RKMK4 steps per period of ``impl`` for simulations of ``sc``: ``h max_rate <= H_RATE``
-    (:meth:`pdav.analysis.sampling.LoopPoint.max_rate`: spin, gains, gravity) and ``h w_b <=
+    (:meth:`pdav.analysis.sampled.sampling.LoopPoint.max_rate`: spin, gains, gravity) and ``h w_b <=
     H_LAG`` with the scenario's lag, at least 4."""
-    from pdav.analysis.sampling import loop_point
+    from pdav.analysis.sampled.sampling import loop_point
 
     pt = loop_point(sc, sample_rate=impl.sample_rate, delay=impl.delay)
     n = math.ceil(pt.period * pt.max_rate() / H_RATE)
@@ -252,7 +252,7 @@ def _rate(sc: Scenario, sample_rate: float | None) -> tuple[Implementation, str,
         return Implementation(sample_rate=sample_rate, delay=delay), "given", math.nan
     if sc.implementation is not None:
         return sc.implementation, "scenario", math.nan
-    from pdav.analysis.sampling import critical_sample_rate, loop_point
+    from pdav.analysis.sampled.sampling import critical_sample_rate, loop_point
 
     crit = critical_sample_rate(loop_point(sc, sample_rate=1.0, delay=0.0))
     if not (math.isfinite(crit) and crit > 0.0):

@@ -8,7 +8,7 @@ scenario sections then override that file's, key by key.
 
 :func:`draw_sample` builds the vehicle of sample ``i`` from its own generator
 (:func:`pdav.model.dispersions.sample_rng`), redrawing unphysical ones (counted). Running
-and statistics: :mod:`pdav.analysis.montecarlo`.
+and statistics: :mod:`pdav.analysis.robustness.montecarlo`.
 """
 
 from __future__ import annotations

@@ -5,11 +5,11 @@ constant (:func:`manifold_scenario`):
 
 - :func:`saddle_points` samples the local stable eigenspace of the antipodal saddle per
   eq:elocs. ``method="paper"`` uses the frozen eigenvectors of eq:mat
-  (:func:`pdav.analysis.linearize.frozen_eigen`): ``v1``, ``v5`` and either ``v4`` (the stable real
+  (:func:`pdav.analysis.linear.linearize.frozen_eigen`): ``v1``, ``v5`` and either ``v4`` (the stable real
   spin mode, ``lambda_4 = -gamma``, the default) or the printed ``v3`` (``lambda_3 = 0``,
   ``v3 = e3``; docs/design.md item 4). ``method="true"`` is pdav's own: the same point with its
   component in the unstable subspace of the *true* time-invariant linearization
-  (:func:`pdav.analysis.floquet.true_linearization`) removed, i.e. the spectral projection onto
+  (:func:`pdav.analysis.linear.floquet.true_linearization`) removed, i.e. the spectral projection onto
   ``E^s + E^c`` along ``E^u``, so both methods share ``epsilon``, ``sigma`` and the theta
   grid. (``E^c`` is the neutral turn about the pointing axis: moving along it goes to
   another member of the family of relative equilibria, which has the same stable set.)
@@ -49,8 +49,8 @@ import numpy as np
 import scipy.linalg
 
 from pdav import so3
-from pdav.analysis.floquet import true_linearization
-from pdav.analysis.linearize import frozen_eigen
+from pdav.analysis.linear.floquet import true_linearization
+from pdav.analysis.linear.linearize import frozen_eigen
 from pdav.errors import IntegrationError, ParameterError
 from pdav.integrate.batch import dmet
 from pdav.model.closed_loop import LoopArrays, loop_arrays
@@ -940,13 +940,13 @@ def refine_points(
 
     Unknowns: the two coordinates ``a`` of the correction ``x0 + Q_u a`` in the true
     unstable subspace; equations: the unstable coordinates of the state at ``horizon``
-    (s) in the co-rotating chart (:func:`pdav.analysis.floquet.coordinates`) vanish. The Jacobian is
+    (s) in the co-rotating chart (:func:`pdav.analysis.linear.floquet.coordinates`) vanish. The Jacobian is
     the linear one, ``C_u expm(A T) Q_u`` (a chord iteration; the flow within 1e-6 of the
     saddle is linear to ~1e-6 and the integrator's to ``(h lambda)^2``). What it can reach
     is bounded by how finely ``omega`` near 1000 rad/s can be represented (see
     :func:`precision_limit`).
     """
-    from pdav.analysis.floquet import coordinates
+    from pdav.analysis.linear.floquet import coordinates
 
     if pts.equilibrium != "antipodal":
         raise ParameterError("points", pts.equilibrium, "shooting applies to the antipodal saddle only")

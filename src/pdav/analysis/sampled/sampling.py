@@ -4,7 +4,7 @@ The sampled loop (:mod:`pdav.integrate.sampled`) keeps the spinning equilibrium:
 command is the constant body torque ``u_e`` (zero for the paper's plant), and a constant held
 in the body is what the zero-order hold gives. The body turns ``omega_d T`` per sample, so
 in inertial coordinates the one-sample map changes from sample to sample; in the body chart
-``R = R_e(t) exp(S(eta))``, ``omega = omega_e + dw`` (:func:`pdav.analysis.floquet.perturb`)
+``R = R_e(t) exp(S(eta))``, ``omega = omega_e + dw`` (:func:`pdav.analysis.linear.floquet.perturb`)
 it does not, because the loop is invariant under ``R -> Rz(a) R`` (DESIGN item 7). The state
 of the map at ``t_k`` is ``x = (eta, dw, buffer, z)``: the commands in flight (a delay of
 ``n T + f`` needs ``ceil(delay / T)`` of them) and the actuator lag (3 states, if any).
@@ -26,7 +26,7 @@ the integrator's error (about 1e-10). ``eta_3`` (a turn about the pointing axis)
 to itself exactly, the neutral eigenvalue 1 of the symmetry: it is removed (row and column)
 and the spectral radius of the rest decides stability. What does differ is a hold written
 in the wrong frame: the frozen plant (eq:mat's chart, ``xi`` inertial, ``dw`` body, frozen
-at ``t = 0``; closed by the same gain it is :func:`pdav.analysis.floquet.full_A`) lacks the
+at ``t = 0``; closed by the same gain it is :func:`pdav.analysis.linear.floquet.full_A`) lacks the
 chart's rotation ``-S(omega_e) eta``: it holds the torque in a frame that does not turn
 with the body, which turns ``omega_d T`` per sample (0.7 rad at the paper's critical
 rate). Its ZOH (:func:`frozen_zoh_jacobian`) gives a critical rate 3.7 times too high for
@@ -423,7 +423,7 @@ def frozen_zoh_jacobian(pt: LoopPoint, method: str = "control") -> np.ndarray:
     """The naive discretization: ZOH of the frozen plant (no ``-S(omega_e) eta`` term).
 
     In eq:mat's coordinates at ``t = 0`` (``xi`` inertial, ``dw`` body; closed by ``K`` this
-    is :func:`pdav.analysis.floquet.full_A`, a test checks it) the attitude row is
+    is :func:`pdav.analysis.linear.floquet.full_A`, a test checks it) the attitude row is
     ``xi_dot = R dw`` with ``R`` frozen at ``I``: the frame in which the torque is held does
     not turn with the body. Not a correct model of the sampled loop; it shows what is lost.
     """
@@ -683,7 +683,7 @@ class SamplingResult:
 
 
 def _nutation_hz(sc: Scenario, spin: float) -> float:
-    from pdav.analysis.frequency import nutation_estimate
+    from pdav.analysis.linear.frequency import nutation_estimate
 
     return float(nutation_estimate(sc, spin).nutation_hz)
 

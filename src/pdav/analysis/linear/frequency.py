@@ -26,8 +26,9 @@ approximation can be compared with the full linear solution ``expm(A t) x0`` of 
    by ``sin(theta)``, singular at the equilibrium itself, but not its frequency).
 
 Measurement (:func:`measure`): Hann-windowed one-sided amplitude spectra
-(:func:`pdav.analysis.metrics.amplitude_spectrum`), resolution ``fs / N`` stated with each, peaks
-refined below the bin by the Hann three-bin interpolation of :func:`pdav.analysis.metrics.find_peaks`.
+(:func:`pdav.analysis.tracking.metrics.amplitude_spectrum`), resolution ``fs / N`` stated with each, peaks
+refined below the bin by the Hann three-bin interpolation of
+:func:`pdav.analysis.tracking.metrics.find_peaks`.
 Besides the issue's signals it measures theta_dot with psi's sign reversed (the reading
 that puts a doublet at ``2 omega_d / (2 pi)``) and high-pass filtered Euler rates, so the
 manoeuvre's low-frequency content cannot hide small lines. Euler convention: 3-1-3,
@@ -44,8 +45,8 @@ import numpy as np
 import scipy.linalg
 
 from pdav._results import Result
-from pdav.analysis.linearize import EigenStructure, frozen_eigen
-from pdav.analysis.metrics import (
+from pdav.analysis.linear.linearize import EigenStructure, frozen_eigen
+from pdav.analysis.tracking.metrics import (
     EULER_MIN_THETA_DEG,
     LINE_FLOOR_RATIO,
     SpectralPeak,
@@ -106,7 +107,7 @@ class NutationEstimate(Result):
     nutation_hz: float
     precession_hz: float
     difference_hz: float
-    eigen: EigenStructure  # pdav.analysis.linearize.frozen_eigen at eq:des
+    eigen: EigenStructure  # pdav.analysis.linear.linearize.frozen_eigen at eq:des
 
 
 def _frozen(sc: Scenario, spin: float | None) -> tuple[float, EigenStructure]:
@@ -360,7 +361,7 @@ def measured_signals(res: SimulationResult, *, highpass_hz: float = 20.0) -> dic
     """``name -> (t, x, description)`` for every signal :func:`measure` analyses.
 
     Euler rates are taken over the longest run with theta above
-    :data:`pdav.analysis.metrics.EULER_MIN_THETA_DEG` (phi_dot divides by sin(theta)).
+    :data:`pdav.analysis.tracking.metrics.EULER_MIN_THETA_DEG` (phi_dot divides by sin(theta)).
     """
     fs = res.scenario.integrator.sample_rate
     eul = res.euler

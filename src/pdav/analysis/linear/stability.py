@@ -1,9 +1,9 @@
 """Frozen against true exponents over the spin ``omega_d``, checked by the nonlinear flow.
 
 For each spin and each equilibrium of eq:cle the sweep records the paper's frozen
-eigenvalues (:func:`pdav.analysis.linearize.frozen_eigen`), the true exponents of the
-time-invariant body-frame linearization (:func:`pdav.analysis.floquet.true_linearization`),
-optionally the Floquet exponents (:func:`pdav.analysis.floquet.floquet`), and a measured rate of the
+eigenvalues (:func:`pdav.analysis.linear.linearize.frozen_eigen`), the true exponents of the
+time-invariant body-frame linearization (:func:`pdav.analysis.linear.floquet.true_linearization`),
+optionally the Floquet exponents (:func:`pdav.analysis.linear.floquet.floquet`), and a measured rate of the
 nonlinear closed loop: a perturbation of ``1e-7`` rad (less at the saddle) along the frozen
 analysis's least stable admissible mode is integrated (RKMK4) and the slope of ``log`` of the pointing error
 ``angle(q, q_e)`` is fitted. Where the frozen analysis predicts an instability and the
@@ -24,8 +24,8 @@ import numpy as np
 import xarray as xr
 
 from pdav import so3
-from pdav.analysis.floquet import closed_loop_field, floquet, true_linearization
-from pdav.analysis.linearize import frozen_eigen
+from pdav.analysis.linear.floquet import closed_loop_field, floquet, true_linearization
+from pdav.analysis.linear.linearize import frozen_eigen
 from pdav.errors import ParameterError
 from pdav.integrate import sample_flow
 from pdav.model.equilibria import EQUILIBRIA, Equilibrium, equilibrium

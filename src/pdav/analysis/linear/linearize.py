@@ -9,7 +9,7 @@ eq:cld) with ``jax.jacfwd``. Both work at any state and reference, not only at e
 
 :func:`frozen_eigen` gives the eigen-structure of ``A`` frozen at an equilibrium (what the
 paper prints, Sec. des and Sec. anti); the true exponents of the spinning equilibria are in
-:mod:`pdav.analysis.floquet`.
+:mod:`pdav.analysis.linear.floquet`.
 """
 
 from __future__ import annotations
@@ -153,8 +153,8 @@ def autodiff_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArr
       for every ``xi`` in R^3 (the closed loop depends on all of ``R``, not only on ``q``).
 
     ``jax.jacfwd`` over the six directions assembles the matrix. The Jacobian of the full
-    SO(3) x R^3 flow in the same chart is :func:`pdav.analysis.floquet.full_A`; the true exponents
-    come from the time-invariant charts of :mod:`pdav.analysis.floquet`.
+    SO(3) x R^3 flow in the same chart is :func:`pdav.analysis.linear.floquet.full_A`; the true exponents
+    come from the time-invariant charts of :mod:`pdav.analysis.linear.floquet`.
     """
 
     def field(x):
@@ -388,7 +388,7 @@ def frozen_eigen(eq: Equilibrium) -> EigenStructure:
     the paper's argument that ``lambda_3 = 0`` (``v3 = e3``, xi along ``q``) does not partake.
 
     This is the *frozen* analysis: ``A`` is evaluated at ``t = 0`` while the body spins, so
-    these are not the characteristic exponents (see :mod:`pdav.analysis.floquet`). In particular the
+    these are not the characteristic exponents (see :mod:`pdav.analysis.linear.floquet`). In particular the
     frozen stable subspace of the antipodal saddle (``Re v1, Im v1, v4``) is not the true
     one: ``v1`` has a component along the true unstable modes, and the nonlinear flow
     started along it leaves the saddle. For the tangent of the true stable manifold use

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdav import so3
-from pdav.analysis.linear_model import INPUT_NAMES, OUTPUT_NAMES
+from pdav.analysis.linear.linear_model import INPUT_NAMES, OUTPUT_NAMES
 from pdav.model import plant as plant_mod
 from pdav.model.closed_loop import LoopArrays, loop_arrays
 from pdav.model.control import control_torque, errors
@@ -71,7 +71,7 @@ def closed_loop_system(scenario: Scenario, name: str = "pdav_closed_loop"):
     ``R^T R`` constant in exact arithmetic); pdav's own integrators stay on SO(3) to rounding.
 
     Inputs ``d1, d2, d3``: torque disturbance at the plant input (N m, body). Outputs as in
-    :func:`pdav.analysis.linear_model.linear_model`: ``e_q1, e_q2`` (body components of
+    :func:`pdav.analysis.linear.linear_model.linear_model`: ``e_q1, e_q2`` (body components of
     eq:eq, dimensionless) and ``e_omega3`` (eq:eo, rad/s). Initial state for a scenario:
     ``state_vector(*pdav.integrate.simulate.initial_state(scenario))``.
     """

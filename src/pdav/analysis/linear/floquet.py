@@ -45,7 +45,7 @@ from jax import Array
 
 from pdav import so3
 from pdav._results import Result
-from pdav.analysis.linearize import classify, clean, paper_order, real_stable_basis
+from pdav.analysis.linear.linearize import classify, clean, paper_order, real_stable_basis
 from pdav.errors import ParameterError
 from pdav.integrate import sample_flow
 from pdav.model.control import commanded_omega_dot, errors
@@ -154,11 +154,11 @@ def _true_A(eq: Equilibrium, frame: str) -> Array:
 def full_A(R: Array, omega: Array, ref_state, gains) -> Array:
     """Jacobian of eq:cld on SO(3) x R^3 in the paper's chart ``R(eps) = exp(eps S(xi)) R``.
 
-    Same ``dw`` rows as :func:`pdav.analysis.linearize.autodiff_A`; the ``xi`` rows are the variation
+    Same ``dw`` rows as :func:`pdav.analysis.linear.linearize.autodiff_A`; the ``xi`` rows are the variation
     of ``R_dot = R S(omega)`` itself, ``xi_dot = R dw`` (no tangency constraint). At an
     equilibrium this is the periodic ``A(t)`` at ``t = 0`` of the full system.
     """
-    from pdav.analysis.linearize import _omega_rate
+    from pdav.analysis.linear.linearize import _omega_rate
 
     def field(x):
         xi, dw = x[:3], x[3:]

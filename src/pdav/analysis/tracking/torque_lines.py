@@ -60,7 +60,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdav import so3
-from pdav.analysis.metrics import amplitude_spectrum, find_peaks
+from pdav.analysis.tracking.metrics import amplitude_spectrum, find_peaks
 from pdav.errors import ParameterError
 from pdav.integrate.simulate import SimulationResult
 from pdav.model.mismatch import Mismatch, apply_mismatch, inplane_asymmetry, model_plant

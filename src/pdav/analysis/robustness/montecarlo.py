@@ -1,6 +1,6 @@
 """Monte Carlo robustness: the probability that an uncertain vehicle meets its specification.
 
-The campaign (the file, the dispersions, the drawing) is :mod:`pdav.analysis.campaign`;
+The campaign (the file, the dispersions, the drawing) is :mod:`pdav.analysis.robustness.campaign`;
 semantics in ``docs/montecarlo.md``. :func:`run_montecarlo` draws ``samples`` vehicles
 (sample ``i`` from its own generator, so the numbers do not depend on chunking, worker
 count or scheduler), runs each through the sampled loop
@@ -10,7 +10,7 @@ metrics (:func:`evaluate_scenarios`) and checks them against the specification. 
 ``chunk_samples`` samples are the unit of work (one Dask task each) and of resumption:
 each is written to ``OUT/chunks/chunk_NNNNN.nc`` with the digest of the campaign
 (everything but the sample count, so campaigns of different lengths share chunks) and a
-SHA-256 of its values (:func:`pdav.analysis.sweep.chunk_checksum`); a rerun loads the
+SHA-256 of its values (:func:`pdav.analysis.robustness.sweep.chunk_checksum`); a rerun loads the
 chunks that verify and recomputes those that do not.
 
 Statistics: the pass probability with its Wilson score interval (:func:`wilson_interval`),
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from pdav.analysis.campaign import (
+from pdav.analysis.robustness.campaign import (
     MAX_REDRAWS,
     Campaign,
     DrawnSample,
@@ -43,7 +43,7 @@ from pdav.analysis.campaign import (
     load_campaign,
     parse_campaign,
 )
-from pdav.analysis.sweep import BadChunkError, chunk_checksum, load_chunk, load_chunks
+from pdav.analysis.robustness.sweep import BadChunkError, chunk_checksum, load_chunk, load_chunks
 from pdav.errors import IntegrationError, ParameterError, PdavError
 from pdav.io.scenario import scenario_toml
 from pdav.model.dispersions import Specification
@@ -304,7 +304,7 @@ def _chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Data
 
 
 def _load_chunk(path: Path, digest: str, indices: tuple[int, ...]) -> xr.Dataset | None:
-    """The verified chunk at ``path`` (:func:`pdav.analysis.sweep.load_chunk`), ``None`` if
+    """The verified chunk at ``path`` (:func:`pdav.analysis.robustness.sweep.load_chunk`), ``None`` if
     absent or of a shorter campaign; the first samples of a longer campaign's chunk."""
     ds = load_chunk(path, digest, "campaign (digest differs)")
     if ds is None:
@@ -617,7 +617,7 @@ def worst_scenario_toml(res: MonteCarloResult, j: int) -> str:
         f"utilisation {d['utilisation']:.6g} ({'passed' if d['passed'] else 'FAILED'}); "
         f"max Psi% {d['metrics']['pointing_error_percent']:.6g} %, spin error "
         f"{d['metrics']['spin_error']:.6g} rad/s, peak torque {d['metrics']['torque']} N m\n"
-        f"reproduce: pdav.analysis.montecarlo.evaluate_scenarios([load_scenario(this file)], "
+        f"reproduce: pdav.analysis.robustness.montecarlo.evaluate_scenarios([load_scenario(this file)], "
         f"duration={camp.duration!r}, steps_per_sample={camp.steps_per_sample!r}, specification=...)"
     )
     return scenario_toml(draw_sample(camp, i).scenario, header)

@@ -1,7 +1,7 @@
 """The summary of one run of the sampled loop: what ``pdav simulate`` reports for a
 scenario with an ``[implementation]`` section (issue 14).
 
-The metrics are the tracking case's (:class:`pdav.analysis.metrics.TrackingSummary`), taken
+The metrics are the tracking case's (:class:`pdav.analysis.tracking.metrics.TrackingSummary`), taken
 at the sample instants ``t_k`` where the controller reads the state (the continuous run
 takes them at every integration step): the pointing error ``Psi% = 100 Psi / 2``, the spin
 error ``|e_omega3|``, the torque on the body (after delay, actuator lag and saturation) and

@@ -1,13 +1,13 @@
 """What ``pdav frequency`` computes for one scenario, as one result object.
 
 :func:`frequency_report` runs (or reuses) the tracking simulation, measures every signal's
-lines (:func:`pdav.analysis.frequency.measure`), evaluates the paper's estimate eq:freqest
+lines (:func:`pdav.analysis.linear.frequency.measure`), evaluates the paper's estimate eq:freqest
 and its derivation, and compares the torque with the analytic torque lines
-(:func:`pdav.analysis.torque_lines.compare_with_simulation`). The result is a
+(:func:`pdav.analysis.tracking.torque_lines.compare_with_simulation`). The result is a
 :class:`FrequencyReport`; its ``to_dict()`` is exactly the ``--json`` object.
 
 Which line is searched for: the paper measured 318.6454 Hz at omega_d = 1000 rad/s
-(:data:`pdav.analysis.frequency.PAPER_FFT_HZ`); at any other spin that number says nothing,
+(:data:`pdav.analysis.linear.frequency.PAPER_FFT_HZ`); at any other spin that number says nothing,
 so the line searched for is the one eq:freqest predicts for the scenario's spin.
 """
 
@@ -18,9 +18,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from pdav.analysis.frequency import NutationEstimate
-from pdav.analysis.metrics import Spectrum
-from pdav.analysis.torque_lines import TorqueComparison
+from pdav.analysis.linear.frequency import NutationEstimate
+from pdav.analysis.tracking.metrics import Spectrum
+from pdav.analysis.tracking.torque_lines import TorqueComparison
 from pdav.model.params import Scenario
 
 __all__ = ["FrequencyReport", "frequency_report", "MAIN_SIGNALS", "PAPER_SPIN"]
@@ -40,7 +40,7 @@ class FrequencyReport:
     spectra: Mapping[str, Spectrum]  # MAIN_SIGNALS first, then the extra signals
     line_hz: float  # the line searched for in every spectrum
     line_source: str  # "paper FFT at 1000 rad/s" or "eq:freqest at this spin"
-    line_by_signal: Mapping[str, Mapping[str, Any]]  # pdav.analysis.frequency.paper_line_report
+    line_by_signal: Mapping[str, Mapping[str, Any]]  # pdav.analysis.linear.frequency.paper_line_report
     torque: TorqueComparison
     controller_is_plant: bool
     duration: float  # s
@@ -52,7 +52,7 @@ class FrequencyReport:
         return self.estimate.omega_d == PAPER_SPIN
 
     def to_dict(self) -> dict[str, Any]:
-        from pdav.analysis.frequency import EULER_CONVENTION, PAPER_ESTIMATE_HZ, PAPER_FFT_HZ
+        from pdav.analysis.linear.frequency import EULER_CONVENTION, PAPER_ESTIMATE_HZ, PAPER_FFT_HZ
 
         est = self.estimate
         cmp = self.torque
@@ -123,14 +123,14 @@ def frequency_report(
     ``res``: the scenario's :class:`~pdav.integrate.simulate.SimulationResult` if the caller
     already has it (the report does), so the manoeuvre is not integrated twice.
     """
-    from pdav.analysis.frequency import (
+    from pdav.analysis.linear.frequency import (
         PAPER_FFT_HZ,
         derivation_errors,
         measure,
         nutation_estimate,
         paper_line_report,
     )
-    from pdav.analysis.torque_lines import compare_with_simulation
+    from pdav.analysis.tracking.torque_lines import compare_with_simulation
     from pdav.integrate.simulate import simulate
 
     est = nutation_estimate(sc)

@@ -1,0 +1,1 @@
+"""Robustness: Monte Carlo campaigns, stability margins, parameter sweeps."""
