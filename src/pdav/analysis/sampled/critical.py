@@ -1,0 +1,136 @@
+"""Stability boundaries of the sampled loop: the critical sample rate, the largest delay and
+the smallest actuator bandwidth, by a scan and a bisection of the spectral radius."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+from pdav.analysis.sampled.sampled_map import LoopPoint, exact_jacobian
+from pdav.analysis.sampled.zoh import frozen_zoh_jacobian, spectral_radius, zoh_jacobian
+from pdav.errors import ParameterError
+from pdav.model.implementation import MAX_DELAY_PERIODS
+
+__all__ = ["critical_sample_rate", "max_delay", "min_actuator_bandwidth"]
+
+
+def _radius_fn(kind: str) -> Callable[[LoopPoint], float]:
+    if kind == "exact":
+        return lambda pt: spectral_radius(exact_jacobian(pt)[0])
+    if kind == "zoh":
+        return lambda pt: spectral_radius(zoh_jacobian(pt, "expm"))
+    if kind == "control":
+        return lambda pt: spectral_radius(zoh_jacobian(pt, "control"))
+    if kind == "frozen":
+        return lambda pt: spectral_radius(frozen_zoh_jacobian(pt, "expm"))
+    raise ParameterError("method", kind, "must be 'exact', 'zoh', 'control' or 'frozen'")
+
+
+def _scan(radius: Callable[[float], float], start: float, step: Callable[[float], float], limit: float):
+    """``(good, bad)``: the last stable and the first unstable value of ``x = start,
+    step(start), ...`` (``bad = None`` if none is unstable before passing ``limit``);
+    ``(None, None)`` if ``start`` is unstable."""
+    if radius(start) >= 1.0:
+        return None, None
+    good, x = start, start
+    down = step(start) < start
+    while (down and x > limit) or (not down and x < limit):
+        x = step(x)
+        if radius(x) >= 1.0:
+            return good, x
+        good = x
+    return good, None
+
+
+def _boundary(
+    radius: Callable[[float], float],
+    start: float,
+    step: Callable[[float], float],
+    limit: float,
+    rtol: float,
+    fast: Callable[[float], float] | None = None,
+) -> float | None:
+    """Scan from ``start`` while stable (radius < 1), then bisect between the last stable
+    and the first unstable value to ``rtol`` (geometrically when both are positive).
+
+    ``fast``: a cheaper radius for the scan (the ZOH of the linear model, which agrees with
+    the exact map to 1e-9); the bracket it gives is confirmed with ``radius`` (else the scan
+    is redone with ``radius``) and the bisection uses ``radius`` alone. ``None`` if every
+    value up to ``limit`` is stable, NaN if ``start`` is not.
+    """
+    good, bad = _scan(fast or radius, start, step, limit)
+    if fast is not None and good is not None:
+        if radius(good) >= 1.0 or (bad is not None and radius(bad) < 1.0):
+            good, bad = _scan(radius, start, step, limit)
+    if good is None:
+        return math.nan
+    if bad is None:
+        return None
+    while abs(bad - good) > rtol * abs(good):
+        mid = math.sqrt(good * bad) if good > 0.0 and bad > 0.0 else 0.5 * (good + bad)
+        if radius(mid) >= 1.0:
+            bad = mid
+        else:
+            good = mid
+    return math.sqrt(good * bad) if good > 0.0 and bad > 0.0 else 0.5 * (good + bad)
+
+
+def _start_rate(pt: LoopPoint) -> float:
+    return 50.0 * pt.max_rate() / (2.0 * math.pi)
+
+
+def critical_sample_rate(pt: LoopPoint, method: str = "exact", rtol: float = 1e-5) -> float:
+    """The critical ZOH rate (Hz): below it the loop is unstable, above it stable.
+
+    Scans down from ``50 max_rate / (2 pi)`` by factors 0.85 until the radius reaches 1,
+    then bisects; the boundary is the highest rate with an unstable neighbour below, so
+    isolated stable islands at lower rates do not count. With a delay, the delay in seconds
+    is held fixed while the rate changes (capped at the allowed number of periods). NaN if
+    the loop is unstable even at the start rate, 0 if stable down to 1e-3 of it.
+    """
+
+    def at(kind: str) -> Callable[[float], float]:
+        r = _radius_fn(kind)
+
+        def f(fs: float) -> float:
+            d = min(pt.delay, 0.999 * MAX_DELAY_PERIODS / fs)
+            return r(dataclasses.replace(pt, sample_rate=fs, delay=d))
+
+        return f
+
+    start = _start_rate(pt)
+    fast = at("zoh") if method == "exact" else None
+    out = _boundary(at(method), start, lambda x: 0.85 * x, 1e-3 * start, rtol, fast)
+    return 0.0 if out is None else out
+
+
+def max_delay(pt: LoopPoint, method: str = "exact", rtol: float = 1e-5) -> float:
+    """The largest delay (s) with the loop stable at ``pt``'s rate and actuator (bisection
+    from zero up, in steps of T/20); ``MAX_DELAY_PERIODS T`` if stable throughout, NaN if
+    unstable without delay."""
+    T = pt.period
+
+    def at(kind: str) -> Callable[[float], float]:
+        r = _radius_fn(kind)
+        return lambda d: r(dataclasses.replace(pt, delay=d))
+
+    fast = at("zoh") if method == "exact" else None
+    top = MAX_DELAY_PERIODS * T * (1.0 - 1e-6)
+    out = _boundary(at(method), 0.0, lambda d: min(d + T / 20.0, top), top - T / 40.0, rtol, fast)
+    return top if out is None else out
+
+
+def min_actuator_bandwidth(pt: LoopPoint, method: str = "exact", rtol: float = 1e-5) -> float:
+    """The lowest lag corner (Hz) with the loop stable at ``pt``'s rate and delay; 0 if
+    stable down to 1e-4 of the start, NaN if unstable even with the start's lag, whose time
+    constant is ``T / 20`` (a corner of ``20 sample_rate / (2 pi)``, 3.2x the rate)."""
+
+    def at(kind: str) -> Callable[[float], float]:
+        r = _radius_fn(kind)
+        return lambda bw: r(dataclasses.replace(pt, bandwidth_hz=bw))
+
+    start = 20.0 * pt.sample_rate / (2.0 * math.pi)
+    fast = at("zoh") if method == "exact" else None
+    out = _boundary(at(method), start, lambda x: 0.8 * x, 1e-4 * start, rtol, fast)
+    return 0.0 if out is None else out

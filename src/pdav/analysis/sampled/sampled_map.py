@@ -1,0 +1,251 @@
+"""The exact one-sample map of the sampled loop at the desired equilibrium, and its Jacobian
+(autodiff through the RKMK4 holds of :func:`pdav.integrate.sampled.period_map`, and
+central differences as its check). Semantics: :mod:`pdav.analysis.sampled.sampling`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache, partial
+
+import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from pdav import so3
+from pdav.errors import ParameterError
+from pdav.integrate.sampled import HoldLayout, actuator_arrays, hold_layout, period_map
+from pdav.model.arrays import gain_arrays, pack_gains, pack_plant, plant_arrays
+from pdav.model.backends import numpy_backend
+from pdav.model.control import control_torque
+from pdav.model.equilibria import constant_reference
+from pdav.model.implementation import Actuator, Implementation
+from pdav.model.params import Scenario
+
+__all__ = ["LoopPoint", "loop_point", "exact_jacobian", "exact_jacobian_fd", "controller_gain"]
+
+
+_E3 = np.array([0.0, 0.0, 1.0])
+#: RKMK4 steps per period keep ``h * max rate <= _H_RATE``: RK4's relative error per step is
+#: then about ``_H_RATE^5 / 120 = 3e-11``, far below the 0.5 % the critical rate needs.
+_H_RATE = 0.02
+#: At least this many steps, so that every rate from the scan's start down to the paper's
+#: critical rate shares one step count, hence one compilation (each costs seconds).
+_MIN_STEPS = 128
+_H_LAG = 0.2
+
+
+@dataclass(frozen=True)
+class LoopPoint:
+    """One configuration of the sampled loop to linearize: the desired equilibrium at spin
+    ``spin`` (rad/s), sample rate (Hz), delay (s) and actuator lag (Hz, ``None``: ideal)."""
+
+    scenario: Scenario
+    spin: float
+    sample_rate: float
+    delay: float = 0.0
+    bandwidth_hz: float | None = None
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.sample_rate
+
+    @property
+    def implementation(self) -> Implementation:
+        return Implementation(sample_rate=self.sample_rate, delay=self.delay)
+
+    @property
+    def actuator(self) -> Actuator | None:
+        return None if self.bandwidth_hz is None else Actuator(bandwidth_hz=self.bandwidth_hz)
+
+    def max_rate(self) -> float:
+        """The fastest rate of the loop without the lag (1/s): spin, gains, gravity."""
+        g = self.scenario.gains
+        p = self.scenario.plant
+        pend = math.sqrt(abs(p.mass * p.gravity * p.arm) / float(np.min(np.linalg.eigvalsh(p.J))))
+        return max(abs(self.spin), g.gamma, g.Lambda / g.eta, pend, 1.0)
+
+    def steps(self) -> int:
+        """RKMK4 steps per period (a power of two, so few distinct compilations).
+
+        The lag's torque is a closed-form exponential the steps only sample, so it needs
+        ``h w_b <= _H_LAG`` (RK4 error of a decaying exponential ``(h w_b)^5 / 120``).
+        """
+        n = max(_MIN_STEPS, math.ceil(self.period * self.max_rate() / _H_RATE))
+        if self.bandwidth_hz is not None:
+            n = max(n, math.ceil(self.period * 2.0 * math.pi * self.bandwidth_hz / _H_LAG))
+        return 1 << (n - 1).bit_length()
+
+    def layout(self, steps: int | None = None) -> HoldLayout:
+        return hold_layout(self.implementation, self.actuator, self.steps() if steps is None else steps)
+
+
+def loop_point(
+    sc: Scenario,
+    *,
+    spin: float | None = None,
+    sample_rate: float | None = None,
+    delay: float | None = None,
+    bandwidth_hz: float | None = None,
+) -> LoopPoint:
+    """The :class:`LoopPoint` of ``sc``; each keyword overrides the scenario's value."""
+    impl = sc.implementation
+    w = float(sc.reference.spin if spin is None else spin)
+    if not math.isfinite(w) or w == 0.0:
+        raise ParameterError("spin", spin, "must be a finite, nonzero rate in rad/s")
+    fs = sample_rate if sample_rate is not None else (impl.sample_rate if impl is not None else None)
+    if fs is None:
+        raise ParameterError("sample_rate", None, "give one: the scenario has no [implementation] section")
+    d = delay if delay is not None else (impl.delay if impl is not None else 0.0)
+    bw = bandwidth_hz
+    if bw is None and sc.actuator is not None:
+        bw = sc.actuator.bandwidth_hz
+    Implementation(sample_rate=fs, delay=d)  # validates
+    if bw is not None:
+        Actuator(bandwidth_hz=bw)
+    return LoopPoint(sc, w, float(fs), float(d), None if bw is None else float(bw))
+
+
+def _consts(pt: LoopPoint):
+    sc = pt.scenario
+    return (
+        plant_arrays(sc.plant),
+        plant_arrays(sc.controller_plant),
+        gain_arrays(sc.gains),
+        constant_reference(pt.spin),
+        jnp.asarray(pt.spin),
+        actuator_arrays(pt.actuator),
+    )
+
+
+def _state_size(lay: HoldLayout) -> int:
+    return 6 + 3 * lay.n_buffer + (3 if lay.lag else 0)
+
+
+def _chart_map(x: Array, consts, T: Array, f: Array, lay: HoldLayout) -> Array:
+    """The one-sample map in the body chart, ``x_k -> x_{k+1}`` (see the module docstring)."""
+    plant, model, gains, ref, spin, act = consts
+    nb = lay.n_buffer
+    w_e = spin * jnp.asarray(_E3)
+    R = so3.expm_so3(x[:3])  # R_e(0) = I on the desired branch
+    w = w_e + x[3:6]
+    buf = x[6 : 6 + 3 * nb].reshape(nb, 3)
+    u, _ = control_torque(model, gains, R, w, ref)  # eq:u at the sample
+    z = x[6 + 3 * nb :] if lay.lag else jnp.zeros(3)
+    R1, w1, z1, buf1 = period_map(plant, R, w, z, buf, u, T, f, act, lay)
+    re_t = so3.expm_so3(T * w_e)  # R_e(T)
+    eta1 = so3.vee(so3.matmul(re_t.T, R1))  # first-order chart, enough for the Jacobian
+    parts = [eta1, w1 - w_e, buf1.reshape(-1)]
+    if lay.lag:
+        parts.append(z1)
+    return jnp.concatenate(parts)
+
+
+@lru_cache(maxsize=64)
+def _equilibrium_command(sc: Scenario, spin: float) -> np.ndarray:
+    """``u_e``: eq:u at the spinning equilibrium ``(R = I, omega = spin e3)`` with the
+    constant reference, by the NumPy backend of the one model source (an eager JAX call
+    costs ~50 ms; a sweep asks for it hundreds of times)."""
+    nb = numpy_backend()
+    eye = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    w_e = (0.0, 0.0, float(spin))
+    zero = (0.0, 0.0, 0.0)
+    model = pack_plant(plant_arrays(sc.controller_plant))
+    gains = pack_gains(gain_arrays(sc.gains))
+    u, _ = nb.control_torque(model, gains, eye, w_e, eye, (0.0, 0.0, 1.0), zero, w_e, zero)  # eq:u
+    u_e = np.array([float(c) for c in u])
+    u_e.flags.writeable = False
+    return u_e
+
+
+def _equilibrium_state(pt: LoopPoint, lay: HoldLayout) -> np.ndarray:
+    """The fixed point: zero chart offsets, every buffered command and the lag at ``u_e``."""
+    u_e = _equilibrium_command(pt.scenario, pt.spin)
+    parts = [np.zeros(6), np.tile(u_e, lay.n_buffer)]
+    if lay.lag:
+        parts.append(u_e)
+    return np.concatenate(parts)
+
+
+@partial(jax.jit, static_argnames=("lay",))
+def _jac(x0, consts, T, f, lay: HoldLayout):
+    return jax.jacfwd(_chart_map)(x0, consts, T, f, lay), _chart_map(x0, consts, T, f, lay) - x0
+
+
+_map = jax.jit(_chart_map, static_argnames=("lay",))
+
+
+def _lin_layout(pt: LoopPoint, steps: int | None) -> HoldLayout:
+    # small signals never reach the rate limit or the torque limit: the lag alone. With a
+    # delay fraction each sub-interval gets the full step count, so the layout (a static
+    # argument: one compilation each) does not change with the delay being bisected
+    lay = pt.layout(steps)
+    if lay.split:
+        lay = lay._replace(m1=lay.m1 + lay.m2, m2=lay.m1 + lay.m2)
+    return lay._replace(rate=False)
+
+
+def exact_jacobian(pt: LoopPoint, steps: int | None = None) -> tuple[np.ndarray, float]:
+    """``(M, residual)``: Jacobian of the exact one-sample map at the equilibrium by autodiff,
+    and ``max |F(x_e) - x_e|`` (how well ``x_e`` is a fixed point; 0 to rounding for a
+    perfect model, not for a mismatched one)."""
+    lay = _lin_layout(pt, steps)
+    x0 = _equilibrium_state(pt, lay)
+    n, f = pt.implementation.delay_periods
+    M, res = _jac(jnp.asarray(x0), _consts(pt), jnp.asarray(pt.period), jnp.asarray(f), lay)
+    return np.asarray(M), float(np.max(np.abs(np.asarray(res))))
+
+
+def exact_jacobian_fd(pt: LoopPoint, steps: int | None = None, rel_step: float = 1e-6) -> np.ndarray:
+    """The same Jacobian by central differences of the same map (the autodiff check).
+
+    Steps: ``rel_step`` rad in ``eta``, ``rel_step * |spin|`` rad/s in ``dw``, ``rel_step *
+    max(max |K|, |u_e|)`` N m in commands and lag: truncation error second order in them,
+    rounding about ``1e-16 / rel_step``.
+    """
+    lay = _lin_layout(pt, steps)
+    x0 = _equilibrium_state(pt, lay)
+    _, f = pt.implementation.delay_periods
+    consts, T = _consts(pt), jnp.asarray(pt.period)
+    fmap = partial(_map, lay=lay)
+    n = x0.size
+    # a command step the size of what an eta step of rel_step commands (K ~ 60 N m/rad for
+    # the paper): a smaller one drowns in the rounding of omega = omega_e + dw
+    k_max = float(np.max(np.abs(controller_gain(pt))))
+    scale = np.full(n, rel_step * max(k_max, float(np.max(np.abs(x0[6:]), initial=0.0))))
+    scale[:3] = rel_step
+    scale[3:6] = rel_step * max(abs(pt.spin), 1.0)
+    cols = []
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = scale[i]
+        plus = np.asarray(fmap(jnp.asarray(x0 + e), consts, T, jnp.asarray(f)))
+        minus = np.asarray(fmap(jnp.asarray(x0 - e), consts, T, jnp.asarray(f)))
+        cols.append((plus - minus) / (2.0 * scale[i]))
+    return np.array(cols).T
+
+
+@jax.jit
+def _gain(model, gains, ref, spin):
+    def u_of(x):
+        return control_torque(model, gains, so3.expm_so3(x[:3]), spin * jnp.asarray(_E3) + x[3:], ref)[0]
+
+    return jax.jacfwd(u_of)(jnp.zeros(6))
+
+
+@lru_cache(maxsize=64)
+def _controller_gain(sc: Scenario, spin: float) -> np.ndarray:
+    _, model, gains, ref, w, _ = _consts(LoopPoint(sc, spin, 1.0))
+    k = np.array(_gain(model, gains, ref, w))
+    k.flags.writeable = False
+    return k
+
+
+def controller_gain(pt: LoopPoint) -> np.ndarray:
+    """``K = du/d(eta, dw)`` (3x6) of eq:u at the equilibrium, in the body chart (autodiff;
+    it does not depend on the sample rate, delay or actuator, so it is kept per scenario
+    and spin)."""
+    return _controller_gain(pt.scenario, pt.spin).copy()
