@@ -12,6 +12,8 @@ import pytest
 
 from pdav.analysis.linear.floquet import coordinates, perturb, true_linearization
 from pdav.analysis.robustness import margins as mg
+from pdav.analysis.robustness.disk_margin import _balanced_sensitivity
+from pdav.analysis.robustness.loop_model import _KEEP
 from pdav.cli import main
 from pdav.integrate import sample_flow
 from pdav.io.scenario import paper_scenario
@@ -39,7 +41,7 @@ def _rate_at(lm, p):
 def test_loop_model_is_the_reduced_true_linearization(lm):
     sc = paper_scenario()
     a_true = true_linearization(equilibrium(sc, "desired"), "body").A
-    keep = list(mg._KEEP)
+    keep = list(_KEEP)
     ref = a_true[np.ix_(keep, keep)]
     # the removed eta_3 is the symmetry: its column of the closed loop vanishes
     assert np.max(np.abs(a_true[:, 2])) == 0.0
@@ -103,7 +105,7 @@ def test_disk_margin_checks(result, lm):
     assert np.allclose(np.abs(d.worst_delta), d.alpha, rtol=1e-5)
     assert abs(d.gain_lower * d.gain_upper - 1.0) < 1e-12  # skew 0: symmetric in dB
     # the worst perturbation makes I + L F singular at its frequency
-    m = mg._balanced_sensitivity(lm, np.array([d.check_frequency]))[0]
+    m = _balanced_sensitivity(lm, np.array([d.check_frequency]))[0]
     assert abs(np.linalg.det(np.eye(3) - m @ np.diag(d.worst_delta))) < 1e-6
     # every static gain combination inside the disk's gain range is stable (the theorem),
     # the realized worst case just outside is not
