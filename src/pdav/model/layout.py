@@ -9,6 +9,9 @@ are derived from its one declaration (:class:`pdav.model.params.Plant`), never t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
+
 from pdav.model.params import plant_parameters
 
 __all__ = [
@@ -52,8 +55,8 @@ def _plant_slots() -> dict[str, tuple[int, int]]:
     return slots
 
 
-#: the plant (and the controller's model of it), derived from its one declaration
-PLANT_SLOTS: dict[str, tuple[int, int]] = _plant_slots()
+#: the plant (and the controller's model of it), derived from its one declaration (read-only)
+PLANT_SLOTS: Mapping[str, tuple[int, int]] = MappingProxyType(_plant_slots())
 PLANT_SIZE = sum(size for _, size in PLANT_SLOTS.values())
 
 
