@@ -1,0 +1,83 @@
+"""A Monte Carlo campaign's chunks: one chunk of samples run, and kept on disk as NetCDF
+under the campaign's digest (read back only when it matches)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from pdav.analysis.robustness.campaign import (
+    Campaign,
+    draw_sample,
+)
+from pdav.analysis.robustness.sample_metrics import (
+    evaluate_scenarios,
+)
+from pdav.analysis.robustness.sweep import BadChunkError, chunk_checksum, load_chunk
+
+__all__ = ["run_sample_chunk", "sample_chunk_dataset", "load_sample_chunk"]
+
+# -- the campaign ---------------------------------------------------------------------------
+
+
+_METRIC_VARS = (
+    "pointing_error_percent",
+    "pointing_error_deg",
+    "spin_error",
+    "settling_time",
+    "orthogonality",
+)
+
+
+def run_sample_chunk(
+    camp: Campaign,
+    indices: tuple[int, ...],
+    progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
+) -> dict:
+    """Draw and run the samples ``indices`` (a picklable Dask task); plain arrays back."""
+    drawn = [draw_sample(camp, i) for i in indices]
+    m = evaluate_scenarios(
+        [d.scenario for d in drawn],
+        duration=camp.duration,
+        steps_per_sample=camp.steps_per_sample,
+        specification=camp.specification,
+        progress=progress,
+        workers=workers,
+    )
+    out = {name: np.asarray(getattr(m, name), dtype=float) for name in _METRIC_VARS}
+    out["torque"] = np.asarray(m.torque, dtype=float)
+    out["diverged"] = np.asarray(m.diverged, dtype=np.int64)
+    out["rejections"] = np.asarray([d.rejections for d in drawn], dtype=np.int64)
+    out["values"] = np.stack([d.values for d in drawn]) if camp.columns else np.zeros((len(drawn), 0))
+    return out
+
+
+def sample_chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Dataset:
+    data = {name: (("index",), rows[name]) for name in (*_METRIC_VARS, "diverged", "rejections")}
+    data["torque"] = (("index", "axis"), rows["torque"])
+    data["values"] = (("index", "column"), rows["values"])
+    ds = xr.Dataset(
+        data, coords={"index": np.asarray(indices, dtype=np.int64)}, attrs={"digest": digest, "steps": 0}
+    )
+    ds.attrs["checksum"] = chunk_checksum(ds)
+    return ds
+
+
+def load_sample_chunk(path: Path, digest: str, indices: tuple[int, ...]) -> xr.Dataset | None:
+    """The verified chunk at ``path`` (:func:`pdav.analysis.robustness.sweep.load_chunk`), ``None`` if
+    absent or of a shorter campaign; the first samples of a longer campaign's chunk."""
+    ds = load_chunk(path, digest, "campaign (digest differs)")
+    if ds is None:
+        return None
+    got = tuple(int(i) for i in ds["index"].values)
+    if got != indices:
+        if got == indices[: len(got)]:  # the last chunk of a campaign with fewer samples
+            return None
+        if got[: len(indices)] == indices:  # the last chunk of a campaign with more samples
+            return ds.isel(index=slice(0, len(indices)))
+        raise BadChunkError("its samples are not this chunk's")
+    return ds
