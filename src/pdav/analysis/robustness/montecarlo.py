@@ -10,7 +10,7 @@ metrics (:func:`evaluate_scenarios`) and checks them against the specification. 
 ``chunk_samples`` samples are the unit of work (one Dask task each) and of resumption:
 each is written to ``OUT/chunks/chunk_NNNNN.nc`` with the digest of the campaign
 (everything but the sample count, so campaigns of different lengths share chunks) and a
-SHA-256 of its values (:func:`pdav.analysis.robustness.sweep.chunk_checksum`); a rerun loads the
+SHA-256 of its values (:func:`pdav.io.chunks.chunk_checksum`); a rerun loads the
 chunks that verify and recomputes those that do not.
 
 Statistics: the pass probability with its Wilson score interval (:func:`wilson_interval`),
@@ -62,8 +62,8 @@ from pdav.analysis.robustness.sample_metrics import (
     spearman_sensitivity,
     wilson_interval,
 )
-from pdav.analysis.robustness.sweep import load_chunks
 from pdav.errors import PdavError
+from pdav.io.chunks import load_chunks
 
 __all__ = [
     "Campaign",

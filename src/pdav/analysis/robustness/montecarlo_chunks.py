@@ -16,7 +16,7 @@ from pdav.analysis.robustness.campaign import (
 from pdav.analysis.robustness.sample_metrics import (
     evaluate_scenarios,
 )
-from pdav.analysis.robustness.sweep import BadChunkError, chunk_checksum, load_chunk
+from pdav.io.chunks import BadChunkError, chunk_checksum, load_chunk
 
 __all__ = ["run_sample_chunk", "sample_chunk_dataset", "load_sample_chunk"]
 
@@ -68,7 +68,7 @@ def sample_chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> x
 
 
 def load_sample_chunk(path: Path, digest: str, indices: tuple[int, ...]) -> xr.Dataset | None:
-    """The verified chunk at ``path`` (:func:`pdav.analysis.robustness.sweep.load_chunk`), ``None`` if
+    """The verified chunk at ``path`` (:func:`pdav.io.chunks.load_chunk`), ``None`` if
     absent or of a shorter campaign; the first samples of a longer campaign's chunk."""
     ds = load_chunk(path, digest, "campaign (digest differs)")
     if ds is None:
