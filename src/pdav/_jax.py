@@ -73,7 +73,7 @@ def _code_key() -> str:
     program does not run on a GPU)."""
     from pdav._version import code_digest
 
-    conf = f"{code_digest()} {jax.config.jax_enable_x64} {jax.default_backend()}"
+    conf = f"{code_digest()} {jax.config.read('jax_enable_x64')} {jax.default_backend()}"
     return hashlib.sha256(conf.encode()).hexdigest()
 
 

@@ -78,6 +78,8 @@ def source_digest(*modules: types.ModuleType) -> str:
 
     h = hashlib.sha256()
     for m in modules:
+        if m.__file__ is None:
+            raise ValueError(f"{m.__name__} has no source file to digest")
         with open(m.__file__, "rb") as f:
             h.update(f.read())
     return h.hexdigest()[:8]

@@ -13,10 +13,11 @@ Conventions as in :mod:`pdav.so3`: ``R`` body to inertial, Euler 3-1-3 with
 from __future__ import annotations
 
 import functools
-import types
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+
+from pdav._backend_types import So3Backend
 
 __all__ = [
     "matmul",
@@ -39,12 +40,12 @@ def matmul(a: Any, b: Any) -> Any:
 
 
 @functools.cache
-def _scalar(numpy: bool) -> types.SimpleNamespace:
+def _scalar(numpy: bool) -> So3Backend:
     """:mod:`pdav.so3_scalar` over NumPy or ``jnp`` primitives (Rodrigues is written there once)."""
     from pdav import so3_scalar
     from pdav._rebind import build_backend, jax_primitives, numpy_primitives
 
-    return build_backend(so3_scalar, numpy_primitives() if numpy else jax_primitives())
+    return cast(So3Backend, build_backend(so3_scalar, numpy_primitives() if numpy else jax_primitives()))
 
 
 def _vec(v: Any, xp: Any) -> tuple:

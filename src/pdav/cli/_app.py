@@ -56,13 +56,16 @@ def _with_force(fn: Callable[..., typing.Any]) -> Callable[..., typing.Any]:
     return wrapper
 
 
+_F = typing.TypeVar("_F", bound=Callable[..., typing.Any])
+
+
 class _App(typer.Typer):
     """A Typer app whose commands taking ``--out`` also take ``--force``."""
 
-    def command(self, *args: typing.Any, **kwargs: typing.Any):  # type: ignore[override]
+    def command(self, *args: typing.Any, **kwargs: typing.Any) -> Callable[[_F], _F]:
         register = super().command(*args, **kwargs)
 
-        def decorator(fn: Callable[..., typing.Any]) -> Callable[..., typing.Any]:
+        def decorator(fn: _F) -> _F:
             register(_with_force(fn))
             return fn
 

@@ -18,7 +18,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    from rich.console import JustifyMethod
 
 __all__ = ["publish", "table", "stdout_console", "WIDTH"]
 
@@ -36,7 +39,9 @@ def stdout_console():
     return con
 
 
-def table(title: str | None, columns: Sequence[str | tuple[str, str]], rows: Sequence[Sequence[Any]], **kw):
+def table(
+    title: str | None, columns: Sequence[str | tuple[str, JustifyMethod]], rows: Sequence[Sequence[Any]], **kw
+):
     """A rich table that wraps its cells to fit :data:`WIDTH` columns.
 
     ``columns``: header texts, or ``(header, justify)`` pairs. Cells are never cut short
@@ -46,6 +51,7 @@ def table(title: str | None, columns: Sequence[str | tuple[str, str]], rows: Seq
 
     t = Table(title=title, **kw)
     for c in columns:
+        justify: JustifyMethod
         name, justify = (c, "left") if isinstance(c, str) else c
         t.add_column(name, justify=justify, overflow="fold")
     for r in rows:

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 import typer
-from rich.console import Console
+from rich.console import Console, JustifyMethod
 
 from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
 from pdav.cli._output import publish, table
@@ -191,7 +191,9 @@ def _torque_basin(sc, text: str, sample_rate, points: int, horizon: float, tol: 
             f"pdav basin --torque-limits: {tb.points.shape[0]} attitudes, {tb.sample_rate_hz:.6g} Hz "
             f"({tb.rate_source}), {tb.horizon_s:.4g} s"
         )
-        cols = [("limit (N m)", "right"), ("converged", "right"), ("never saturates", "right")]
+        cols: list[tuple[str, JustifyMethod]] = [
+            ("limit (N m)", "right"), ("converged", "right"), ("never saturates", "right")
+        ]
         con.print(table(title, cols, rows))
         con.print(
             f"without a limit {tb.fraction_free:.3f} converge; largest demand "

@@ -5,8 +5,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import typer
@@ -132,7 +133,7 @@ def parse_range(text: str) -> np.ndarray:
     return vals
 
 
-def _csv(rows: list[dict]) -> str:
+def _csv(rows: Sequence[Mapping[str, Any]]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     w.writeheader()
@@ -161,7 +162,7 @@ def stability_sweep_command(
     with progress_bar(console) as bar:
         task = bar.add_task("spins", total=spins.size)
         rep = stability_sweep_report(
-            sc, spins, with_floquet=with_floquet, progress=lambda k, n: bar.update(task, completed=k)
+            sc, spins.tolist(), with_floquet=with_floquet, progress=lambda k, n: bar.update(task, completed=k)
         )
 
     def write(stage: Path) -> list[str]:

@@ -127,6 +127,7 @@ def manifold_command(
                     f"median min distance {c.median_min_distance:.3g}"
                 )
             lim = summary.precision_limit
+            assert lim is not None  # computed with the comparison (the antipodal saddle's)
             con.print(f"double-precision limit on the stay: {lim['max_time_near_saddle']:.4f} s")
 
     publish(run, out, write=write, json_file="manifold.json", files="names", json_=json_, render=render)

@@ -41,12 +41,13 @@ def _render(m, con) -> None:
         soft_wrap=True,
     )
     if m.checks:
-        rows = [(c.margin, c.side, f"{c.setting:.4g} {c.unit}", f"{c.linear_rate:+.4g}",
-                 f"{c.measured_rate:+.4g}", "converges" if c.stable else "diverges",
-                 "yes" if c.confirmed else "NO") for c in m.checks]  # fmt: skip
+        check_rows = [(c.margin, c.side, f"{c.setting:.4g} {c.unit}", f"{c.linear_rate:+.4g}",
+                       f"{c.measured_rate:+.4g}", "converges" if c.stable else "diverges",
+                       "yes" if c.confirmed else "NO") for c in m.checks]  # fmt: skip
         con.print(table(
             "nonlinear confirmation (pdav's plant and control law, RKMK4)",
-            ["margin", "side", "setting", "linear rate (1/s)", "measured (1/s)", "run", "as predicted"], rows,
+            ["margin", "side", "setting", "linear rate (1/s)", "measured (1/s)", "run", "as predicted"],
+            check_rows,
         ))  # fmt: skip
 
 

@@ -69,7 +69,7 @@ def sampling_command(
 
     with progress_bar(console) as bar:
         task = bar.add_task("spins", total=spins.size)
-        sw = sampling_sweep(sc, spins, progress=lambda k, n: bar.update(task, completed=k))
+        sw = sampling_sweep(sc, spins.tolist(), progress=lambda k, n: bar.update(task, completed=k))
 
     def write(stage: Path) -> list[str]:
         from pdav.plots.sampling import write_sampling_figure

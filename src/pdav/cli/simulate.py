@@ -13,14 +13,14 @@ from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenar
 from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
 from pdav.io.output import write_netcdf
-from pdav.model.params import Integrator, Scenario
+from pdav.model.params import Integrator, ReferenceKind, Scenario
 
 __all__ = ["simulate_command", "apply_overrides"]
 
 
 def apply_overrides(
     sc: Scenario,
-    reference: str | None = None,
+    reference: ReferenceKind | None = None,
     segment_duration: float | None = None,
     step: float | None = None,
 ) -> Scenario:

@@ -16,6 +16,7 @@ import diffrax
 import jax
 import jax.numpy as jnp
 from jax import Array
+from jax.typing import ArrayLike
 
 from pdav import so3
 
@@ -28,7 +29,7 @@ def adaptive_flow(
     t0: float,
     R0: Array,
     w0: Array,
-    ts: Array,
+    ts: ArrayLike,
     *,
     rtol: float = 1e-11,
     atol: float = 1e-13,

@@ -203,6 +203,7 @@ class BatchResult(Result):
             "psi_max": ("1", "largest pointing error eq:psi"),
             "orthogonality": ("1", "|R^T R - I|_F at the horizon"),
         }
+        data: dict[str, tuple[str | tuple[str, ...], np.ndarray, dict[str, str]]]
         data = {k: ("trajectory", np.asarray(getattr(self, k)), {"units": u, "long_name": t})
                 for k, (u, t) in spec.items()}  # fmt: skip
         data["R"] = (
@@ -425,7 +426,7 @@ def _chunk_arguments(la, R0, w0, settings: FlowSettings) -> tuple[tuple, dict]:
 
 def chunk_tasks(
     model: Scenario | LoopArrays, R0: np.ndarray, omega0: np.ndarray, settings: FlowSettings
-) -> list[tuple[int, int, Callable[[], list[np.ndarray]]]]:
+) -> list[tuple[int, int, Callable[..., list[np.ndarray]]]]:
     """Split a batch into ``(start, stop, task)`` of at most ``settings.chunk_size`` states.
 
     JAX engine: chunks of ``chunk_size``, the last padded by repeating its last state, so

@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from typing import Any
 
 from pdav.errors import ParameterError, PdavError
@@ -144,7 +144,10 @@ def _private_cluster(workers: int, processes: bool) -> Iterator[tuple[Any, Any]]
                 "pip install cryptography, or use --scheduler none"
             ) from None
     secure = {"host": "127.0.0.1", "protocol": "tls", "security": security} if processes else {}
-    no_http = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    no_http: dict[str, list[str]] = {
+        "distributed.scheduler.http.routes": [],
+        "distributed.worker.http.routes": [],
+    }
     try:
         with dask.config.set(no_http):
             cluster = LocalCluster(
@@ -167,7 +170,7 @@ def _private_cluster(workers: int, processes: bool) -> Iterator[tuple[Any, Any]]
 
 def run_tasks(
     client: Any, tasks: Iterable[Callable[[], Any]], *, threads: int = 1, stop: Any = None
-) -> Iterator[tuple[int, Any]]:
+) -> Generator[tuple[int, Any], None, None]:
     """Run zero-argument ``tasks``; yield ``(index, result)`` in the order they finish.
 
     With ``client = None`` the tasks run here, on ``threads`` threads (XLA and the Numba
@@ -195,12 +198,12 @@ def run_tasks(
                 stop.set()
             pool.shutdown(wait=True, cancel_futures=True)
         return
-    from distributed import as_completed
+    from distributed import as_completed as dask_as_completed
 
     futures = [client.submit(task, pure=False) for task in tasks]
     index = {f.key: i for i, f in enumerate(futures)}
     try:
-        for fut in as_completed(futures):
+        for fut in dask_as_completed(futures):
             yield index[fut.key], fut.result()
     finally:
         for f in futures:

@@ -28,10 +28,12 @@ import functools
 import math
 import sys
 import types
+from typing import cast
 
 import numba as nb
 import numpy as np
 
+from pdav._backend_types import BatchBackend, KernelBackend, LgviBackend, ModelBackend
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import batch_source, kernel_source, lgvi_source
 from pdav.model import backends, equations, layout
@@ -105,22 +107,22 @@ def _digest() -> str:
     )  # fmt: skip
 
 
-def _build(field, n_diag: int, prefix: str) -> types.SimpleNamespace:
+def _build(field, n_diag: int, prefix: str) -> KernelBackend:
     """:mod:`pdav.integrate.kernel_source` over one vector field (steps, reductions, run_chunk)."""
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(kernel_source)}
     prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=n_diag)
-    return build_backend(kernel_source, prims, _compile, prefix=f"{prefix}{_digest()}_")
+    return cast(KernelBackend, build_backend(kernel_source, prims, _compile, prefix=f"{prefix}{_digest()}_"))
 
 
-def _lgvi_build(torque, prefix: str) -> types.SimpleNamespace:
+def _lgvi_build(torque, prefix: str) -> LgviBackend:
     """:mod:`pdav.integrate.lgvi_source` over one torque field."""
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(lgvi_source)}
     prims.update(torque=torque, inertia=_inertia)
-    return build_backend(lgvi_source, prims, _compile, prefix=f"{prefix}{_digest()}_")
+    return cast(LgviBackend, build_backend(lgvi_source, prims, _compile, prefix=f"{prefix}{_digest()}_"))
 
 
 @functools.cache
-def tracking_kernels() -> types.SimpleNamespace:
+def tracking_kernels() -> KernelBackend:
     """Kernels of the tracking loop (:func:`run_chunk` with per-step torque maxima)."""
     return _build(_tracking_field, 6, "trk_")
 
@@ -231,7 +233,7 @@ def _identity_same_flow_field(t, R, w, args):
 
 
 @functools.cache
-def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> types.SimpleNamespace:
+def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> KernelBackend:
     """:mod:`pdav.integrate.kernel_source` over :func:`_identity_flow_field` (or, with
     ``same_model``, :func:`_identity_same_flow_field`), the model source and the steps
     compiled with fastmath ``flags`` (the reductions without)."""
@@ -244,7 +246,8 @@ def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> 
         return jit_inline(f) if f.__name__ in _INLINE | NUMBA_INLINE else jit(f)
 
     tag = "".join(sorted(x[:2] for x in flags))
-    model = build_backend(equations, numba_primitives(), compile_fast, prefix=f"nbf{tag}_{_digest()}_")
+    named = f"nbf{tag}_{_digest()}_"
+    model = cast(ModelBackend, build_backend(equations, numba_primitives(), compile_fast, prefix=named))
     field = None
     for src in (_identity_flow_field, _identity_same_flow_field)[: 1 + same_model]:
         g = dict(globals(), closed_loop_at=model.closed_loop_at, flow_distances=model.flow_distances)
@@ -254,7 +257,9 @@ def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> 
         field = jit_inline(f)
     prims = {n: getattr(model, n) for n in equations.__all__ if n in vars(kernel_source)}
     prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=6)
-    return build_backend(kernel_source, prims, compile_fast, prefix=f"{prefix}{tag}_{_digest()}_")
+    return cast(
+        KernelBackend, build_backend(kernel_source, prims, compile_fast, prefix=f"{prefix}{tag}_{_digest()}_")
+    )
 
 
 #: The reductions of the batched loop: name -> (initial int row, initial float row, what
@@ -274,7 +279,7 @@ def batch_kernels(
     reduction: str = "flow",
     identity: bool = False,
     same_model: bool = False,
-) -> types.SimpleNamespace:
+) -> BatchBackend:
     """The batched loop (:mod:`pdav.integrate.batch_source`) built for one stepper
     (``"rkmk4"`` or ``"lgvi"``), reference (``held``: evaluated once; ``identity``: RKMK4
     only, held at ``R_d = I``, the args of :func:`_identity_flow_field`, or with
@@ -305,11 +310,11 @@ def batch_kernels(
         "N_AUX": 3,
         "prange": range,  # threads run chunks side by side: no nested parallelism
     }
-    return build_backend(batch_source, prims, _compile, prefix=f"B{tag}{_digest()}_")
+    return cast(BatchBackend, build_backend(batch_source, prims, _compile, prefix=f"B{tag}{_digest()}_"))
 
 
 @functools.cache
-def lgvi_kernels(held: bool = False) -> types.SimpleNamespace:
+def lgvi_kernels(held: bool = False) -> LgviBackend:
     """:mod:`pdav.integrate.lgvi_source` over the closed loop's torque (its step callable
     from Python with tuples, for tests)."""
     return _lgvi_build(_held_flow_torque if held else _flow_torque, "lgvi_" if not held else "hlgvi_")

@@ -196,7 +196,7 @@ def run_jax(sc: Scenario, n: int, lay: HoldLayout) -> dict[str, Any]:
     (what :func:`~pdav.integrate.sampled_loop.simulate_sampled` with ``engine="jax"`` runs)."""
     from pdav.integrate.simulate import initial_state
 
-    impl = sc.implementation
+    impl = sc.sampled_implementation
     v = jnp.asarray(sensor_vector(sc.sensors, impl.sample_rate))
     sens_arr = (v[:3], v[3], v[4], v[5])  # bias, sigma_gyro, range, sigma_attitude
     noise = jnp.asarray(noise_samples(sc.sensors, n))

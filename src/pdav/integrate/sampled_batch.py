@@ -77,13 +77,13 @@ class SampledBatch:
 def _common(scenarios: Sequence[Scenario], duration: float | None) -> tuple[float, float]:
     if len(scenarios) == 0:
         raise ParameterError("scenarios", [], "give at least one scenario")
-    rates = {sc.implementation.sample_rate if sc.implementation is not None else None for sc in scenarios}
-    if None in rates:
+    if any(sc.implementation is None for sc in scenarios):
         raise ParameterError(
             "[implementation]",
             None,
             "every scenario of a sampled batch needs a sample_rate (add the section)",
         )
+    rates = {sc.sampled_implementation.sample_rate for sc in scenarios}
     if len(rates) != 1:
         raise ParameterError(
             "implementation sample_rate", sorted(rates), "must be the same for every scenario of one batch"
@@ -129,7 +129,7 @@ def simulate_sampled_batch(
     b = len(rows)
     orth = orthogonality_error(R[:, -1].reshape(b, 3, 3))
     return SampledBatch(
-        t=np.arange(n + 1) * scenarios[0].implementation.period,
+        t=np.arange(n + 1) * scenarios[0].sampled_implementation.period,
         Psi=psi,
         e_omega=e_w,
         omega=w,

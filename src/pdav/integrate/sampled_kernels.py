@@ -18,12 +18,14 @@ import math
 import os
 import sys
 import types
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any, cast
 
 import numba as nb
 import numpy as np
 
+from pdav._backend_types import SampledBackend
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import kernel_source, sampled_source
 from pdav.model import backends, equations
@@ -64,7 +66,7 @@ def _held_step() -> Callable:
     return build_backend(kernel_source, prims, step_compile, prefix=f"held_{_digest()}_").rkmk4_step
 
 
-def _loop_build(control: Callable | None, jit: Callable, prefix: str) -> types.SimpleNamespace:
+def _loop_build(control: Callable | None, jit: Callable, prefix: str) -> SampledBackend:
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(sampled_source)}
     prims["rkmk4_step"] = _held_step()
     if control is not None:
@@ -73,16 +75,16 @@ def _loop_build(control: Callable | None, jit: Callable, prefix: str) -> types.S
     def compile_fn(f):
         return _jit_inline(f) if f.__name__ == "hold" else jit(f)
 
-    return build_backend(sampled_source, prims, compile_fn, prefix=prefix)
+    return cast(SampledBackend, build_backend(sampled_source, prims, compile_fn, prefix=prefix))
 
 
 @functools.cache
-def sampled_kernels() -> types.SimpleNamespace:
+def sampled_kernels() -> SampledBackend:
     """The compiled sample loop (:func:`~pdav.integrate.sampled_source.sampled_run`, ``_rows``)."""
     return _loop_build(None, _jit, f"smp_{_digest()}_")
 
 
-def sampled_kernels_with(control: Callable) -> types.SimpleNamespace:
+def sampled_kernels_with(control: Callable) -> SampledBackend:
     """The sample loop with ``control`` in place of the model's eq:u: a Numba function with
     the signature of :func:`pdav.model.equations.control_torque` (the compiled C export of
     :func:`pdav.integrate.c_controller.c_control_torque`). Compiled anew, not cached on disk:
@@ -101,7 +103,7 @@ def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
     from pdav.integrate.simulate import initial_state
     from pdav.model.arrays import pack_scenario
 
-    impl = sc.implementation
+    impl = sc.sampled_implementation
     act = sc.actuator
     lay = hold_layout(impl, act, steps)
     act_arr = actuator_vector(act)
@@ -129,7 +131,7 @@ _FIELDS = ("R0", "w0", "plant", "model", "gains", "ref", "r_start", "act", "sens
 
 
 def _run_rows(
-    rows: Sequence[PackedRun], n: int, kernels: types.SimpleNamespace | None = None
+    rows: Sequence[PackedRun], n: int, kernels: SampledBackend | None = None
 ) -> tuple[np.ndarray, ...]:
     """Run rows that share their arrays' shapes with one kernel call."""
     b = len(rows)
@@ -145,7 +147,8 @@ def _run_rows(
         np.empty((b, n, 3)),
     )
     done = np.zeros(b, dtype=np.int64)
-    (sampled_kernels() if kernels is None else kernels).sampled_rows(*ins, *outs, done)
+    args = (*ins, *outs, done)
+    (sampled_kernels() if kernels is None else kernels).sampled_rows(*args)
     return (*outs, done)
 
 
@@ -155,7 +158,7 @@ def run_packed(
     *,
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
-    kernels: types.SimpleNamespace | None = None,
+    kernels: SampledBackend | None = None,
 ) -> tuple[np.ndarray, ...]:
     """Run packed rows on ``workers`` threads (default: the CPUs this process may use).
 
@@ -180,7 +183,7 @@ def run_packed(
     if kernels is None:
         kernels = sampled_kernels()  # built here, once: not by each pool thread at its first call
     if len(tasks) == 1 or workers <= 1:
-        pool_map = map
+        pool_map: Callable[..., Iterator[Any]] = map
         pool = None
     else:
         pool = ThreadPoolExecutor(max_workers=workers)

@@ -104,4 +104,4 @@ SAMPLED_ENGINES: tuple[str, ...] = ("numba", "jax")
 
 def default_steps_per_sample(sc: Scenario) -> int:
     """RKMK4 steps per sample period: ``ceil(T / integrator.step)``, at least 4."""
-    return max(4, math.ceil(sc.implementation.period / sc.integrator.step - 1e-9))
+    return max(4, math.ceil(sc.sampled_implementation.period / sc.integrator.step - 1e-9))

@@ -86,7 +86,7 @@ class SampledResult:
         psi = self.Psi[np.isfinite(self.Psi)]
         return {
             "samples": int(self.t.size - 1),
-            "sample_rate_hz": float(self.scenario.implementation.sample_rate),
+            "sample_rate_hz": float(self.scenario.sampled_implementation.sample_rate),
             "duration_s": float(self.t[-1]),
             "steps_per_sample": self.steps_per_sample,
             "max_Psi": float(psi.max()) if psi.size else math.nan,
@@ -114,7 +114,7 @@ class SampledResult:
                 "omega_meas": (("t_cmd", "axis"), self.omega_meas),
             },
             coords={"t": self.t, "t_cmd": self.t[:n], "axis": ax},
-            attrs={"sample_rate_hz": float(self.scenario.implementation.sample_rate),
+            attrs={"sample_rate_hz": float(self.scenario.sampled_implementation.sample_rate),
                    "delay_s": float(self.scenario.implementation.delay),
                    "steps_per_sample": self.steps_per_sample},
         )  # fmt: skip
@@ -165,14 +165,13 @@ def simulate_sampled(
     if engine == "numba":
         from pdav.integrate.sampled_kernels import pack_run, run_packed
 
-        kernels = None
+        kernels, ctrl = None, None  # ctrl: the loaded C library, alive as long as the kernels calling it
         if controller != "pdav":
             from pdav.integrate.c_controller import c_control_torque, compile_controller
             from pdav.integrate.sampled_kernels import sampled_kernels_with
 
             ctrl = compile_controller(sc)
             kernels = sampled_kernels_with(c_control_torque(ctrl, single=controller == "c32"))
-            kernels.controller = ctrl  # the loaded library lives as long as the kernels that call it
         row = pack_run(sc, n, m)
         if kernels is not None:  # compiled here, on a first row, so that the wall time excludes it
             run_packed([pack_run(sc, 1, m)], 1, workers=1, kernels=kernels)

@@ -196,7 +196,9 @@ def _run_rkmk4(sc: Scenario, packed, R0, w0, n_samples: int, progress: Progress 
         tic = time.perf_counter()
         Rc, wc, ac = run_chunk(0.0, int(a) * sps, R, w, h, int(b - a), sps, *packed)
         wall += time.perf_counter() - tic
-        Rs.append(Rc), ws.append(wc), amax.append(ac)
+        Rs.append(Rc)
+        ws.append(wc)
+        amax.append(ac)
         if len(wc) < b - a:  # the kernel stops at the first non-finite sample
             break
         R, w = Rc[-1], wc[-1]

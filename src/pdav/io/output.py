@@ -108,15 +108,13 @@ def check_plain_name(name: object, where: str) -> str:
     Every name pdav reads from a file it did not just write (a cache entry's list of
     files, a manifest) passes here before it is joined to a folder.
     """
-    ok = (
-        isinstance(name, str)
-        and name not in ("", ".", "..")
+    if not isinstance(name, str) or not (
+        name not in ("", ".", "..")
         and "/" not in name
         and "\\" not in name
         and "\0" not in name
         and name == os.path.basename(name)
-    )
-    if not ok:
+    ):
         raise PdavError(f"{where}: {_p(name)[:40]!r} is not a plain file name")
     return name
 

@@ -22,9 +22,10 @@ from __future__ import annotations
 import functools
 import sys
 import types
-from typing import Any
+from typing import Any, cast
 
 from pdav import _rebind, so3_scalar
+from pdav._backend_types import ModelBackend
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
 from pdav.model import equations, layout, params
 
@@ -93,7 +94,7 @@ def numba_primitives() -> dict[str, Any]:
 
 
 @functools.cache
-def numba_backend() -> types.SimpleNamespace:
+def numba_backend() -> ModelBackend:
     """The source compiled by Numba (scalars and tuples; flat float64 parameter arrays)."""
     import numba as nb
 
@@ -105,18 +106,18 @@ def numba_backend() -> types.SimpleNamespace:
     def compile_fn(f):
         return jit_inline(f) if f.__name__ in NUMBA_INLINE else jit(f)
 
-    return build_backend(equations, numba_primitives(), compile_fn, prefix=prefix)
+    return cast(ModelBackend, build_backend(equations, numba_primitives(), compile_fn, prefix=prefix))
 
 
 @functools.cache
-def jax_backend() -> types.SimpleNamespace:
+def jax_backend() -> ModelBackend:
     """The source over JAX arrays (traceable, differentiable, vmappable)."""
     import pdav._jax  # noqa: F401  (float64 before any JAX array exists)
 
-    return build_backend(equations, jax_primitives())
+    return cast(ModelBackend, build_backend(equations, jax_primitives()))
 
 
 @functools.cache
-def numpy_backend() -> types.SimpleNamespace:
+def numpy_backend() -> ModelBackend:
     """The source over NumPy arrays (element-wise over any leading shape)."""
-    return build_backend(equations, numpy_primitives())
+    return cast(ModelBackend, build_backend(equations, numpy_primitives()))

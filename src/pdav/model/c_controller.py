@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from typing import cast
 
+from pdav._backend_types import ModelBackend
 from pdav._rebind import build_backend
 from pdav.model import equations
 from pdav.model.c_trace import Precision, Trace, c_primitives
@@ -70,7 +72,7 @@ def _reference_prototype() -> str:
 
 def _control_body(model, gains, precision: Precision) -> list[str]:
     tr = Trace(precision)
-    be = build_backend(equations, c_primitives(tr))
+    be = cast(ModelBackend, build_backend(equations, c_primitives(tr)))
     ins = [tr.vector(n, k) for n, k in CONTROL_ARGS]
     model_t, gains_t = [float(x) for x in model], [float(x) for x in gains]
     u, _ = be.control_torque(model_t, gains_t, *ins)  # eq:u_1
@@ -79,7 +81,7 @@ def _control_body(model, gains, precision: Precision) -> list[str]:
 
 def _reference_body(table, r_start) -> tuple[list[str], list[str]]:
     tr = Trace("double")
-    be = build_backend(equations, c_primitives(tr))
+    be = cast(ModelBackend, build_backend(equations, c_primitives(tr)))
     t = tr.input("t")
     ref = tr.table("pdav_reference_table", table)
     rs = tr.table("pdav_reference_start", r_start)

@@ -247,7 +247,8 @@ class Trace:
 
     def call(self, fn: str, *args: Any) -> Expr:
         """``fn(args)`` in the build's precision (``sqrtf`` for float)."""
-        texts, deps = [], ()
+        texts: list[str] = []
+        deps: tuple[Expr, ...] = ()
         for x in args:
             if isinstance(x, Expr):
                 texts.append(x.name)

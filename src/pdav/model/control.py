@@ -34,7 +34,7 @@ class Errors(NamedTuple):
     alpha: Array  # eq:u, rad/s^2
 
 
-def _ref_tuples(ref: ReferenceState) -> tuple:
+def _ref_tuples(ref: ReferenceState) -> tuple[tuple, tuple, tuple, tuple, tuple]:
     return mat(ref.R_d), vec(ref.q_d), vec(ref.q_d_dot), vec(ref.omega_d), vec(ref.omega_d_dot)
 
 

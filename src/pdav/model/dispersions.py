@@ -238,8 +238,8 @@ def _dispersion(name: str, spec: object) -> Dispersion:
         section = name.split(".", 1)[0]
         same = [p.split(".", 1)[1] for p in PARAMETERS if p.startswith(section + ".")]
         sections = sorted({p.split(".", 1)[0] for p in PARAMETERS})
-        known = f"in {section}.: {', '.join(same)}" if same else f"sections: {', '.join(sections)}"
-        raise ScenarioError(f"[dispersions] unknown parameter {_r(name)}; dispersible {known}")
+        where_known = f"in {section}.: {', '.join(same)}" if same else f"sections: {', '.join(sections)}"
+        raise ScenarioError(f"[dispersions] unknown parameter {_r(name)}; dispersible {where_known}")
     if not isinstance(spec, dict):
         raise ScenarioError(f"{where} must be a table {{ distribution = ..., apply = ..., ... }}")
     dist = spec.get("distribution")

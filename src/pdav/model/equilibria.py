@@ -82,7 +82,7 @@ class Equilibrium(NamedTuple):
         return 2.0 * math.pi / abs(self.spin)
 
 
-def constant_reference(spin: float) -> ReferenceState:
+def constant_reference(spin: float | Array) -> ReferenceState:
     """The reference of Sec. eig: ``R_d = I``, ``q_d = e3``, ``omega_d = spin e3``, zero rates.
 
     This is also what both reference kinds of :mod:`pdav.model.reference` give during a hold: the

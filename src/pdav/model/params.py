@@ -111,9 +111,9 @@ def _bounded(name: str, value: float, limit: float, unit: str = "") -> float:
     return value
 
 
-def _finite(name: str, value: float) -> float:
+def _finite(name: str, value: object) -> float:
     try:
-        v = float(value)
+        v = float(value)  # type: ignore[arg-type]  # anything float() takes; the rest is refused below
     except (TypeError, ValueError):
         raise ParameterError(name, value, "must be a real number") from None
     if not math.isfinite(v):
@@ -121,14 +121,14 @@ def _finite(name: str, value: float) -> float:
     return v
 
 
-def _positive(name: str, value: float) -> float:
+def _positive(name: str, value: object) -> float:
     v = _finite(name, value)
     if v <= 0.0:
         raise ParameterError(name, value, "must be positive")
     return v
 
 
-def _nonnegative(name: str, value: float) -> float:
+def _nonnegative(name: str, value: object) -> float:
     v = _finite(name, value)
     if v < 0.0:
         raise ParameterError(name, value, "must be zero or positive")
@@ -460,6 +460,16 @@ class Scenario:
     def controller_plant(self) -> Plant:
         """The plant the controller believes in."""
         return self.plant if self.controller_model is None else self.controller_model
+
+    @property
+    def sampled_implementation(self) -> Implementation:
+        """The ``[implementation]`` section, for what runs the sampled loop; a clear error
+        where the scenario has none (the ideal continuous loop)."""
+        if self.implementation is None:
+            raise ParameterError(
+                "[implementation]", None, "the sampled loop needs a sample_rate (Hz): add the section"
+            )
+        return self.implementation
 
 
 #: the scenario's hardware sections: absent (None) means the ideal continuous loop

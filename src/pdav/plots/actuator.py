@@ -29,7 +29,7 @@ _plain = FuncFormatter(lambda v, _pos: f"{v:g}")
 def _log_axes(ax, durations: np.ndarray) -> None:
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.xaxis.set_major_locator(FixedLocator(durations))
+    ax.xaxis.set_major_locator(FixedLocator(durations))  # type: ignore[arg-type]  # stub: Sequence; arrays work
     ax.xaxis.set_major_formatter(_plain)
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 3.0, 5.0)))

@@ -16,7 +16,7 @@ __all__ = ["sampled_run_figure", "write_sampled_run_figure"]
 def sampled_run_figure(res: SampledResult) -> Figure:
     """Three panels over time: ``Psi%``, ``|e_omega3|`` and the torque on the body per
     axis (after delay and actuator) with the commands ``u_k`` behind it."""
-    impl = res.scenario.implementation
+    impl = res.scenario.sampled_implementation
     fig = Figure(figsize=(8, 7.5), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
     psi_pct = 100.0 * res.Psi / 2.0

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from pdav.analysis.linear.frequency import paper_line_report
+from pdav.analysis.tracking.metrics import Spectrum
 from pdav.plots._common import save_png, set_caption
 
 __all__ = ["SHORT_TITLES", "signal_unit", "spectra_lines_figure", "spectra_lines_png", "DEFAULT_SIGNALS"]
@@ -42,7 +43,7 @@ def signal_unit(name: str) -> str:
 
 
 def spectra_lines_figure(
-    spec: Mapping[str, object],
+    spec: Mapping[str, Spectrum],
     est_hz: float,
     paper_hz: float | None = None,
     *,
@@ -106,7 +107,7 @@ def spectra_lines_figure(
 
 
 def spectra_lines_png(
-    spec: Mapping[str, object],
+    spec: Mapping[str, Spectrum],
     path: str | Path,
     est_hz: float,
     paper_hz: float | None = None,

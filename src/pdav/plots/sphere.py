@@ -124,10 +124,11 @@ def _segment_collection(seg: np.ndarray, **kwargs) -> LineCollection:
     first = mpath.Path(seg[0])
     fast = getattr(mpath.Path, "_fast_from_codes_and_verts", None)
     if fast is None:
-        lc.set_segments(seg)
+        lc.set_segments(seg)  # type: ignore[arg-type]  # the stub wants a Sequence; an (M, 2, 2) array is one
     else:
         # LineCollection.set_paths is set_segments, which would check each path again
-        lc._paths = [first, *(fast(v, None, first) for v in seg[1:])]
+        # (_paths is matplotlib's private attribute, not in its stubs: see the docstring)
+        lc._paths = [first, *(fast(v, None, first) for v in seg[1:])]  # type: ignore[attr-defined]
         lc.stale = True
     return lc
 
@@ -205,8 +206,10 @@ def sphere_panels(
     t = np.abs(np.asarray(t, dtype=float))
     q = np.asarray(q, dtype=float)
     spin = np.asarray(spin, dtype=float)
-    views = [tuple(v) for v in views]
+    views = [(el, az) for el, az in views]
     n_end = len(t)
+    # (end time, (elev, azim), half-width of a detail panel or None for the whole sphere)
+    snaps: list[tuple[float, tuple[float, float], float | None]]
     snaps = [(float(s), views[0], None) for s in snapshots]
     ends = [_n_upto(t, float(s)) for s in snapshots]
     # the whole horizon from each view, unless a snapshot already shows it from that view
@@ -232,6 +235,7 @@ def sphere_panels(
             ax.set_title(f"t = {t[n - 1]:.4f} s (elev {el:g}, azim {az:g} deg)", fontsize=9)
             lim = 1.08
         else:
+            assert detail is not None  # only the detail panel has a half-width
             ax.set_title(
                 f"detail near {_vec(detail[0])}: +-{half:g}\n(seen from there), t = {t[n - 1]:.4f} s",
                 fontsize=9,
@@ -407,7 +411,7 @@ def distance_figure(
     cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, pad=0.02)
     cb.set_label(f"trace: {values_label}", fontsize=8)
     if values is None and n <= 12:
-        cb.set_ticks(np.arange(n))
+        cb.set_ticks(np.arange(n))  # type: ignore[arg-type]  # the stub wants a Sequence; any array is taken
     ax.set_xlabel("|t| (s)" if np.any(t < 0) else "t (s)")
     ax.set_ylabel(f"{label}\n[{DMET_UNITS}]", fontsize=8)
     ax.grid(True, which="both", alpha=0.3)

@@ -24,9 +24,10 @@ import shutil
 import stat
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pdav._version import code_digest
 from pdav.errors import PdavError
@@ -40,7 +41,7 @@ from pdav.io.scenario import scenario_digest, scenario_to_dict
 from pdav.model.params import Scenario
 from pdav.report.html import render_report
 from pdav.report.model import Section, section_from_dict
-from pdav.report.run_study import run_study
+from pdav.report.run_study import Study, run_study
 
 __all__ = ["ReproduceResult", "reproduce", "study_key"]
 
@@ -344,7 +345,7 @@ def _run_parallel(
 def reproduce(
     sc: Scenario,
     out: str | Path,
-    studies: dict[str, Callable[[Scenario, Path], Section]] | None = None,
+    studies: Mapping[str, Study] | None = None,
     *,
     on_start: Callable[[str], None] | None = None,
     on_done: Callable[[str, bool, float], None] | None = None,
@@ -403,7 +404,7 @@ def reproduce(
                 sections.append(sec)
                 if on_done:
                     on_done(name, cached[name], seconds[name])
-        summary = {s.key: s.summary for s in sections}
+        summary: dict[str, Any] = {s.key: s.summary for s in sections}
         summary["pdav_version"] = __version__
         summary["scenario"] = scenario_to_dict(sc)
         summary["cached"] = cached

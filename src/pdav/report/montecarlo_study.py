@@ -15,7 +15,7 @@ from pathlib import Path
 from pdav.report.model import Finding, Row, Section
 from pdav.report.scenario_text import Commands
 
-__all__ = ["montecarlo_study", "campaign_study", "COST_PER_SIMULATED_S"]
+__all__ = ["montecarlo_study", "campaign_study", "CampaignStudy", "COST_PER_SIMULATED_S"]
 
 #: seconds of wall time per sample and simulated second, for the progress bar's weights
 #: (the default campaign: 256 samples of 4.5 s in ~37 s of CPU on 2 shared cores)
@@ -47,7 +47,7 @@ def montecarlo_study(
     findings = []
     rates = res.pass_rates
     if rates:
-        worst_crit = min(rates, key=rates.get)
+        worst_crit = min(rates, key=rates.__getitem__)
         if rates[worst_crit] < 1.0:
             findings.append(
                 Finding(
@@ -102,10 +102,20 @@ def montecarlo_study(
     )
 
 
-def campaign_study(campaign, campaign_file: str = "campaign.toml"):
+class CampaignStudy(functools.partial[Section]):
+    """:func:`montecarlo_study` bound to a campaign, with what :func:`pdav.report.reproduce`
+    reads of a study beside it."""
+
+    #: what else the study's numbers depend on, for its cache key
+    cache_salt: str
+    #: expected seconds (:func:`pdav.report.studies.study_weights`)
+    weight: float
+
+
+def campaign_study(campaign, campaign_file: str = "campaign.toml") -> CampaignStudy:
     """The study callable for :func:`pdav.report.reproduce`, keyed in the cache by the
     campaign's digest (its dispersions, specification and settings), not only the scenario."""
-    study = functools.partial(montecarlo_study, campaign, campaign_file=campaign_file)
+    study = CampaignStudy(montecarlo_study, campaign, campaign_file=campaign_file)
     s = campaign.settings
     # the digest leaves out the sample count and the file name (the section's text names it)
     study.cache_salt = f"{campaign.digest()}|{s.samples}|{s.worst}|{campaign_file}"

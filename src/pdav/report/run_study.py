@@ -9,7 +9,11 @@ from pathlib import Path
 from pdav.model.params import Scenario
 from pdav.report.model import Section
 
-__all__ = ["run_study"]
+__all__ = ["Study", "run_study"]
+
+#: a study of the report: ``study(sc, out)`` writes into ``out`` and returns its section; one
+#: that also takes a ``progress`` keyword is handed ``progress(done, total)`` (:func:`run_study`)
+Study = Callable[[Scenario, Path], Section]
 
 
 def run_study(

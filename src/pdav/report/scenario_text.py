@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 import shlex
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from functools import lru_cache
+from typing import Any
 
-from pdav.model.params import Scenario, plant_parameters
+from pdav.model.params import Plant, Scenario, plant_parameters
 
 __all__ = [
     "GROUPS",
@@ -111,7 +112,11 @@ def _vec(v: Iterable[float]) -> str:
 def describe_manoeuvre(sc: Scenario) -> str:
     """The reference in words, e.g. '90 deg about E1 (2 s), then ... 0.5 s hold, spin 1000 rad/s'."""
     ref = sc.reference
-    names = {(1.0, 0.0, 0.0): "E1", (0.0, 1.0, 0.0): "E2", (0.0, 0.0, 1.0): "E3"}
+    names: dict[tuple[float, ...], str] = {
+        (1.0, 0.0, 0.0): "E1",
+        (0.0, 1.0, 0.0): "E2",
+        (0.0, 0.0, 1.0): "E3",
+    }
     parts = []
     for s in ref.segments:
         axis = tuple(float(x) for x in s.unit_axis)
@@ -130,11 +135,14 @@ def parameter_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
     p, g, ref, integ = sc.plant, sc.gains, sc.reference, sc.integrator
     rows: list[tuple[str, str, str, str]] = []
 
-    def plant_rows(group: str, pl) -> None:
+    # a parameter's value in words, by its shape (any other shape: a matrix, row by row)
+    formats: dict[tuple[int, ...], Callable[[Any], str]] = {(): _fmt, (3,): _vec}
+
+    def plant_rows(group: str, pl: Plant) -> None:
         # one row per declared parameter (pdav.model.params.Plant): a new one appears here
         for name, spec in plant_parameters().items():
             v = getattr(pl, name)
-            text = {(): _fmt, (3,): _vec}.get(spec.shape, lambda m: "; ".join(_vec(r) for r in m))(v)
+            text = formats.get(spec.shape, lambda m: "; ".join(_vec(r) for r in m))(v)
             rows.append((group, spec.label, text, spec.unit))
 
     plant_rows("plant", p)

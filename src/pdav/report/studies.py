@@ -15,13 +15,18 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pdav.io.output import atomic_write_text, dumps_json
-from pdav.model.params import Scenario
+from pdav.model.params import ReferenceKind, Scenario
 from pdav.report.implementing_study import implementing_study
 from pdav.report.model import Figure, Finding, Row, Section, bound, difference
+from pdav.report.run_study import Study
 from pdav.report.scenario_text import Commands, banner, describe_manoeuvre, eq, paper_applies
 from pdav.report.study_files import SCENARIO_FILE, captioned
+
+if TYPE_CHECKING:
+    from pdav.analysis.tracking.metrics import Spectrum
 
 __all__ = [
     "simulate_study",
@@ -95,7 +100,7 @@ def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     write_netcdf(res.to_xarray(), out / "simulation.nc")
     atomic_write_text(out / "simulate.json", dumps_json(summary.to_dict()))
     paths = fig2_panels(res, spec, out)
-    other_kind = "consistent" if sc.reference.kind == "paper" else "paper"
+    other_kind: ReferenceKind = "consistent" if sc.reference.kind == "paper" else "paper"
     other_sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, kind=other_kind))
     d = sc.reference.duration
     other = tracking_summary(
@@ -211,7 +216,7 @@ def _decimated_spectrum(f, a, keep: tuple[float, float], n: int = 600):
 
 
 def _spectrum_figures(
-    spec: dict, out: Path, line_hz: float, line_label: str, est_hz: float, paper_hz: float | None
+    spec: Mapping[str, Spectrum], out: Path, line_hz: float, line_label: str, est_hz: float, paper_hz: float | None
 ) -> list[Figure]:
     """Spectra around the nutation band: the PNG (:func:`pdav.plots.spectra.spectra_lines_png`)
     and an interactive plotly figure of the same signals, decimated to what a screen shows."""
@@ -484,7 +489,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
         )
     atomic_write_text(out / "linearize.json", dumps_json({w: r.to_dict() for w, r in reps.items()}))
     sweep = stability_sweep_report(
-        sc, spins, refine=False, progress=lambda k, n: _tick(progress, 2 + k, n_steps)
+        sc, spins.tolist(), refine=False, progress=lambda k, n: _tick(progress, 2 + k, n_steps)
     )
     ds = sweep.dataset
     sweep_figure(ds, out / "stability_sweep.png")
@@ -619,6 +624,9 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     so, fo = saddle.observations, focus.observations
     cmp = saddle.comparison
     lim = saddle.precision_limit
+    # mf.analyse always gives the observations; the comparison and the precision limit are
+    # the antipodal saddle's, which saddle_run is
+    assert so is not None and fo is not None and cmp is not None and lim is not None
     spin = sc.reference.spin
     pitch = _median(so["backward_spiral_pitch"])
     trs = saddle.trajectories
@@ -754,7 +762,7 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     )
 
 
-STUDIES = {
+STUDIES: dict[str, Study] = {
     "simulate": simulate_study,
     "linearize": linearize_study,
     "frequency": frequency_study,

@@ -107,13 +107,13 @@ def basin_states(points: np.ndarray, spins: Sequence[float]) -> tuple[np.ndarray
 
     ``R0`` takes ``e3`` to the point by the shortest arc, ``w0 = spin e3`` (body, rad/s).
     """
-    spins = np.asarray(spins, dtype=float).reshape(-1)
-    if spins.size == 0 or not np.all(np.isfinite(spins)):
-        raise ParameterError("spins", spins.tolist(), "must be one or more finite numbers (rad/s)")
+    s = np.asarray(spins, dtype=float).reshape(-1)
+    if s.size == 0 or not np.all(np.isfinite(s)):
+        raise ParameterError("spins", s.tolist(), "must be one or more finite numbers (rad/s)")
     R = rotation_from_e3(points)
-    R0 = np.repeat(R, spins.size, axis=0)
+    R0 = np.repeat(R, s.size, axis=0)
     w0 = np.zeros((R0.shape[0], 3))
-    w0[:, 2] = np.tile(spins, len(points))
+    w0[:, 2] = np.tile(s, len(points))
     return R0, w0
 
 
@@ -156,7 +156,10 @@ class ConvergenceMap:
 
         dims = ("point", "spin")
         units = {"t_reach": "s", "t_settle": "s", "t_saddle_min": "s"}
-        data = {"psi0": (("point",), self.psi0)}
+        # xarray variables: (dims, values) or (dims, values, attrs)
+        data: dict[
+            str, tuple[tuple[str, ...], np.ndarray] | tuple[tuple[str, ...], np.ndarray, dict[str, str]]
+        ] = {"psi0": (("point",), self.psi0)}
         for name, v in self.results.items():
             data[name] = (dims, v, {"units": units[name]}) if name in units else (dims, v)
         return xr.Dataset(
@@ -203,8 +206,10 @@ def convergence_map(
     integration steps). ``spins`` default to ``[spin_d]`` (rad/s). The options are those of
     :func:`convergence_arrays`, which gives the same map as NumPy arrays.
     """
-    opts = {"keep_reference": keep_reference, "client": client, "progress": progress}
-    m = convergence_arrays(sc, n_points, spins, settings, **opts, warn=False)
+    m = convergence_arrays(
+        sc, n_points, spins, settings,
+        keep_reference=keep_reference, client=client, progress=progress, warn=False,
+    )  # fmt: skip
     if warn:
         _warn_diverged(m)
     return m.to_xarray()

@@ -40,6 +40,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
@@ -353,7 +354,7 @@ def flows_dataset(st: Study):
     """The three flows of a study as an xarray Dataset (dims ``point``, ``sample_*``)."""
     import xarray as xr
 
-    data = {}
+    data: dict[str, tuple[tuple[str, ...], np.ndarray, dict[str, str]]] = {}
     coords = {"point": np.arange(st.points.theta.size), "xyz": ["x", "y", "z"]}
     for name in ("backward", "forward_from_backward", "forward_from_sample"):
         f = getattr(st, name)
@@ -409,12 +410,14 @@ def analyse(
     method's forward flows and, for ``shoot > 0`` (s), the shooting-refined true points."""
     if not (math.isfinite(shoot) and shoot >= 0.0):
         raise ParameterError("shoot", shoot, "must be a finite shooting horizon >= 0 s (0 = off)")
-    kw = dict(t_max=t_max, t_forward=t_forward, integrator=integrator, h=h, spin_vector=spin_vector)
-    st = study(sc, which, method, n_points, **kw)
+    run = partial(
+        study, sc, t_max=t_max, t_forward=t_forward, integrator=integrator, h=h, spin_vector=spin_vector
+    )
+    st = run(which, method, n_points)
     other = None
     extra = {}
     if which == "antipodal":
-        other = study(sc, which, "true" if method == "paper" else "paper", n_points, **kw)
+        other = run(which, "true" if method == "paper" else "paper", n_points)
         if shoot > 0.0:
             true = st if method == "true" else other
             hh = abs(true.backward.h)

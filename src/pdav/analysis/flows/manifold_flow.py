@@ -4,6 +4,7 @@ approach to the saddle (semantics: :mod:`pdav.analysis.flows.manifold`)."""
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
@@ -271,8 +272,8 @@ def study(
     for name, t in (("t_max", t_max), ("t_forward", t_forward)):
         if t / h > MAX_STEPS:
             raise ParameterError(name, t, f"gives {t / h:.3g} steps of {h:g} s; the limit is {MAX_STEPS:.0e}")
-    kw = dict(h=h, integrator=integrator, max_samples=max_samples)
-    back = flow(sc, pts.R, pts.w, -t_max, **kw)
-    fwd_b = flow(sc, back.R[:, -1], back.w[:, -1], t_forward, **kw)
-    fwd_s = flow(sc, pts.R, pts.w, t_forward, **kw)
+    run = partial(flow, sc, h=h, integrator=integrator, max_samples=max_samples)
+    back = run(pts.R, pts.w, -t_max)
+    fwd_b = run(back.R[:, -1], back.w[:, -1], t_forward)
+    fwd_s = run(pts.R, pts.w, t_forward)
     return Study(manifold_scenario(sc), pts, float(t_max), float(t_forward), back, fwd_b, fwd_s)

@@ -48,12 +48,12 @@ def spiral_pitch(fl: Flow, pole: np.ndarray, rho_range: tuple[float, float]) -> 
     return out
 
 
-def _crossings(x: np.ndarray) -> np.ndarray:
+def _crossings(x: np.ndarray) -> list[np.ndarray]:
     """Indices ``i`` with a sign change between samples ``i`` and ``i+1``, per row."""
     return [np.nonzero(np.signbit(r[:-1]) != np.signbit(r[1:]))[0] for r in x]
 
 
-def _first_time(fl: Flow, idx: list) -> np.ndarray:
+def _first_time(fl: Flow, idx: list[np.ndarray]) -> np.ndarray:
     return np.array([fl.t[i[0] + 1] if len(i) else np.nan for i in idx])
 
 

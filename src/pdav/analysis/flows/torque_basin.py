@@ -311,7 +311,10 @@ def torque_basin(
     total = ((n_limits if lim is None else lim.shape[0]) + 1) * n_points
 
     def run(row: np.ndarray | None, k: int) -> tuple[np.ndarray, np.ndarray]:
-        tl = None if row is None or np.all(np.isinf(row)) else tuple(float(x) for x in np.minimum(row, 1e300))
+        tl: tuple[float, float, float] | None = None
+        if row is not None and not np.all(np.isinf(row)):
+            x, y, z = (float(c) for c in np.minimum(row, 1e300))
+            tl = (x, y, z)
         s = dataclasses.replace(base, actuator=dataclasses.replace(act, torque_limit=tl))
         scs = [
             dataclasses.replace(

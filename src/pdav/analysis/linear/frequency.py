@@ -160,8 +160,9 @@ def linear_solution_modal(eig: EigenStructure, x0: np.ndarray, t: np.ndarray) ->
     c = modal_coefficients(eig, x0)
     t = np.atleast_1d(np.asarray(t, dtype=float))
     lam, V = eig.eigenvalues, eig.eigenvectors
-    real = sum(np.outer(np.exp(lam[k].real * t), (c[k] * V[:, k]).real) for k in (2, 3))
-    cplx = sum(np.exp(np.outer(t, [lam[k]])) * (c[k] * V[:, k])[None, :] for k in (0, 1))
+    # np.asarray: sum() is typed as possibly its start value 0; over these two terms it is an array
+    real = np.asarray(sum(np.outer(np.exp(lam[k].real * t), (c[k] * V[:, k]).real) for k in (2, 3)))
+    cplx = np.asarray(sum(np.exp(np.outer(t, [lam[k]])) * (c[k] * V[:, k])[None, :] for k in (0, 1)))
     return real + 2.0 * cplx.real  # eq:solre
 
 
@@ -411,10 +412,10 @@ def measure(res: SimulationResult, *, n_peaks: int = 5, highpass_hz: float = 20.
 def line_near(spec: Spectrum, hz: float, halfwidth_hz: float, *, above: float = 0.0) -> SpectralPeak | None:
     """The interpolated local maximum of ``spec`` nearest ``hz`` within ``hz +- halfwidth_hz``
     whose amplitude exceeds ``above`` (signal units); ``None`` if there is none."""
-    pk = find_peaks(
+    found = find_peaks(
         spec.freqs, spec.amplitude, n=10_000, min_hz=hz - halfwidth_hz, max_hz=hz + halfwidth_hz, rel=0.0
     )
-    pk = [p for p in pk if p.amplitude > above]
+    pk = [p for p in found if p.amplitude > above]
     return min(pk, key=lambda p: abs(p.hz - hz)) if pk else None
 
 

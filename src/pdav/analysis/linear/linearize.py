@@ -338,7 +338,7 @@ def constraint_matrix(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     q = np.asarray(q, dtype=float)
     c = np.concatenate([q, np.zeros(3)])[None, :]
     order = np.argsort(np.abs(q), kind="stable")[:2]
-    tangent = []
+    tangent: list[np.ndarray] = []
     for i in order:
         e = np.zeros(3)
         e[i] = 1.0

@@ -245,7 +245,8 @@ def parse_campaign(data: dict[str, Any], base_dir: Path | None = None, name: str
 
 def _check_duration(camp: Campaign) -> None:
     T = camp.duration
-    if camp.sampled and T * camp.base.implementation.sample_rate < 1.0 - 1e-9:
+    impl = camp.base.implementation  # None: the continuous loop (camp.sampled is False)
+    if impl is not None and T * impl.sample_rate < 1.0 - 1e-9:
         raise ScenarioError(f"[campaign] duration = {T:g} s holds no sample period of the sampled loop")
     if camp.specification.spin_error_after >= T:
         raise ScenarioError(
@@ -330,6 +331,8 @@ def _build(camp: Campaign, vals: dict[str, np.ndarray], index: int) -> Scenario:
     init_kw = {k: tuple(vals[f"initial.{k}"]) for k in ("rotation_vector", "omega") if f"initial.{k}" in vals}
     hw: dict[str, Any] = {}
     if "implementation.delay" in vals:
+        # _check_dispersions refuses implementation.* dispersions without [implementation]
+        assert base.implementation is not None
         hw["implementation"] = R(base.implementation, delay=float(vals["implementation.delay"][0]))
     act_kw: dict[str, Any] = {
         k: float(vals[f"actuator.{k}"][0]) for k in ("bandwidth_hz", "rate_limit") if f"actuator.{k}" in vals

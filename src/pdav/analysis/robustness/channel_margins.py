@@ -79,10 +79,10 @@ def _crossovers(li, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     lw = np.log(omega)
     vals = np.array([logmag(x) for x in lw])
-    ws = []
+    found: list[float] = []
     for k in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]:
-        ws.append(math.exp(scipy.optimize.brentq(logmag, lw[k], lw[k + 1], xtol=1e-14, rtol=1e-14)))
-    ws = np.array(ws)
+        found.append(math.exp(scipy.optimize.brentq(logmag, lw[k], lw[k + 1], xtol=1e-14, rtol=1e-14)))
+    ws = np.array(found)
     lags = np.array([(np.angle(complex(li(1j * w))) + math.pi) % (2 * math.pi) for w in ws])
     return ws, lags
 
@@ -110,12 +110,12 @@ def _gain_boundary(lm: LoopModel, i: int, lo: float, hi: float) -> tuple[float, 
 def _gain_range(lm: LoopModel, i: int, decades: float = 6.0, n: int = 241):
     """Lower and upper stability boundaries of a real gain on channel ``i`` (around 1)."""
     ks = np.logspace(-decades, decades, n)
-    stable = []
+    flags: list[bool] = []
     for k in ks:
         g = np.ones(3)
         g[i] = k
-        stable.append(_max_re(lm, g)[0] < 0.0)
-    stable = np.array(stable)
+        flags.append(_max_re(lm, g)[0] < 0.0)
+    stable = np.array(flags)
     j1 = int(np.searchsorted(ks, 1.0))
     lower, w_lower, upper, w_upper = 0.0, math.nan, math.inf, math.nan
     below = np.nonzero(~stable[:j1])[0]

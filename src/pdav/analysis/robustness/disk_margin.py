@@ -94,7 +94,7 @@ class DiskMargin:
     def to_dict(self) -> dict[str, Any]:
         keys = ("alpha", "frequency", "check_frequency", "gain_lower", "gain_upper", "phase",
                 "alpha_brute_force", "alpha_unstructured")  # fmt: skip
-        d = {k: float(getattr(self, k)) for k in keys}
+        d: dict[str, float | list[list[float]]] = {k: float(getattr(self, k)) for k in keys}
         d["gain_db"] = 20.0 * math.log10(self.gain_upper)
         d["worst_delta"] = [[float(z.real), float(z.imag)] for z in self.worst_delta]
         return d

@@ -3,7 +3,7 @@ under the campaign's digest (read back only when it matches)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -56,8 +56,10 @@ def run_sample_chunk(
     return out
 
 
-def sample_chunk_dataset(rows: dict, indices: tuple[int, ...], digest: str) -> xr.Dataset:
-    data = {name: (("index",), rows[name]) for name in (*_METRIC_VARS, "diverged", "rejections")}
+def sample_chunk_dataset(rows: Mapping[str, np.ndarray], indices: tuple[int, ...], digest: str) -> xr.Dataset:
+    data: dict[str, tuple[tuple[str, ...], np.ndarray]] = {
+        name: (("index",), rows[name]) for name in (*_METRIC_VARS, "diverged", "rejections")
+    }
     data["torque"] = (("index", "axis"), rows["torque"])
     data["values"] = (("index", "column"), rows["values"])
     ds = xr.Dataset(

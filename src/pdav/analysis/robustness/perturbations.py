@@ -170,7 +170,8 @@ def perturbed_flows(
     eq = equilibrium(scenario, "desired", spin=spin)
     u_eq = np.asarray(broken_loop(eq, scenario, "body").u_eq)
     sps = max(1, round(duration / step / n_samples))
-    stacked = Perturbation(*(jnp.asarray(np.array([q[k] for q in ps]), dtype=float) for k in range(3)))
+    # NumPy arrays, as Perturbation declares: the jitted _flows takes them as float64 JAX arrays
+    stacked = Perturbation(*(np.array([q[k] for q in ps], dtype=float) for k in range(3)))
     x = _flows(eq, plant_arrays(scenario.plant), plant_arrays(scenario.controller_plant), jnp.asarray(u_eq),
                stacked, jnp.asarray(x0, dtype=float), float(step), n_samples, sps)  # fmt: skip
     t = np.arange(1, n_samples + 1) * sps * step

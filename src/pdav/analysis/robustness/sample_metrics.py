@@ -135,7 +135,8 @@ def evaluate_scenarios(
         )
     from pdav.integrate.simulate import simulate
 
-    rows = []
+    # per run (None: it failed): t, Psi and |e_omega3| per step, torque maxima, orthogonality, Psi
+    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray] | None] = []
     for k, sc in enumerate(scenarios):
         try:
             r = simulate(sc, duration=duration)
@@ -200,7 +201,7 @@ def spearman_sensitivity(
     from scipy.stats import spearmanr
 
     u = np.where(np.isfinite(util), util, np.nanmax(np.where(np.isfinite(util), util, 0.0)) * 10 + 1)
-    out = []
+    out: list[dict[str, Any]] = []
     if np.ptp(u) == 0.0:
         return out
     for j, name in enumerate(columns):

@@ -57,7 +57,7 @@ import warnings
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, TypeGuard
 
 import numpy as np
 import xarray as xr
@@ -88,8 +88,10 @@ def _set_gain(name: str, sc: Scenario, v: float) -> Scenario:
     return dataclasses.replace(sc, gains=dataclasses.replace(sc.gains, **{name: v}))
 
 
-def _set_ref(name: str, sc: Scenario, v: float) -> Scenario:
-    return dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, **{name: v}))
+def _set_ref(name: Literal["spin", "hold"], sc: Scenario, v: float) -> Scenario:
+    ref = sc.reference
+    ref = dataclasses.replace(ref, spin=v) if name == "spin" else dataclasses.replace(ref, hold=v)
+    return dataclasses.replace(sc, reference=ref)
 
 
 def _segment_duration(sc: Scenario, v: float) -> Scenario:
@@ -149,11 +151,15 @@ def _convergence(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> 
 
 def _tracking(sc: Scenario, opts: dict[str, Any], settings: FlowSettings) -> tuple[dict, int]:
     """The scenario's own manoeuvre from its initial state: largest pointing error, end error."""
+    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+
+    import jax.numpy as jnp
+
     from pdav import so3
 
     horizon = float(opts.get("horizon", sc.reference.duration))
     s = dataclasses.replace(settings, horizon=horizon, chunk_size=1)
-    R0 = np.asarray(so3.expm_so3(np.asarray(sc.initial.rotation_vector)))[None]
+    R0 = np.asarray(so3.expm_so3(jnp.asarray(sc.initial.rotation_vector)))[None]
     w = sc.initial.omega if sc.initial.omega is not None else (0.0, 0.0, sc.reference.spin)
     r = batch_flow(sc, R0, np.asarray(w, dtype=float)[None], s)
     return (
@@ -198,7 +204,7 @@ ANALYSES: dict[str, Callable[[Scenario, dict, FlowSettings], tuple[dict, int]]] 
 }
 
 
-def _is_number(v: object) -> bool:
+def _is_number(v: object) -> TypeGuard[float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
@@ -309,8 +315,8 @@ def parse_sweep_spec(data: dict[str, Any], base_dir: Path | None = None) -> Swee
     grid = []
     for name, values in params.items():
         if name not in PARAMETERS:
-            known = ", ".join(PARAMETERS)
-            raise ScenarioError(f"sweep spec: unknown parameter {_r(name)}; sweepable: {known}")
+            sweepable = ", ".join(PARAMETERS)
+            raise ScenarioError(f"sweep spec: unknown parameter {_r(name)}; sweepable: {sweepable}")
         if not (
             isinstance(values, list)
             and values

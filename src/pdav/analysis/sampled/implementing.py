@@ -141,11 +141,8 @@ def _from_sweep(sc: Scenario, sw: SamplingSweep) -> SamplingResult:
     from pdav.model.implementation import implementation_warnings
 
     k = int(np.argmin(np.abs(sw.spins - sc.reference.spin)))
-    conf = (
-        (None, None)
-        if sw.confirmed_below is None
-        else (bool(sw.confirmed_below[k]), bool(sw.confirmed_above[k]))
-    )
+    below, above = sw.confirmed_below, sw.confirmed_above  # both None, or both arrays
+    conf = (None, None) if below is None or above is None else (bool(below[k]), bool(above[k]))
     return SamplingResult(
         spin=float(sw.spins[k]),
         critical_sample_rate_hz=float(sw.critical_hz[k]),

@@ -67,9 +67,16 @@ def _nanmax(x: np.ndarray, axis=None):
         return np.nanmax(x, axis=axis) if np.isfinite(x).any() else math.nan
 
 
+def _axis_maxima(x: np.ndarray) -> tuple[float, float, float]:
+    """Per-axis maxima of the finite entries of ``x`` (n, 3); NaN on every axis if none is finite."""
+    a, b, c = (float(v) for v in np.broadcast_to(_nanmax(x, axis=0), (3,)))
+    return a, b, c
+
+
 def sampled_summary(res: SampledResult) -> SampledSummary:
     """The :class:`SampledSummary` of ``res``."""
     sc = res.scenario
+    impl = sc.sampled_implementation
     drift = orthogonality_error(res.R)
     return SampledSummary(
         loop="sampled",
@@ -77,12 +84,12 @@ def sampled_summary(res: SampledResult) -> SampledSummary:
         final_pointing_error_percent=float(100.0 * res.Psi[-1] / 2.0),
         max_spin_error=float(_nanmax(np.abs(res.e_omega[:, 2]))),
         max_torque=float(_nanmax(np.linalg.norm(res.torque, axis=1))),
-        max_torque_components=tuple(float(v) for v in np.atleast_1d(_nanmax(res.torque_peak, axis=0))),
-        max_command_components=tuple(float(v) for v in np.atleast_1d(_nanmax(np.abs(res.u), axis=0))),
+        max_torque_components=_axis_maxima(res.torque_peak),
+        max_command_components=_axis_maxima(np.abs(res.u)),
         orthogonality_error=float(_nanmax(drift)),
         diverged=res.diverged,
-        sample_rate_hz=float(sc.implementation.sample_rate),
-        delay_s=float(sc.implementation.delay),
+        sample_rate_hz=float(impl.sample_rate),
+        delay_s=float(impl.delay),
         samples=int(res.t.size - 1),
         steps_per_sample=int(res.steps_per_sample),
         duration=float(res.t[-1]),

@@ -188,7 +188,11 @@ def sampling_analysis(
     base = loop_point(sc, spin=w, sample_rate=fs0)
     g = sc.gains
     if critical is None:
-        critical = tuple(critical_sample_rate(base, kind) for kind in ("exact", "control", "frozen"))
+        critical = (
+            critical_sample_rate(base, "exact"),
+            critical_sample_rate(base, "control"),
+            critical_sample_rate(base, "frozen"),
+        )
     crit, crit_zoh, crit_frozen = critical
     rad = stable = fd_err = zoh_err = resid = dmax = bwmin = None
     if impl is not None:

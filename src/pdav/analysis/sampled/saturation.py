@@ -39,15 +39,22 @@ def pointing_error_deg(res: SampledResult) -> np.ndarray:
         return np.degrees(np.arccos(np.clip(1.0 - res.Psi, -1.0, 1.0)))
 
 
-def _sampled(sc: Scenario, sample_rate: float | None) -> Scenario:
+def _sampled(sc: Scenario, sample_rate: float | None) -> tuple[Scenario, Implementation]:
+    """The scenario with the implementation it runs (``sample_rate`` Hz overrides its own), and that."""
     if sample_rate is not None:
         impl = Implementation(
             sample_rate=sample_rate, delay=0.0 if sc.implementation is None else sc.implementation.delay
         )
-        return dataclasses.replace(sc, implementation=impl)
+        return dataclasses.replace(sc, implementation=impl), impl
     if sc.implementation is None:
         raise ParameterError("sample_rate", None, "give one: the scenario has no [implementation] section")
-    return sc
+    return sc, sc.implementation
+
+
+def _per_axis(v: np.ndarray) -> tuple[float, float, float]:
+    """A 3-vector (N m per axis) as a tuple of floats."""
+    x, y, z = (float(c) for c in v)
+    return x, y, z
 
 
 def _with_limit(sc: Scenario, limit: tuple[float, float, float]) -> Scenario:
@@ -97,7 +104,7 @@ def torque_margin(
     """
     if not (math.isfinite(tolerance_deg) and 0.0 < tolerance_deg < 180.0):
         raise ParameterError("tolerance_deg", tolerance_deg, "must be between 0 and 180 degrees")
-    sc = _sampled(sc, sample_rate)
+    sc, impl = _sampled(sc, sample_rate)
     shape = np.ones(3)
     if sc.actuator is not None and sc.actuator.torque_limit is not None:
         shape = np.asarray(sc.actuator.torque_limit) / max(sc.actuator.torque_limit)
@@ -109,7 +116,7 @@ def torque_margin(
     def run(scale: float | None) -> float:
         nonlocal runs
         runs += 1
-        s = free if scale is None else _with_limit(free, tuple(float(x) for x in scale * shape))
+        s = free if scale is None else _with_limit(free, _per_axis(scale * shape))
         res = simulate_sampled(s, steps_per_sample=steps_per_sample)
         if progress is not None:
             progress(runs)
@@ -143,15 +150,15 @@ def torque_margin(
             lo, e_lo = mid, e
     binding = int(np.argmax(peak / shape))
     return TorqueMargin(
-        min_limit=tuple(float(x) for x in hi * shape),
-        failing_limit=tuple(float(x) for x in lo * shape),
-        peak_torque=tuple(float(x) for x in peak),
+        min_limit=_per_axis(hi * shape),
+        failing_limit=_per_axis(lo * shape),
+        peak_torque=_per_axis(peak),
         margin=float(peak[binding] / (hi * shape[binding])),
         max_error_deg=e_hi,
         failing_error_deg=e_lo,
         unlimited_error_deg=e0,
         tolerance_deg=float(tolerance_deg),
-        sample_rate_hz=float(sc.implementation.sample_rate),
+        sample_rate_hz=float(impl.sample_rate),
         runs=runs + 1,
     )
 
@@ -202,7 +209,7 @@ def noise_effect(
     d = np.asarray(list(densities), dtype=float)
     if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)) or np.any(d < 0.0):
         raise ParameterError("densities", list(densities), "must be a non-empty list of numbers >= 0")
-    sc = _sampled(sc, sample_rate)
+    sc, impl = _sampled(sc, sample_rate)
     base = sc.sensors if sc.sensors is not None else Sensors()
     hold = sc.reference.hold
     if steady:
@@ -226,7 +233,7 @@ def noise_effect(
         err = pointing_error_deg(res)[last]
         mx[k] = float(err.max())
         rms[k] = float(np.sqrt(np.mean(err**2)))
-        freq, amp = amplitude_spectrum(res.Psi[last], sc.implementation.sample_rate)
+        freq, amp = amplitude_spectrum(res.Psi[last], impl.sample_rate)
         spec.append(amp)
-    fs = float(sc.implementation.sample_rate)
+    fs = float(impl.sample_rate)
     return NoiseEffect(d, mx, rms, freq, np.array(spec), float(hold), fs, int(base.seed))

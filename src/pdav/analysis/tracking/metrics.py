@@ -299,11 +299,12 @@ def tracking_summary(res: SimulationResult, spec: dict[str, Spectrum] | None = N
     """The summary ``pdav simulate`` reports (maxima over every integration step)."""
     m = res.step_max
     spec = spectra(res) if spec is None else spec
+    u1, u2, u3 = (float(v) for v in m[:, 2:5].max(axis=0))
     return TrackingSummary(
         max_pointing_error_percent=float(100.0 * m[:, 0].max() / 2.0),  # Psi% = 100 Psi / 2
         max_spin_error=float(m[:, 1].max()),
         max_torque=float(m[:, 5].max()),
-        max_torque_components=tuple(float(v) for v in m[:, 2:5].max(axis=0)),
+        max_torque_components=(u1, u2, u3),
         orthogonality_error=float(res.orthogonality_error),
         steps=int(res.steps),
         step=float(res.step),
