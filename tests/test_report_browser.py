@@ -1,7 +1,7 @@
 """The reproduction report for a scenario of one's own, and in a real browser.
 
-The report is built once (module fixture, about 90 s on 2 cores) for a scenario that is not
-the paper's: another inertia, spin 600 rad/s, one 45 deg segment of 0.3 s. Its text must
+The report is built once (module fixture, about 95 s on one core from a fresh clone) for a
+scenario that is not the paper's: another inertia, spin 600 rad/s, one 45 deg segment of 0.3 s. Its text must
 speak of that scenario (never of the paper's spin, durations or gains as its own), list its
 parameters, echo them in summary.json, show every PNG it wrote, and stay under 5 MB.
 
@@ -57,7 +57,13 @@ def own_scenario() -> Scenario:
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "pdav-report"
-    res = reproduce(own_scenario(), out)
+    # every study in this process: under xdist the other core already runs another test
+    # file, and two report workers would each import JAX and compile the kernels they share
+    # (measured from a fresh clone: 110 CPU-s against 132 with two workers); the workers
+    # have their own tests (test_report_workers.py)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PDAV_REPORT_WORKERS", "1")
+        res = reproduce(own_scenario(), out)
     return out, res
 
 
