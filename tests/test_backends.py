@@ -48,8 +48,10 @@ def scenarios(draw) -> Scenario:
     # magnitudes clear of underflow: the parameters are validated against denormal values
     small = st.floats(-0.5, 0.5).map(lambda x: 0.0 if abs(x) < 1e-6 else x)
     vec = st.lists(small, min_size=3, max_size=3).map(tuple)
+    # the inertias about the centre of mass: with any mass and arm, real bodies
     plant = Plant(
         inertia=_inertia(draw),
+        inertia_about="centre_of_mass",
         mass=draw(st.floats(0.01, 0.2)),
         arm=draw(st.floats(0.0, 0.1)),
         propeller_torque=draw(vec),
@@ -57,6 +59,7 @@ def scenarios(draw) -> Scenario:
     )
     model = Plant(
         inertia=_inertia(draw),
+        inertia_about="centre_of_mass",
         mass=draw(st.floats(0.01, 0.2)),
         arm=draw(st.floats(0.0, 0.1)),
         propeller_torque=draw(vec),
@@ -141,12 +144,22 @@ def test_every_backend_gives_the_same_loop(sc, state):
 
 def test_pack_follows_the_layout():
     """The packer and the kernels read the same named offsets."""
-    sc = Scenario(plant=Plant(propeller_torque=(0.1, 0.2, 0.3), thrust=(1.0, 2.0, 3.0), mass=0.07, arm=0.04))
+    cad = Plant(
+        propeller_torque=(0.1, 0.2, 0.3),
+        thrust=(1.0, 2.0, 3.0),
+        mass=0.07,
+        arm=0.04,
+        inertia_about="centre_of_mass",
+    )
+    sc = Scenario(plant=cad)
     plant, model, gains, table, r_start = pack(loop_arrays(sc))
     assert plant.shape == (layout.PLANT_SIZE,) and gains.shape == (layout.GAINS_SIZE,)
     np.testing.assert_array_equal(plant[layout.P_M_P : layout.P_M_P + 3], [0.1, 0.2, 0.3])
     np.testing.assert_array_equal(plant[layout.P_F_P : layout.P_F_P + 3], [1.0, 2.0, 3.0])
     assert plant[layout.P_MASS] == 0.07 and plant[layout.P_ARM] == 0.04
+    # the inertia slot holds the pivot inertia, the centre-of-mass one plus 0.07 * 0.04^2 in-plane
+    J_P = np.asarray(cad.inertia) + 0.07 * 0.04**2 * np.diag([1.0, 1.0, 0.0])
+    np.testing.assert_allclose(plant[layout.P_J : layout.P_J + 9].reshape(3, 3), J_P, rtol=1e-15)
     np.testing.assert_allclose(
         plant[layout.P_J : layout.P_J + 9].reshape(3, 3)
         @ plant[layout.P_J_INV : layout.P_J_INV + 9].reshape(3, 3),
@@ -172,8 +185,12 @@ def test_fixed_step_run_matches_adaptive_reference(kind):
     margin; the torque is the difference of large terms (J times 1e5 rad/s^2 accelerations,
     a 1e-10 relative state error becomes ~1e-7 of the torque), hence 1e-6.
     """
-    plant = Plant(
-        propeller_torque=(2e-4, -1e-4, 3e-3), thrust=(0.3, -0.2, 4.0), arm=0.06, friction=(1e-6, 2e-6, 3e-6)
+    plant = Plant(  # eq:Ji as a CAD inertia, 6 cm out: J_P = J + m d^2 diag(1, 1, 0)
+        propeller_torque=(2e-4, -1e-4, 3e-3),
+        thrust=(0.3, -0.2, 4.0),
+        arm=0.06,
+        friction=(1e-6, 2e-6, 3e-6),
+        inertia_about="centre_of_mass",
     )
     model = dataclasses.replace(
         plant, inertia=tuple(tuple(1.05 * x for x in row) for row in plant.inertia), arm=0.055,

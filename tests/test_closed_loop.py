@@ -20,8 +20,9 @@ def random_plant(rng):
             break
     J = q @ np.diag(moments) @ q.T
     J = 0.5 * (J + J.T)
-    return Plant(
+    return Plant(  # J_com: any mass and arm then make a real body
         inertia=J.tolist(),
+        inertia_about="centre_of_mass",
         mass=rng.uniform(0.01, 1),
         arm=rng.uniform(-0.2, 0.2),
         gravity=9.81,
@@ -70,7 +71,7 @@ def test_closed_loop_does_not_depend_on_the_plant():
 
 def test_model_mismatch_changes_the_loop():
     sc = Scenario()
-    bad = Scenario(controller_model=Plant(mass=0.5, arm=0.08))
+    bad = Scenario(controller_model=Plant(mass=0.2, arm=0.012))
     R = np.asarray(so3.expm_so3(np.array([0.3, 0.1, 0.0])))
     w = np.array([1.0, 2.0, 1000.0])
     diff = np.asarray(

@@ -184,7 +184,13 @@ def _hand_written_plant(plant: Plant, spin: float) -> tuple[np.ndarray, np.ndarr
 def test_body_plant_model_is_the_hand_written_linear_plant(spin):
     """The sampled analysis' linear plant (autodiff of the model source) against eq:eom_1
     linearized by hand, with gravity, an asymmetric inertia and friction on every axis."""
-    plant = Plant(mass=0.3, arm=0.02, friction=(1e-6, 2e-6, 5e-7), propeller_torque=(0.0, 0.0, 1e-3))
+    plant = Plant(  # eq:Ji as the centre-of-mass inertia of a 0.3 kg body 2 cm out
+        mass=0.3,
+        arm=0.02,
+        friction=(1e-6, 2e-6, 5e-7),
+        propeller_torque=(0.0, 0.0, 1e-3),
+        inertia_about="centre_of_mass",
+    )
     A, B = body_plant_model(plant, spin)
     Ah, Bh = _hand_written_plant(plant, spin)
     np.testing.assert_allclose(A, Ah, rtol=0, atol=1e-12 * np.abs(Ah).max())

@@ -2,8 +2,8 @@
 and no modules import each other in a loop (inside a layer, where the ranks allow it).
 
 Ranks (docs/design.md item 8): the ground modules at ``src/pdav/*.py`` (``so3``, ``errors``,
-``_version``, ``_jax``, ...) < ``model`` < ``integrate`` < ``io`` < ``analysis`` < ``plots`` <
-``report`` < ``cli``. Every import statement counts, also those inside functions (a lazy
+``_version``, ``_jax``, ...) < ``model`` < ``integrate`` < ``io`` < ``analysis`` < ``interop`` <
+``plots`` < ``report`` < ``cli``. Every import statement counts, also those inside functions (a lazy
 import is still a dependency). ``pdav/__init__.py`` is the package front: it names modules
 as strings (PEP 562) and is exempt; no other module may import from it (``from pdav import
 so3`` names a ground module and is fine, ``from pdav import __version__`` is not).
@@ -15,7 +15,7 @@ import ast
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "pdav"
-RANKS = {"model": 1, "integrate": 2, "io": 3, "analysis": 4, "plots": 5, "report": 6, "cli": 7}
+RANKS = {"model": 1, "integrate": 2, "io": 3, "analysis": 4, "interop": 5, "plots": 6, "report": 7, "cli": 8}
 GROUND = 0
 
 #: Known violations still being fixed, (file relative to src/pdav, imported module prefix).
@@ -98,7 +98,7 @@ def test_the_walker_sees_imports():
     """The walker is not vacuous: it finds a module's known downward imports."""
     found = dict((t, line) for line, t in _imports(SRC / "model" / "equilibria.py"))
     assert "pdav.so3" in found and "pdav.errors" in found and "pdav.model.params" in found
-    assert _rank_of_module("pdav.cli.linearize") == 7 and _rank_of_module("pdav.so3") == GROUND
+    assert _rank_of_module("pdav.cli.linearize") == 8 and _rank_of_module("pdav.so3") == GROUND
 
 
 def test_imports_only_go_downward():

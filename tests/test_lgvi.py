@@ -40,7 +40,7 @@ def la():
     # with a 10 % wrong inertia, so the applied torque is not the controller's belief
     sc = Scenario(reference=Reference(segments=()))
     sc = Scenario(
-        plant=sc.plant.__class__(propeller_torque=(1e-4, -2e-4, 3e-4), mass=0.05, arm=0.05),
+        plant=sc.plant.__class__(propeller_torque=(1e-4, -2e-4, 3e-4), mass=0.05, arm=0.02),
         controller_model=sc.plant.__class__(
             inertia=tuple(tuple(1.1 * x for x in row) for row in sc.plant.inertia)
         ),
@@ -269,8 +269,9 @@ def _random_loop(rng):
     from pdav.model.params import Gains, Plant, Segment
 
     def plant():
-        return Plant(
+        return Plant(  # the inertia about the centre of mass: every mass and arm is a body
             inertia=_inertia(rng),
+            inertia_about="centre_of_mass",
             mass=rng.uniform(0.01, 0.2),
             arm=rng.uniform(0.0, 0.1),
             propeller_torque=tuple(rng.uniform(-0.5, 0.5, 3) * 1e-3),

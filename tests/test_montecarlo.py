@@ -194,13 +194,17 @@ def test_pass_rate_equals_the_fraction_predicted_from_the_drawn_torque_limits():
 
 def test_unphysical_inertias_are_redrawn_and_counted():
     """30 % moment errors break the triangle inequality of the paper's J (moments 3.5, 6.1,
-    8.8e-5) often; the rejections are counted by replaying the documented rule here."""
+    8.8e-5) often, and leave no real body with the mass and arm more often still; the
+    rejections are counted by replaying the documented rule here: the principal moments
+    are dispersed about the principal axes ``V`` of the given (pivot) inertia, then
+    ``J - m d^2 diag(1, 1, 0)`` must be a real inertia."""
     camp = _campaign(
         '"plant.inertia_moments" = { distribution = "normal", std = 0.3, apply = "relative" }',
         "max_torque = 1.0",
         samples=1,
     )
-    m0 = np.linalg.eigvalsh(camp.base.plant.J)
+    m0, V = np.linalg.eigh(np.asarray(camp.base.plant.inertia))
+    md2 = camp.base.plant.mass * camp.base.plant.arm**2
     total = 0
     children = np.random.SeedSequence(3).spawn(40)
     for i in range(40):
@@ -209,7 +213,11 @@ def test_unphysical_inertias_are_redrawn_and_counted():
         rejected = 0
         while True:
             m = m0 * (1 + 0.3 * rng.standard_normal(3))
-            if m.min() > 0 and m.max() <= m.sum() - m.max():
+            # the draw's J about the pivot, then the body it leaves about the centre of mass
+            J = V @ np.diag(m) @ V.T
+            c = np.linalg.eigvalsh(J - md2 * np.diag([1.0, 1.0, 0.0]))
+            body = c.min() > 0 and c.max() <= c.sum() - c.max() + 1e-12 * c.max()
+            if m.min() > 0 and m.max() <= m.sum() - m.max() and body:
                 break
             rejected += 1
         assert s.rejections == rejected

@@ -178,7 +178,7 @@ def test_held_flow_is_fourth_order_in_the_step(paper):
     impl = Implementation(sample_rate=500.0)
     act = Actuator(bandwidth_hz=300.0)
     acts = actuator_arrays(act)
-    p = plant_arrays(Plant(inertia=paper.plant.inertia, mass=0.05, arm=0.05))
+    p = plant_arrays(Plant(inertia=paper.plant.inertia, mass=0.05, arm=0.01))
     R0 = jnp.asarray(np.eye(3))
     w0 = jnp.asarray([3.0, -2.0, 1000.0])
     z0 = jnp.asarray([0.0, 0.0, 0.0])

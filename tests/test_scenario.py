@@ -24,9 +24,9 @@ def test_missing_sections_take_the_papers_values(tmp_path):
 
 
 def test_controller_model_defaults_to_the_plant_keys():
-    sc = parse_scenario({"plant": {"mass": 0.2}, "controller_model": {"arm": 0.1}})
-    assert sc.controller_plant.mass == 0.2 and sc.controller_plant.arm == 0.1
-    assert sc.plant.arm == 0.05
+    sc = parse_scenario({"plant": {"mass": 0.07}, "controller_model": {"arm": 0.015}})
+    assert sc.controller_plant.mass == 0.07 and sc.controller_plant.arm == 0.015
+    assert sc.plant.arm == 0.01
 
 
 @pytest.mark.parametrize(

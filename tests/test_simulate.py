@@ -28,11 +28,25 @@ def test_papers_reported_figures(paper_run):
 
 
 def test_the_figures_are_converged_in_the_step(paper_run):
+    """At twice the step the figures agree to 1e-6, except for what a maximum over the steps
+    misses: |u| oscillates at the spin (the torque turns in the body), so its peak falls
+    between two steps of h by up to h^2 max|d2|u|/dt2| / 8 (about 1e-5 of it at h = 10 us),
+    whatever the integrator's accuracy. That bound is measured here from |u| at every step
+    of 5 us around the peak."""
     _, fine = paper_run
     sc = paper_scenario()
-    coarse = tracking_summary(simulate(dataclasses.replace(sc, integrator=Integrator(step=1e-5)))).to_dict()
-    for key in ("max_pointing_error_percent", "max_spin_error", "max_torque"):
+    coarse_run = simulate(dataclasses.replace(sc, integrator=Integrator(step=1e-5)))
+    coarse = tracking_summary(coarse_run).to_dict()
+    for key in ("max_pointing_error_percent", "max_spin_error"):
         assert coarse[key] == pytest.approx(fine[key], rel=1e-6), key
+    t_peak = coarse_run.t[np.argmax(coarse_run.step_max[:, 5])]  # the end of the peak's interval
+    every_step = Integrator(step=5e-6, sample_rate=2e5)
+    near = simulate(dataclasses.replace(sc, integrator=every_step), duration=t_peak)
+    u = np.linalg.norm(near.u[-21:], axis=1)  # every step of the last 100 us
+    curvature = np.abs(np.diff(u, 2)).max() / 5e-6**2  # N m / s^2
+    missed = (1e-5) ** 2 * curvature / 8
+    assert 1e-9 < missed < 1e-4 * fine["max_torque"]
+    assert abs(coarse["max_torque"] - fine["max_torque"]) <= 1e-6 * fine["max_torque"] + missed
 
 
 def test_consistent_reference_tracks_to_the_floor():

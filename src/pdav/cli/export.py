@@ -9,7 +9,7 @@ import typer
 from pdav.cli._app import JsonOption, ScenarioOption, _App, app, check_out, get_scenario
 from pdav.cli._output import publish, table
 
-__all__ = ["export_app", "export_c_command"]
+__all__ = ["export_app", "export_c_command", "export_mjcf_command"]
 
 export_app = _App(name="export", help="Export the scenario's controller for a vehicle.", no_args_is_help=True)
 app.add_typer(export_app, name="export")
@@ -46,3 +46,36 @@ def export_c_command(
         con.print(table("pdav export c", ["item", "value"], rows))
 
     publish(code, out, write=write, json_=json_, render=render)
+
+
+@export_app.command("mjcf")
+def export_mjcf_command(
+    scenario: Path | None = ScenarioOption,
+    out: Path = typer.Option(..., "--out", help="Folder for plant.xml."),
+    json_: bool = JsonOption,
+) -> None:
+    """Write the plant as MuJoCo's MJCF: a ball joint at the pivot, the centre-of-mass inertia."""
+    check_out(out)
+    from pdav.interop.mjcf import mjcf_model
+    from pdav.io.output import atomic_write_text
+    from pdav.io.scenario import scenario_digest
+
+    sc = get_scenario(scenario)
+    mjcf = mjcf_model(sc, scenario_digest(sc))
+
+    def write(stage: Path) -> list[str]:
+        atomic_write_text(stage / "plant.xml", mjcf.xml)
+        return ["plant.xml"]
+
+    def render(con) -> None:
+        friction = "joint damping" if mjcf.damping is not None else "applied by pdav.interop.mujoco"
+        rows = [
+            ("model", "ball joint at the pivot; <inertial> at the centre of mass (J_com, m)"),
+            ("timestep, integrator", f"{mjcf.timestep:g} s, RK4"),
+            ("friction", friction),
+            ("applied by the adapter", "eq:u, thrust and propeller torque (pdav.interop.mujoco)"),
+            ("check it", "pdav crosscheck --engine mujoco"),
+        ]
+        con.print(table("pdav export mjcf", ["item", "value"], rows))
+
+    publish(mjcf, out, write=write, json_=json_, render=render)

@@ -50,6 +50,8 @@ __all__ = [
     "threaded_flow_run",
     "batch_run",
     "diagnostics",
+    "control_at",
+    "control_into",
 ]
 
 _NB = numba_backend()
@@ -460,6 +462,34 @@ def _diagnostics_kernel(t, R, w, model, gains, ref, r_start, u_out, psi_out, ew_
             u_out[i, j] = u[j]
             ew_out[i, j] = err[4][j]
             qd_out[i, j] = q_d[j]
+
+
+@_jit
+def control_at(t, R, w, model, gains, ref, r_start):
+    """eq:u at one state, for a loop that another program steps: the control torque ``(u1,
+    u2, u3)`` (N m, body) at time ``t`` (s), attitude ``R`` (9,) row-major and body rate
+    ``w`` (3,) (arrays: no tuple to box per call)."""
+    Rt = (R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8])
+    r_d, q_d, q_d_dot, om_d, om_d_dot = _reference(t, ref, r_start)
+    u, _ = _control_torque(model, gains, Rt, (w[0], w[1], w[2]), r_d, q_d, q_d_dot, om_d, om_d_dot)
+    return u
+
+
+@_jit
+def control_into(t, xmat, qvel, qfrc, body, dof, extra, u_out, model, gains, ref, r_start):
+    """The MuJoCo adapter's step (:class:`pdav.interop.mujoco.PdavController`), in place on
+    MuJoCo's arrays: ``qfrc[dof:dof+3] = u + external_torque(extra, R, w)`` with ``R =
+    xmat[body]`` and ``w = qvel[dof:dof+3]``; ``u`` (eq:u) also goes to ``u_out``. ``extra``
+    is a packed plant holding only the torques MuJoCo's model does not (the friction it
+    cannot hold as joint damping), so that term comes from the model source too."""
+    R = xmat[body]
+    w = qvel[dof : dof + 3]
+    u = control_at(t, R, w, model, gains, ref, r_start)
+    Rt = (R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8])
+    e = _external_torque(extra, Rt, (w[0], w[1], w[2]))
+    for i in range(3):
+        u_out[i] = u[i]
+        qfrc[dof + i] = u[i] + e[i]
 
 
 def diagnostics(t: np.ndarray, R: np.ndarray, w: np.ndarray, packed) -> tuple[np.ndarray, ...]:

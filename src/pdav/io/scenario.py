@@ -73,7 +73,12 @@ _SECTIONS: dict[str, type] = {
 }
 _HARDWARE = HARDWARE_SECTIONS  # absent = the ideal continuous loop
 _SEGMENT_KEYS = {f.name for f in dataclasses.fields(Segment)}
-_STRING_KEYS = {("reference", "kind"), ("integrator", "method")}
+_STRING_KEYS = {
+    ("reference", "kind"),
+    ("integrator", "method"),
+    ("plant", "inertia_about"),
+    ("controller_model", "inertia_about"),
+}
 
 
 def _check_type(where: str, key: str, value: Any, *, string: bool) -> None:

@@ -70,7 +70,7 @@ def flat_plant_values(p: Plant) -> np.ndarray:
     """Every declared parameter of ``p`` and its derived slots at their layout offsets."""
     out = np.zeros(layout.PLANT_SIZE)
     for name, spec in plant_parameters().items():
-        value = np.asarray(getattr(p, name), dtype=float)
+        value = spec.value(name, p)
         for slot, v in ((name, value), *((d, fn(value)) for d, fn in spec.derived)):
             at, size = layout.PLANT_SLOTS[slot]
             out[at : at + size] = np.asarray(v, dtype=float).reshape(size)

@@ -31,6 +31,9 @@ __all__ = [
     "Initial",
     "Scenario",
     "PAPER_INERTIA",
+    "InertiaAbout",
+    "INERTIA_ABOUT",
+    "parallel_axis",
     "IntegratorName",
     "INTEGRATOR_NAMES",
     "integrator_name",
@@ -46,6 +49,11 @@ PAPER_INERTIA: tuple[tuple[float, ...], ...] = (
     (0.762e-5, 8.709e-5, 0.0),
     (0.0, 0.0, 6.076e-5),
 )
+
+#: Where ``[plant] inertia`` is taken: about the pivot (what eq:eom needs) or about the
+#: centre of mass (what a CAD tool reports, as for eq:Ji).
+InertiaAbout = Literal["pivot", "centre_of_mass"]
+INERTIA_ABOUT: tuple[str, ...] = ("pivot", "centre_of_mass")
 
 ReferenceKind = Literal["paper", "consistent"]
 
@@ -224,6 +232,9 @@ class PlantParameter:
             through its principal moments and axes instead).
         derived: more flat slots computed from the value, ``(slot name, function)``, each
             of the parameter's shape (the inertia's inverse).
+        flat: what the flat layout holds for it, computed from the whole plant (default: the
+            field's value). The inertia's slot holds the pivot inertia :attr:`Plant.J`
+            whichever point the scenario gives it about.
     """
 
     label: str
@@ -232,6 +243,12 @@ class PlantParameter:
     check: Callable[[str, object], object]
     dispersible: bool = True
     derived: tuple[tuple[str, Callable[[np.ndarray], np.ndarray]], ...] = ()
+    flat: Callable[[Plant], object] | None = None
+
+    def value(self, name: str, plant: Plant) -> np.ndarray:
+        """The flat value of parameter ``name`` of ``plant`` (float64, the parameter's shape)."""
+        v = getattr(plant, name) if self.flat is None else self.flat(plant)
+        return np.asarray(v, dtype=float)
 
     @property
     def size(self) -> int:
@@ -253,23 +270,30 @@ class Plant:
     other edit; the term that uses it is written in :mod:`pdav.model.equations`.
 
     Attributes:
-        inertia: ``J`` about the centre of mass in body axes (kg m^2), symmetric positive
-            definite with principal moments obeying the triangle inequality.
+        inertia: the inertia in body axes (kg m^2), about the point ``inertia_about`` names;
+            symmetric positive definite with principal moments obeying the triangle inequality.
         mass: ``m`` (kg). arm: pivot-to-centre-of-mass distance ``d`` along ``e3`` (m).
         gravity: ``g`` (m/s^2). propeller_torque: drag torque ``M_p`` in body axes (N m).
         thrust: propeller thrust ``F_p`` in body axes (N); it acts at ``d e3``, so only
             its components across ``e3`` give a torque about the pivot.
         friction: viscous bearing friction ``c`` (N m s/rad), body axes: the torque
             ``-diag(c) omega`` (not in the paper; zero by default).
+        inertia_about: ``"pivot"`` (the paper's eq:eom) or ``"centre_of_mass"`` (a CAD
+            tool's value). Every consumer reads the pivot inertia :attr:`J`; the body must
+            be one that can exist: its centre-of-mass inertia :attr:`J_com` is positive
+            definite and obeys the triangle inequality.
     """
 
     inertia: tuple[tuple[float, ...], ...] = _parameter(
         PAPER_INERTIA, label="inertia J (eq:Ji)", unit="kg m^2", shape=(3, 3), check=_check_inertia,
-        dispersible=False, derived=(("inertia_inv", np.linalg.inv),),
+        dispersible=False, derived=(("inertia_inv", np.linalg.inv),), flat=lambda p: p.J,
     )  # fmt: skip
     mass: float = _parameter(0.05, label="mass m", unit="kg", shape=(), check=_check_nonnegative)
+    # 1 cm: with eq:Ji about the pivot, m d^2 must stay below 3.123e-5 kg m^2 for the body to
+    # exist (docs/design.md item 14a); 5e-6 leaves room for a mismatched model or a dispersed
+    # draw to be a body too. The paper gives neither m nor d.
     arm: float = _parameter(
-        0.05, label="arm d (pivot to centre of mass along e3)", unit="m", shape=(), check=_check_real
+        0.01, label="arm d (pivot to centre of mass along e3)", unit="m", shape=(), check=_check_real
     )
     gravity: float = _parameter(
         9.81, label="gravity g", unit="m/s^2", shape=(), check=_check_real, dispersible=False
@@ -285,18 +309,79 @@ class Plant:
         shape=(3,), check=_check_dissipative,
     )  # fmt: skip
 
+    # not a number of the flat layout: where ``inertia`` is taken
+    inertia_about: InertiaAbout = "pivot"
+
     def __post_init__(self) -> None:
         for name, spec in plant_parameters().items():
             object.__setattr__(self, name, spec.check(name, getattr(self, name)))
+        if self.inertia_about not in INERTIA_ABOUT:
+            rule = 'must be "pivot" or "centre_of_mass" (the point the inertia is taken about)'
+            raise ParameterError("inertia_about", self.inertia_about, rule)
+        _check_body(self)
 
     @property
     def J(self) -> np.ndarray:  # the paper's symbol
-        return np.asarray(self.inertia)
+        """The inertia about the pivot (kg m^2, body axes): eq:eom's ``J``, read by every
+        consumer (integrators, linearization, margins, sampling, exports)."""
+        j = np.asarray(self.inertia, dtype=float)
+        return j if self.inertia_about == "pivot" else j + parallel_axis(self.mass, self.arm)
+
+    @property
+    def J_com(self) -> np.ndarray:
+        """The inertia about the centre of mass (kg m^2, body axes): what MJCF's ``<inertial>``
+        and a CAD tool hold."""
+        j = np.asarray(self.inertia, dtype=float)
+        return j if self.inertia_about == "centre_of_mass" else j - parallel_axis(self.mass, self.arm)
+
+
+def parallel_axis(mass: float, arm: float) -> np.ndarray:
+    """``m (d^2 I - d d^T)`` for ``d = arm e3`` (kg m^2): the pivot inertia less the
+    centre-of-mass one (the parallel-axis theorem)."""
+    return mass * arm**2 * np.diag([1.0, 1.0, 0.0])
+
+
+def _check_body(p: Plant) -> None:
+    """Refuse a plant no real body has: its centre-of-mass inertia must be positive definite
+    with principal moments obeying the triangle inequality (the pivot inertia then is too:
+    the parallel-axis term is itself a real inertia, of a point mass)."""
+    if p.inertia_about == "centre_of_mass":
+        return  # inertia is J_com, checked as a real inertia by its own declaration
+    j = np.asarray(p.inertia, dtype=float)
+    if _is_body(j - parallel_axis(p.mass, p.arm)):
+        return
+    moments = np.linalg.eigvalsh(p.J_com)
+    broken = "is not positive definite" if not moments[0] > 0.0 else "breaks the triangle inequality"
+    # kept short: the command line prints one line of at most 200 characters
+    raise ParameterError(
+        "m d^2",
+        float(f"{p.mass * p.arm**2:.6g}"),  # shown as 0.000125, not its last bits
+        f"over {_largest_md2(j):.4g} kg m^2, the most this pivot J allows (J_com {broken}); "
+        f'lower m or d, or inertia_about = "centre_of_mass"',
+    )
+
+
+def _is_body(j_com: np.ndarray) -> bool:
+    a, b, c = np.linalg.eigvalsh(j_com)
+    return bool(a > 0.0 and c <= a + b + 1e-12 * c)  # the tolerance of _check_inertia
+
+
+def _largest_md2(j: np.ndarray) -> float:
+    """The largest ``t`` with ``J - t diag(1, 1, 0)`` a real body's inertia (kg m^2), by
+    bisection: the in-plane moments fall with ``t`` while the axial one stays (J13 = J23 =
+    0), so the set of such ``t`` is an interval from 0."""
+    lo, hi = 0.0, float(np.trace(j))
+    if not _is_body(j):
+        return 0.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _is_body(j - mid * np.diag([1.0, 1.0, 0.0])) else (lo, mid)
+    return lo
 
 
 def plant_parameters() -> dict[str, PlantParameter]:
     """The declarations of :class:`Plant`'s fields, in their order (the flat layout's)."""
-    return {f.name: f.metadata["plant"] for f in fields(Plant)}
+    return {f.name: f.metadata["plant"] for f in fields(Plant) if "plant" in f.metadata}
 
 
 @dataclass(frozen=True)

@@ -144,6 +144,11 @@ def parameter_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
             v = getattr(pl, name)
             text = formats.get(spec.shape, lambda m: "; ".join(_vec(r) for r in m))(v)
             rows.append((group, spec.label, text, spec.unit))
+            if name == "inertia":
+                rows.append((group, "inertia taken about", pl.inertia_about.replace("_", " "), ""))
+                if pl.inertia_about != "pivot":  # what eq:eom and every consumer use
+                    pivot = "; ".join(_vec(r) for r in pl.J)
+                    rows.append((group, "pivot inertia J_P = J + m d^2 diag(1, 1, 0)", pivot, spec.unit))
 
     plant_rows("plant", p)
     if sc.controller_model is None:

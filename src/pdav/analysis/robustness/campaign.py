@@ -153,8 +153,8 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 def _nominal(sc: Scenario, name: str) -> np.ndarray | None:
     """The scenario's value of a dispersible parameter (``None``: it has none)."""
     section, key = name.split(".", 1)
-    if name == "plant.inertia_moments":
-        return np.linalg.eigvalsh(sc.plant.J)
+    if name == "plant.inertia_moments":  # of the inertia as the scenario gives it (its inertia_about)
+        return np.linalg.eigvalsh(np.asarray(sc.plant.inertia, dtype=float))
     if name == "plant.inertia_tilt":
         return np.zeros(3)
     if section == "plant":
@@ -312,7 +312,11 @@ def _build(camp: Campaign, vals: dict[str, np.ndarray], index: int) -> Scenario:
     base = camp.base
     plant_kw: dict[str, Any] = {}
     if "plant.inertia_moments" in vals or "plant.inertia_tilt" in vals:
-        J = _inertia(base.plant.J, vals.get("plant.inertia_moments"), vals.get("plant.inertia_tilt"))
+        J = _inertia(
+            np.asarray(base.plant.inertia, dtype=float),
+            vals.get("plant.inertia_moments"),
+            vals.get("plant.inertia_tilt"),
+        )
         plant_kw["inertia"] = tuple(map(tuple, J))
     for key, spec in plant_parameters().items():
         if spec.dispersible and f"plant.{key}" in vals:

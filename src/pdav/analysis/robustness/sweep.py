@@ -105,8 +105,9 @@ def _model(sc: Scenario, **kw: Any) -> Plant:
 def _inertia_scale(sc: Scenario, v: float) -> Scenario:
     if not v > 0:
         raise ParameterError("model.inertia_scale", v, "must be positive")
-    j = np.asarray(sc.plant.inertia) * v
-    return dataclasses.replace(sc, controller_model=_model(sc, inertia=tuple(map(tuple, j))))
+    j = np.asarray(sc.plant.inertia) * v  # about the plant's point, so the model takes that point too
+    model = _model(sc, inertia=tuple(map(tuple, j)), inertia_about=sc.plant.inertia_about)
+    return dataclasses.replace(sc, controller_model=model)
 
 
 def _mass_scale(sc: Scenario, v: float) -> Scenario:
