@@ -36,9 +36,10 @@ from typing import Any
 
 from pdav.errors import ParameterError, ScenarioError, short_path
 from pdav.errors import short_repr as _r
+from pdav.model.design_spec import DesignSpec
 from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
 from pdav.model.params import (
-    HARDWARE_SECTIONS,
+    OPTIONAL_SECTIONS,
     Gains,
     Initial,
     Integrator,
@@ -70,8 +71,9 @@ _SECTIONS: dict[str, type] = {
     "implementation": Implementation,
     "actuator": Actuator,
     "sensors": Sensors,
+    "design": DesignSpec,
 }
-_HARDWARE = HARDWARE_SECTIONS  # absent = the ideal continuous loop
+_OPTIONAL = OPTIONAL_SECTIONS  # absent: the ideal continuous loop, the default design spec
 _SEGMENT_KEYS = {f.name for f in dataclasses.fields(Segment)}
 _STRING_KEYS = {
     ("reference", "kind"),
@@ -167,7 +169,7 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
         except ParameterError as e:
             raise ScenarioError(f"[mismatch] {e}") from None
     hardware = {}
-    for name in _HARDWARE:
+    for name in _OPTIONAL:
         if name in data:
             table = data[name]
             if name == "implementation" and isinstance(table, dict) and "sample_rate" not in table:

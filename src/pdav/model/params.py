@@ -18,6 +18,7 @@ import numpy as np
 from pdav.errors import ParameterError
 
 if TYPE_CHECKING:  # implementation.py imports this module's validators
+    from pdav.model.design_spec import DesignSpec
     from pdav.model.implementation import Actuator, Implementation, Sensors
 
 __all__ = [
@@ -41,6 +42,7 @@ __all__ = [
     "check_spin_step",
     "scenario_dict",
     "HARDWARE_SECTIONS",
+    "OPTIONAL_SECTIONS",
 ]
 
 #: eq:Ji, the CAD inertia of the out-runner shell and propeller (kg m^2).
@@ -536,6 +538,8 @@ class Scenario:
     implementation: Implementation | None = None
     actuator: Actuator | None = None
     sensors: Sensors | None = None
+    # issue 24 (pdav.model.design_spec): what ``pdav design`` asks of the gains; None = defaults
+    design: DesignSpec | None = None
 
     def __post_init__(self) -> None:
         check_run_size(self.reference.duration, self.integrator.step, self.integrator.sample_rate)
@@ -559,6 +563,8 @@ class Scenario:
 
 #: the scenario's hardware sections: absent (None) means the ideal continuous loop
 HARDWARE_SECTIONS = ("implementation", "actuator", "sensors")
+#: every optional section: absent (None) is left out of the scenario's dict and digest
+OPTIONAL_SECTIONS = (*HARDWARE_SECTIONS, "design")
 
 
 def scenario_dict(sc: Scenario) -> dict[str, Any]:
@@ -573,7 +579,7 @@ def scenario_dict(sc: Scenario) -> dict[str, Any]:
         d.pop("controller_model", None)
     if d["initial"]["omega"] is None:
         d["initial"].pop("omega")
-    for name in HARDWARE_SECTIONS:
+    for name in OPTIONAL_SECTIONS:
         if d.get(name) is None:
             d.pop(name, None)
     return d
