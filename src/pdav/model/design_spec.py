@@ -58,4 +58,3 @@ class DesignSpec:
 
     def is_trivial(self) -> bool:
         return self.gain_margin_db == 0.0 and self.delay_margin_s == 0.0 and self.inertia_uncertainty == 0.0
-
