@@ -110,6 +110,12 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "ControllerC": ("pdav.model.c_controller", "ControllerC"),
     "controller_c": ("pdav.model.c_controller", "controller_c"),
     "ControllerInLoop": ("pdav.analysis.sampled.controller_in_loop", "ControllerInLoop"),
+    # gains for the user's hardware (issue 24); MuJoCo as an independent engine (issue 22)
+    "GainDesign": ("pdav.analysis.robustness.design", "GainDesign"),
+    "design": ("pdav.analysis.robustness.design", "design"),
+    "DesignSpec": ("pdav.model.design_spec", "DesignSpec"),
+    "Crosscheck": ("pdav.interop.crosscheck", "Crosscheck"),
+    "crosscheck": ("pdav.interop.crosscheck", "crosscheck"),
     "controller_in_loop": ("pdav.analysis.sampled.controller_in_loop", "controller_in_loop"),
 }
 
@@ -208,6 +214,11 @@ __all__ = [
     "controller_c",
     "ControllerInLoop",
     "controller_in_loop",
+    "GainDesign",
+    "design",
+    "DesignSpec",
+    "Crosscheck",
+    "crosscheck",
 ]
 
 
@@ -243,6 +254,7 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.analysis.linear.iosys import closed_loop_system
     from pdav.analysis.linear.linear_model import LinearModel, linear_model
     from pdav.analysis.linear.linearize import EigenStructure, autodiff_A, frozen_eigen, paper_A
+    from pdav.analysis.robustness.design import GainDesign, design
     from pdav.analysis.robustness.margins import Margins, margins
     from pdav.analysis.robustness.montecarlo import MonteCarloResult, load_campaign
     from pdav.analysis.robustness.montecarlo import run_montecarlo as monte_carlo
@@ -257,7 +269,9 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.integrate.sampled_loop import SampledResult, simulate_sampled
     from pdav.integrate.simulate import SimulationResult, simulate
     from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
+    from pdav.interop.crosscheck import Crosscheck, crosscheck
     from pdav.model.c_controller import ControllerC, controller_c
+    from pdav.model.design_spec import DesignSpec
     from pdav.model.closed_loop import LoopArrays, cld_rhs, closed_loop_rhs, loop_arrays
     from pdav.model.control import Errors, commanded_omega_dot, control_torque
     from pdav.model.control import errors as error_vectors

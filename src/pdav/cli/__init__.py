@@ -14,6 +14,7 @@ import typer
 # command modules register themselves on import
 from pdav.cli import basin as _basin  # noqa: F401
 from pdav.cli import crosscheck as _crosscheck  # noqa: F401
+from pdav.cli import design as _design  # noqa: F401
 from pdav.cli import export as _export  # noqa: F401
 from pdav.cli import frequency as _frequency  # noqa: F401
 from pdav.cli import linearize as _linearize  # noqa: F401

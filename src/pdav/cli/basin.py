@@ -192,7 +192,9 @@ def _torque_basin(sc, text: str, sample_rate, points: int, horizon: float, tol: 
             f"({tb.rate_source}), {tb.horizon_s:.4g} s"
         )
         cols: list[tuple[str, JustifyMethod]] = [
-            ("limit (N m)", "right"), ("converged", "right"), ("never saturates", "right")
+            ("limit (N m)", "right"),
+            ("converged", "right"),
+            ("never saturates", "right"),
         ]
         con.print(table(title, cols, rows))
         con.print(

@@ -216,7 +216,12 @@ def _decimated_spectrum(f, a, keep: tuple[float, float], n: int = 600):
 
 
 def _spectrum_figures(
-    spec: Mapping[str, Spectrum], out: Path, line_hz: float, line_label: str, est_hz: float, paper_hz: float | None
+    spec: Mapping[str, Spectrum],
+    out: Path,
+    line_hz: float,
+    line_label: str,
+    est_hz: float,
+    paper_hz: float | None,
 ) -> list[Figure]:
     """Spectra around the nutation band: the PNG (:func:`pdav.plots.spectra.spectra_lines_png`)
     and an interactive plotly figure of the same signals, decimated to what a screen shows."""
