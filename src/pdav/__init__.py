@@ -268,13 +268,13 @@ if TYPE_CHECKING:  # what static tools see; at run time __getattr__ provides the
     from pdav.integrate.lgvi import lgvi_flow, lgvi_step
     from pdav.integrate.sampled_loop import SampledResult, simulate_sampled
     from pdav.integrate.simulate import SimulationResult, simulate
-    from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
     from pdav.interop.crosscheck import Crosscheck, crosscheck
+    from pdav.io.scenario import load_scenario, paper_scenario, scenario_to_dict
     from pdav.model.c_controller import ControllerC, controller_c
-    from pdav.model.design_spec import DesignSpec
     from pdav.model.closed_loop import LoopArrays, cld_rhs, closed_loop_rhs, loop_arrays
     from pdav.model.control import Errors, commanded_omega_dot, control_torque
     from pdav.model.control import errors as error_vectors
+    from pdav.model.design_spec import DesignSpec
     from pdav.model.equilibria import Equilibrium, equilibrium
     from pdav.model.mismatch import Mismatch, apply_mismatch
     from pdav.model.params import Gains, Initial, Integrator, Plant, Reference, Scenario, Segment
