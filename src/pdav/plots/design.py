@@ -20,7 +20,8 @@ def _spec_text(d: GainDesign) -> str:
     hw = f"{d.sample_rate_hz:g} Hz, delay {d.delay_s:g} s"
     if d.bandwidth_hz is not None:
         hw += f", actuator lag {d.bandwidth_hz:g} Hz"
-    return f"{hw}; spec {s.gain_margin_db:g} dB, +{s.delay_margin_s:g} s, inertia +-{100 * s.inertia_uncertainty:g} %"
+    spec = f"{s.gain_margin_db:g} dB, +{s.delay_margin_s:g} s, inertia +-{100 * s.inertia_uncertainty:g} %"
+    return f"{hw}; spec {spec}"
 
 
 def plane_figure(d: GainDesign) -> Figure:
@@ -82,8 +83,8 @@ def rate_figure(d: GainDesign) -> Figure:
     ax.axhline(0.0, color="k", lw=1)
     ax.axvline(d.sample_rate_hz, color="0.5", ls=":", label=f"the scenario's rate, {d.sample_rate_hz:g} Hz")
     if d.min_feasible_sample_rate_hz is not None:
-        ax.axvline(d.min_feasible_sample_rate_hz, color="C2", ls="-.",
-                   label=f"lowest rate any gains meet the spec: {d.min_feasible_sample_rate_hz:.4g} Hz")  # fmt: skip
+        fmin = d.min_feasible_sample_rate_hz
+        ax.axvline(fmin, color="C2", ls="-.", label=f"lowest rate any gains meet the spec: {fmin:.4g} Hz")
     ax.set_xscale("log")
     ax.set_xlabel("sample rate (Hz)")
     ax.set_ylabel("worst-case decay rate sigma (1/s)")
