@@ -23,10 +23,9 @@ def reproduce_command(
     check_out(out)
     from pdav.analysis.robustness.campaign import is_campaign
     from pdav.report import reproduce
-    from pdav.report.studies import STUDIES, study_weights
+    from pdav.report.studies import studies_for, study_weights
     from pdav.report.workers import report_workers
 
-    studies = dict(STUDIES)
     if is_campaign(scenario):  # a scenario with [dispersions]: its Monte Carlo section too
         from pdav.analysis.robustness.campaign import load_campaign
         from pdav.report.montecarlo_study import campaign_study
@@ -34,9 +33,11 @@ def reproduce_command(
         camp = load_campaign(scenario)
         sc = camp.base
         warn_hardware(sc)
+        studies = studies_for(sc)
         studies["montecarlo"] = campaign_study(camp, str(scenario))
     else:
         sc = get_scenario(scenario)
+        studies = studies_for(sc)
     console = Console(stderr=True)
     # one bar for the whole reproduction, in percent of the expected work: each study
     # weighs what it costs (measured, pdav.report.studies.STUDY_COST), so the ETA holds

@@ -354,7 +354,7 @@ def reproduce(
     workers: int = 1,
     weights: dict[str, float] | None = None,
 ) -> ReproduceResult:
-    """Run ``studies`` (default: all of :data:`pdav.report.studies.STUDIES`) into ``out``.
+    """Run ``studies`` (default: :func:`pdav.report.studies.studies_for` the scenario) into ``out``.
 
     ``on_step(name, done, total)``: a study's sub-steps, for studies that report them
     (those taking a ``progress`` argument). The resolved scenario is written beside the
@@ -369,9 +369,9 @@ def reproduce(
     verified and written here, as with ``workers=1``.
     """
     from pdav._version import __version__
-    from pdav.report.studies import STUDIES
+    from pdav.report.studies import studies_for
 
-    studies = STUDIES if studies is None else studies
+    studies = studies_for(sc) if studies is None else studies
     out = Path(out)
     sections: list[Section] = []
     cached: dict[str, bool] = {}

@@ -34,6 +34,7 @@ __all__ = [
     "frequency_study",
     "manifold_study",
     "STUDIES",
+    "studies_for",
     "STUDY_COST",
     "SCENARIO_FILE",
     "Progress",
@@ -59,6 +60,7 @@ STUDY_COST = {
     "frequency": (1.4, 0.19),
     "manifold": (11.7, 0.0),
     "implementing": (7.7, 0.2),
+    "design": (9.0, 0.2),  # the plane, the lowest rate, the rate curve, the simulations (24 Dec 2026)
 }
 
 
@@ -774,3 +776,14 @@ STUDIES: dict[str, Study] = {
     "manifold": manifold_study,
     "implementing": implementing_study,
 }
+
+
+def studies_for(sc: Scenario) -> dict[str, Study]:
+    """The studies of ``sc``'s report: :data:`STUDIES`, and with ``[implementation]`` (real
+    hardware: a sample rate to design for) the gains for this vehicle (issue 24)."""
+    out = dict(STUDIES)
+    if sc.implementation is not None:
+        from pdav.report.design_study import design_study
+
+        out["design"] = design_study
+    return out
