@@ -106,7 +106,8 @@ def design_study(sc: Scenario, out: Path, progress=None) -> Section:
             f"+-{100 * s.inertia_uncertainty:g} %, one family at a time (docs/design_gains.md). "
             "At linear order the loop depends on the gains only through Lambda/eta and gamma, so the "
             "search is over that plane, with eta kept; the answer is confirmed by simulating the "
-            "nonlinear sampled loop. The designed scenario is design.toml. Shown by: " + cmd("design", "--json")
+            "nonlinear sampled loop. The designed scenario is design.toml. Shown by: "
+            + cmd("design", "--json")
         ),
         summary=d,
         rows=rows,
