@@ -19,7 +19,7 @@ from pdav.analysis.robustness import sweep
 from pdav.cli import main
 from pdav.errors import OutputError, PdavError, ScenarioError
 from pdav.io import output
-from pdav.io.output import MARKER, overwrite_allowed, write_netcdf
+from pdav.io.output import MARKER, overwrite_allowed, read_manifest, write_netcdf
 from pdav.io.scenario import paper_scenario
 from pdav.report import Section, reproduce
 
@@ -64,15 +64,47 @@ def test_a_users_folder_is_refused_unless_forced(tmp_path):
         reproduce(paper_scenario(), out, {"tiny": tiny})
 
 
-def test_a_pdav_folder_is_replaced_whole(tmp_path):
+def test_a_pdav_folder_is_replaced_and_the_users_files_kept(tmp_path):
+    """Issue 25: a rerun replaces what pdav wrote (its manifest) and keeps the rest."""
     out = tmp_path / "rep"
     reproduce(paper_scenario(), out, {"tiny": tiny})
-    assert (out / MARKER).is_file()
-    (out / "left-over.txt").write_text("from an older run")
+    assert (out / MARKER).is_file() and "summary.json" in read_manifest(out)
+    pdavs = sorted(p.name for p in out.iterdir())
+    (out / "my_notes.txt").write_text("the user's")
+    (out / "mine").mkdir()
+    (out / "mine" / "a.txt").write_text("also the user's")
+    (out / "summary-of-tiny.txt").write_text("stale: pdav's own, replaced")
     inode = out.stat().st_ino
     reproduce(paper_scenario(), out, {"tiny": tiny})
-    assert not (out / "left-over.txt").exists() and out.stat().st_ino != inode
+    assert out.stat().st_ino != inode  # swapped whole: pdav's files never a mix of two runs
+    assert (out / "my_notes.txt").read_text() == "the user's"
+    assert (out / "mine" / "a.txt").read_text() == "also the user's"
+    assert (out / "summary-of-tiny.txt").read_text() == "42\n"
+    assert sorted(p.name for p in out.iterdir()) == sorted([*pdavs, "mine", "my_notes.txt"])
+    assert "my_notes.txt" not in read_manifest(out)  # still the user's on the next run
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]  # no stage or old folder left
+
+
+def test_a_run_that_would_write_a_users_name_is_refused(tmp_path):
+    out = tmp_path / "rep"
+    reproduce(paper_scenario(), out, {"tiny": tiny})
+    manifest = (out / MARKER).read_text()
+    (out / MARKER).write_text(manifest.replace("summary-of-tiny.txt\n", ""))  # now the user's
+    (out / "summary-of-tiny.txt").write_text("the user's, by that name")
+    with pytest.raises(PdavError, match="not pdav's.*move it away"):
+        reproduce(paper_scenario(), out, {"tiny": tiny})
+    assert (out / "summary-of-tiny.txt").read_text() == "the user's, by that name"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+def test_a_folder_of_an_older_pdav_is_replaced_whole(tmp_path):
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / MARKER).write_text("written by pdav; replaced whole by its next run\n")  # no manifest
+    (out / "old-result.txt").write_text("an older pdav's")
+    assert read_manifest(out) is None
+    reproduce(paper_scenario(), out, {"tiny": tiny})
+    assert not (out / "old-result.txt").exists() and read_manifest(out)
 
 
 def test_empty_and_current_folder_outs_are_refused(tmp_path, monkeypatch, capsys):
@@ -312,3 +344,20 @@ def test_a_failed_run_removes_the_folders_it_created(tmp_path):
     assert (tmp_path / "deep" / "a" / "out" / MARKER).is_file()
     release_outputs(success=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_rerun_of_a_command_keeps_the_users_file(tmp_path, capsys):
+    """Issue 25 item 3, from the command line: pdav simulate --out R; a note in R; again."""
+    out = tmp_path / "R"
+    args = ["simulate", "--segment-duration", "0.05", "--out", str(out), "--json"]
+    main(args)
+    (out / "my_notes.txt").write_text("n\n")
+    main(args)
+    assert (out / "my_notes.txt").read_text() == "n\n"
+    assert (out / "simulation.nc").is_file() and "my_notes.txt" not in read_manifest(out)
+    capsys.readouterr()
+    (out / MARKER).write_text((out / MARKER).read_text().replace("summary.json\n", ""))
+    with pytest.raises(SystemExit) as e:  # summary.json is now the user's: refused, kept
+        main(args)
+    assert e.value.code == 2 and "not pdav's" in capsys.readouterr().err
+    assert (out / "my_notes.txt").is_file() and (out / "summary.json").is_file()

@@ -87,11 +87,12 @@ def test_links_inside_a_replaced_folder_are_not_followed(tmp_path):
     (victim / "sub").mkdir(parents=True)
     (victim / "sub" / "keep.txt").write_text("mine")
     reproduce(paper_scenario(), out, STUDIES)
-    (out / "link").symlink_to(victim)  # the old folder, with a link in it, is replaced whole
+    (out / "link").symlink_to(victim)  # the user's link: kept as a link, never followed
     (out / rmod.CACHE / "stale").symlink_to(victim)  # a stale "entry" that is a link
     reproduce(paper_scenario(), out, STUDIES)
     assert (victim / "sub" / "keep.txt").read_text() == "mine"
-    assert not (out / "link").exists()
+    assert (out / "link").is_symlink() and os.readlink(out / "link") == str(victim)
+    assert sorted(p.name for p in victim.iterdir()) == ["sub"]
 
 
 def test_output_folder_that_is_a_link_is_refused(tmp_path):

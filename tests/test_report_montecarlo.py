@@ -48,7 +48,7 @@ def test_reproduce_on_a_campaign_adds_the_section_and_its_numbers_are_the_campai
     from pdav.cli import app
     from pdav.io.output import dumps_json
 
-    monkeypatch.setattr(studies, "STUDIES", {})  # only the campaign's section: seconds, not minutes
+    monkeypatch.setattr(studies, "studies_for", lambda sc: {})  # only the campaign's section: seconds
     out = tmp_path / "rep"
     r = CliRunner().invoke(app, ["reproduce", "--scenario", str(campaign_file), "--out", str(out)])
     assert r.exit_code == 0, r.output

@@ -32,7 +32,8 @@ ForceOption = typer.Option(
     False,
     "--force",
     help="Write into an existing non-empty --out folder that pdav did not create "
-    "(its other files are kept); a folder pdav wrote is replaced whole without it.",
+    "(its other files are kept); in a folder pdav wrote, its own files are replaced and "
+    "the user's kept without it.",
 )
 
 

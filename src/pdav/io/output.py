@@ -9,9 +9,12 @@ The promises (docs/reliability.md lists them with their tests):
   writable and hold the estimated output; a lock (``flock`` on the folder) keeps a second
   run on the same folder out, with one line;
 - results go to a private staging folder first; on success a folder pdav wrote before is
-  replaced *whole* by it (one ``renameat2(RENAME_EXCHANGE)`` where Linux has it, else two
-  renames), so the folder is never a mix of two runs; a forced run into a user's folder
-  moves its files in one by one and leaves the user's other files alone;
+  replaced by it (one ``renameat2(RENAME_EXCHANGE)`` where Linux has it, else two
+  renames), so pdav's files there are never a mix of two runs. The folder's
+  :data:`MARKER` lists what pdav wrote (the manifest); every other entry is the user's and
+  is carried over to the new folder as it is, and a run that would write one of those names
+  is refused with one line before anything changes (issue 25). A forced run into a user's
+  folder moves its files in one by one and leaves the user's other files alone;
 - every file is written to a temporary name and renamed; a write that fails (disk full,
   ``ulimit -f``) raises :class:`pdav.errors.OutputError` (one line, exit code 1) and leaves
   nothing behind; the signal handler removes open staging folders and temporary files.
@@ -40,6 +43,8 @@ from pdav.errors import OutputError, PdavError
 
 __all__ = [
     "MARKER",
+    "MARKER_HEADER",
+    "read_manifest",
     "claim_output",
     "release_outputs",
     "overwrite_allowed",
@@ -56,6 +61,46 @@ __all__ = [
 
 #: The file that marks a folder as pdav's own (written by pdav, replaced whole next time).
 MARKER = ".pdav-output"
+#: the first line of :data:`MARKER`; the lines after it name the entries pdav wrote there
+#: (the manifest). A marker of an older pdav (any other first line) lists nothing: every
+#: entry of its folder counts as pdav's, as those versions replaced the folder whole.
+MARKER_HEADER = "written by pdav: a rerun replaces the entries listed below and keeps every other"
+
+
+def _marker_text(entries: Sequence[str]) -> str:
+    return "\n".join([MARKER_HEADER, *sorted(entries)]) + "\n"
+
+
+def read_manifest(out: str | Path) -> set[str] | None:
+    """The entries of ``out`` that pdav wrote (its :data:`MARKER`'s manifest), or ``None``
+    for a folder an older pdav wrote (whose marker lists nothing: all of it is pdav's)."""
+    try:
+        lines = (Path(out) / MARKER).read_text().splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not lines or lines[0] != MARKER_HEADER:
+        return None
+    return {line for line in lines[1:] if line}
+
+
+def _not_pdavs(out: Path) -> list[str]:
+    """The entries of the pdav folder ``out`` that pdav did not write (a user's notes)."""
+    manifest = read_manifest(out)
+    if manifest is None:
+        return []
+    with os.scandir(out) as it:
+        return sorted(e.name for e in it if e.name != MARKER and e.name not in manifest)
+
+
+def _refuse_clash(out: Path, user: Sequence[str], stage: Path) -> None:
+    clash = [name for name in user if (stage / name).exists() or (stage / name).is_symlink()]
+    if clash:
+        raise PdavError(
+            f"--out {_p(out)}: {clash[0][:60]!r} there is not pdav's (not in its {MARKER}) and this run "
+            "writes that name; move it away or give another folder"
+        )
+
+
 #: Free space kept beyond the estimate of a run's output (bytes).
 _SPARE_BYTES = 16 * 2**20
 
@@ -234,7 +279,7 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
     owned = created or empty or (out / MARKER).is_file()
     if created:
         with contextlib.suppress(OSError):
-            (out / MARKER).write_text("written by pdav; replaced whole by its next run\n")
+            (out / MARKER).write_text(_marker_text([]))
     _CLAIMS[key] = _Claim(
         fd=fd,
         created=created,
@@ -342,9 +387,10 @@ def staged_output(out: str | Path, *, keep: Sequence[str] = (), estimate_bytes: 
 
     Nothing reaches ``out`` until the whole block has succeeded; an error or an interrupt
     leaves ``out`` as it was. ``out`` is claimed first (:func:`claim_output`) unless this
-    process holds it already. A folder of pdav's is replaced whole by the stage (with the
-    entries named in ``keep``, such as a sweep's ``chunks``, moved over first); a user's
-    folder written with ``--force`` gets the stage's files and keeps its own.
+    process holds it already. A folder of pdav's is replaced by the stage (with the entries
+    named in ``keep``, such as a sweep's ``chunks``, and every entry its manifest does not
+    list, the user's, moved over first); a user's folder written with ``--force`` gets the
+    stage's files and keeps its own.
     """
     out = Path(out)
     key = _key(out)
@@ -375,12 +421,20 @@ def staged_output(out: str | Path, *, keep: Sequence[str] = (), estimate_bytes: 
 
 
 def _commit(stage: Path, out: Path, key: Path, claim: _Claim, keep: Sequence[str]) -> None:
+    """Make ``stage`` the result in ``out``. In a folder pdav wrote, the entries its manifest
+    does not list are the user's: they are kept (moved over to the stage before the swap),
+    and a run that would write one of their names is refused, before anything changes."""
+    # the entries named in keep are pdav's whatever the manifest says: a run writes them
+    # into out as it goes (a sweep's chunks), before any manifest could list them
+    user = [n for n in _not_pdavs(out) if n not in keep] if claim.owned else []
+    _refuse_clash(out, user, stage)
     if not (claim.owned and claim.stage_in_parent):
+        before = read_manifest(out) or set()
+        written = {p.name for p in stage.iterdir() if p.name != MARKER}
         _merge_in(stage, out)
         if claim.owned:
-            atomic_write_text(out / MARKER, "written by pdav; replaced whole by its next run\n")
+            atomic_write_text(out / MARKER, _marker_text(sorted(before | written)))
         return
-    (stage / MARKER).write_text("written by pdav; replaced whole by its next run\n")
     moved = []
     for name in keep:
         check_plain_name(name, "staged_output keep")
@@ -388,6 +442,10 @@ def _commit(stage: Path, out: Path, key: Path, claim: _Claim, keep: Sequence[str
         if (src.exists() or src.is_symlink()) and not (stage / name).exists():
             os.replace(src, stage / name)
             moved.append(name)
+    (stage / MARKER).write_text(_marker_text([p.name for p in stage.iterdir() if p.name != MARKER]))
+    for name in user:  # the user's entries go over as they are (a link stays a link)
+        os.replace(out / name, stage / name)
+        moved.append(name)
     try:
         mode = os.stat(out).st_mode & 0o7777
     except OSError:

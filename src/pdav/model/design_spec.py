@@ -56,5 +56,12 @@ class DesignSpec:
     def inertia_interval(self) -> tuple[float, float]:
         return 1.0 - self.inertia_uncertainty, 1.0 + self.inertia_uncertainty
 
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "gain_margin_db": self.gain_margin_db,
+            "delay_margin_s": self.delay_margin_s,
+            "inertia_uncertainty": self.inertia_uncertainty,
+        }
+
     def is_trivial(self) -> bool:
         return self.gain_margin_db == 0.0 and self.delay_margin_s == 0.0 and self.inertia_uncertainty == 0.0

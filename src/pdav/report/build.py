@@ -4,8 +4,9 @@ A study's result is cached under ``OUT/.pdav-cache/<key>/`` with ``key`` a hash 
 resolved scenario, pdav's version, a hash of its source code and of the versions of the
 numerical libraries, and the study's name; a second run with the same inputs
 copies the cached files instead of recomputing them. Everything is first written into a
-staging folder and moved into ``OUT`` only when the whole report succeeded; the report
-folder is then replaced whole, so entries of other inputs or code vanish with it.
+staging folder and moved into ``OUT`` only when the whole report succeeded; pdav's files
+in the report folder are then replaced (:func:`pdav.io.output.staged_output`: the user's
+own entries there are kept), so cache entries of other inputs or code vanish with them.
 
 A cache entry is data pdav reads back, so it is checked before use: ``manifest.json``
 lists every file of the entry with its SHA-256; names must be plain file names inside

@@ -134,11 +134,7 @@ class GainDesign:
             "sample_rate_hz": self.sample_rate_hz,
             "delay_s": self.delay_s,
             "bandwidth_hz": self.bandwidth_hz,
-            "spec": {
-                "gain_margin_db": self.spec.gain_margin_db,
-                "delay_margin_s": self.spec.delay_margin_s,
-                "inertia_uncertainty": self.spec.inertia_uncertainty,
-            },
+            "spec": self.spec.to_dict(),
             "optimum_on_boundary": self.optimum_on_boundary,
             "confirmation": None if self.confirmation is None else self.confirmation.to_dict(),
             "wall_time": self.wall_time,

@@ -22,6 +22,10 @@ __all__ = ["mu_upper", "mu_brute_force", "DiskMargin", "disk_margin"]
 # --------------------------------------------------------------------------------------
 
 
+#: the largest |log D_i| of the scaling search (a factor e^40 = 2.4e17 between channels)
+LOG_SCALE_LIMIT = 40.0
+
+
 def mu_upper(m: np.ndarray, start: np.ndarray | None = None) -> tuple[float, np.ndarray]:
     """``min_D sigma_max(D m D^-1)`` over positive diagonal ``D`` (``D_1 = 1``).
 
@@ -34,10 +38,16 @@ def mu_upper(m: np.ndarray, start: np.ndarray | None = None) -> tuple[float, np.
     x0 = np.zeros(n - 1) if start is None else np.asarray(start, dtype=float)
 
     def f(p):
-        d = np.exp(np.concatenate([[0.0], p]))
-        return np.linalg.norm(d[:, None] * m / d[None, :], 2)
+        # the scalings stay within e^+-40: where a channel barely couples, the optimum runs off
+        # towards an infinite scaling and exp() would overflow into inf * 0 = NaN (seen with
+        # the paper scenario's 1 cm arm)
+        d = np.exp(np.concatenate([[0.0], np.clip(p, -LOG_SCALE_LIMIT, LOG_SCALE_LIMIT)]))
+        scaled = d[:, None] * m / d[None, :]
+        return float(np.linalg.norm(scaled, 2)) if np.all(np.isfinite(scaled)) else np.inf
 
-    r = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
+    bounds = [(-LOG_SCALE_LIMIT, LOG_SCALE_LIMIT)] * (n - 1)
+    start_at = np.clip(x0, -LOG_SCALE_LIMIT, LOG_SCALE_LIMIT)
+    r = scipy.optimize.minimize(f, start_at, method="Nelder-Mead", bounds=bounds,
                                 options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 4000})  # fmt: skip
     return float(r.fun), np.asarray(r.x)
 

@@ -104,10 +104,14 @@ def scaled_model(model: Plant, k: float) -> Plant:
         model,
         inertia=tuple(tuple(k * x for x in row) for row in model.inertia),
         mass=k * model.mass,
-        propeller_torque=tuple(k * x for x in model.propeller_torque),
-        thrust=tuple(k * x for x in model.thrust),
-        friction=tuple(k * x for x in model.friction),
+        propeller_torque=_scaled3(k, model.propeller_torque),
+        thrust=_scaled3(k, model.thrust),
+        friction=_scaled3(k, model.friction),
     )
+
+
+def _scaled3(k: float, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (k * v[0], k * v[1], k * v[2])
 
 
 def scaled_inertia_plant(plant: Plant, s: float) -> Plant:
@@ -170,7 +174,7 @@ def design_problem(
     def add(kind: str, value: float, scale: float, A: np.ndarray, B: np.ndarray, pt: LoopPoint) -> None:
         C0 = _loop_matrix(A, B, np.zeros((3, 6)), pt, "expm")
         L = tuple(_loop_matrix(A, B, K, pt, "expm") - C0 for K in basis)
-        points.append(UncertaintyPoint(kind, value, scale, C0, L))  # type: ignore[arg-type]
+        points.append(UncertaintyPoint(kind, value, scale, C0, (L[0], L[1], L[2], L[3])))
 
     kmin, kmax = spec.gain_interval
     for k in np.unique(np.geomspace(kmin, kmax, POINTS["gain"]) if kmax > kmin else [1.0]):
