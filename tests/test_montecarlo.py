@@ -404,3 +404,12 @@ def test_cli_flags_a_gyro_range_below_the_spin(tmp_path):
     p = run_pdav("montecarlo", "--scenario", str(f), "--out", str(tmp_path / "out"), "--json", timeout=120)
     assert p.returncode == 0, p.stderr
     assert "gyro_range = 35 rad/s" in p.stderr and "saturates" in p.stderr
+
+
+def test_json_alone_writes_nothing(tmp_path):
+    """Issue 25 item 5: ``--json`` without ``--out`` prints the result and leaves no folder."""
+    p = run_pdav("montecarlo", "--samples", "2", "--json", cwd=tmp_path, timeout=300)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d["samples"] == 2 and 0.0 <= d["probability_meeting_spec"] <= 1.0
+    assert list(tmp_path.iterdir()) == []

@@ -12,7 +12,7 @@ from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenar
 from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
 
-__all__ = ["margins_command"]
+__all__ = ["margins_command", "unconfirmed_verdict"]
 
 
 def _g(x: float, fmt: str = ".4g") -> str:
@@ -49,6 +49,22 @@ def _render(m, con) -> None:
             ["margin", "side", "setting", "linear rate (1/s)", "measured (1/s)", "run", "as predicted"],
             check_rows,
         ))  # fmt: skip
+        verdict = unconfirmed_verdict(m)
+        ok = "every margin is confirmed: each run converged or diverged as the linear loop predicts"
+        con.print(verdict or ok)
+
+
+def unconfirmed_verdict(m) -> str:
+    """One sentence naming the margins the simulations did not confirm, and what it means
+    ("" when every one is confirmed or none was checked)."""
+    bad = [c for c in m.checks if not c.confirmed]
+    if not bad:
+        return ""
+    what = ", ".join(f"{c.margin} {c.side}" for c in bad)
+    return (
+        f"{len(bad)} of {len(m.checks)} margin checks NOT confirmed by simulation ({what}): the linear "
+        "margins there do not describe the nonlinear loop; see the table (docs/linear_models.md)"
+    )
 
 
 @app.command("margins")
@@ -82,5 +98,10 @@ def margins_command(
         write_netcdf(res.to_xarray(), stage / "margins.nc")
         return names + ["margins.nc"]
 
+    verdict = unconfirmed_verdict(res)
+    if verdict:  # also under --json, where the table is not shown: one line on stderr
+        import warnings
+
+        warnings.warn(verdict, stacklevel=2)
     publish(res, out, write=write, json_file="margins.json", files="names", json_=json_,
             render=lambda con: _render(res, con))  # fmt: skip

@@ -33,12 +33,17 @@ def montecarlo_command(
         "address of a running Dask scheduler (tcp://host:8786).",
     ),
     workers: int | None = WorkersOption,
-    out: Path = typer.Option(
-        Path("montecarlo-out"), "--out", help="Folder for chunks/, montecarlo.json/.nc, worst/*.toml, PNGs."
+    out: Path | None = typer.Option(
+        None,
+        "--out",
+        help="Folder for chunks/, montecarlo.json/.nc, worst/*.toml, PNGs (default: montecarlo-out; "
+        "with --json and no --out nothing is written).",
     ),
     json_: bool = JsonOption,
 ) -> None:
     """Draw uncertain vehicles, fly each, and estimate the probability of meeting the spec."""
+    if out is None and not json_:
+        out = Path("montecarlo-out")  # the files a reader of the table will look for
     check_out(out)
     from pdav.analysis.robustness.montecarlo import load_campaign, run_montecarlo, write_montecarlo
     from pdav.integrate.cluster import open_client

@@ -154,8 +154,8 @@ def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignCon
     sc = at_point(base, prob.points[binding])
     rate, next_rate = _rates(prob, binding, a, g)
     pt = loop_point(sc, sample_rate=prob.sample_rate)
-    stepped = step_scenario(pt, prob.sample_rate, degrees=PERTURBATION_DEG)
     n = 1 << (int(math.ceil(21.0 / rate * prob.sample_rate)) - 1).bit_length()
+    stepped = step_scenario(pt, prob.sample_rate, degrees=PERTURBATION_DEG, duration=n / prob.sample_rate)
     res = simulate_sampled(stepped, duration=n / prob.sample_rate, steps_per_sample=STEPS)
     measured = measured_decay(res.t, np.hypot(res.R[:, 0, 2], res.R[:, 1, 2]), rate, next_rate)
     limit = None if base.actuator is None else base.actuator.torque_limit

@@ -24,12 +24,15 @@ CONFIRM_SAMPLES = 64
 CONFIRM_STEPS = 48
 
 
-def step_scenario(pt: LoopPoint, sample_rate: float, degrees: float = 1.0) -> Scenario:
+def step_scenario(pt: LoopPoint, sample_rate: float, degrees: float = 1.0, duration: float = 1.0) -> Scenario:
     """The loop of ``pt`` at ``sample_rate`` (Hz), started ``degrees`` off the spinning
-    equilibrium about ``e1`` with a constant reference (a step with a long hold). Noise,
-    bias, rate and torque limits off, as in the linearization; the delay and lag kept."""
+    equilibrium about ``e1`` with a constant reference held for ``duration`` s (a step).
+    Noise, bias, rate and torque limits off, as in the linearization; the delay and lag
+    kept. The hold is the run's own length: a longer one would be sized (and refused) by
+    the scenario's checks at its ``[integrator] sample_rate`` (a fast motor's 20 kHz output
+    over 1000 s is 2e7 samples), though the sampled run never records it."""
     sc = pt.scenario
-    ref = dataclasses.replace(sc.reference, segments=(), hold=1e3, spin=pt.spin)
+    ref = dataclasses.replace(sc.reference, segments=(), hold=duration, spin=pt.spin)
     d = min(pt.delay, 0.999 * MAX_DELAY_PERIODS / sample_rate)
     return dataclasses.replace(
         sc,
@@ -61,7 +64,8 @@ def confirm_boundary(pt: LoopPoint, critical_hz: float, factors: tuple[float, fl
         rho = spectral_radius(exact_jacobian(dataclasses.replace(pt, sample_rate=fs))[0])
         need = 2.0 * math.log(1e4) / (2.0 * max(abs(math.log(rho)), 1e-3))
         n = 1 << (max(CONFIRM_SAMPLES, min(4096, math.ceil(need))) - 1).bit_length()
-        res = simulate_sampled(step_scenario(pt, fs), duration=n / fs, steps_per_sample=CONFIRM_STEPS)
+        stepped = step_scenario(pt, fs, duration=n / fs)
+        res = simulate_sampled(stepped, duration=n / fs, steps_per_sample=CONFIRM_STEPS)
         ratio = res.Psi[-1] / res.Psi[0]
         out.append(bool(not np.isfinite(ratio) or ratio > 10.0) if fct < 1.0 else bool(ratio < 1e-3))
     return tuple(out)
