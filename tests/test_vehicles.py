@@ -69,3 +69,20 @@ def test_margins_say_what_simulation_did_not_confirm(tmp_path):
     assert not d["all_confirmed"] and bad
     lines = [x for x in r.stderr.splitlines() if "NOT confirmed" in x]
     assert len(lines) == 1 and f"{len(bad)} of {len(d['checks'])} margin checks" in lines[0]
+
+
+def test_a_plant_without_mass_or_arm_is_told_the_defaults(tmp_path):
+    f = tmp_path / "only_inertia.toml"
+    f.write_text("[plant]\ninertia = [[4e-5, 0, 0], [0, 7e-5, 0], [0, 0, 6.5e-5]]\nmass = 0.02\n")
+    r = run_pdav("export", "mjcf", "--scenario", str(f), "--out", str(tmp_path / "m"), "--json")
+    assert r.returncode == 0, r.stderr
+    lines = [x for x in r.stderr.splitlines() if "gives no" in x]
+    assert (
+        len(lines) == 1
+        and "no arm" in lines[0]
+        and "arm = 0.01 m is used" in lines[0]
+        and "mass" not in lines[0]
+    )
+    f.write_text("[plant]\nmass = 0.02\narm = 0.01\n")  # both given: no word
+    r = run_pdav("export", "mjcf", "--scenario", str(f), "--out", str(tmp_path / "m2"), "--json")
+    assert r.returncode == 0 and "gives no" not in r.stderr

@@ -111,6 +111,20 @@ def get_scenario(path: Path | None) -> Scenario:
     the CLI prints each as one line when the command ends."""
     sc = load_scenario(path)
     warn_hardware(sc)
+    if path is not None:
+        import warnings
+
+        from pdav.io.scenario import defaulted_physical, scenario_data
+
+        missing = defaulted_physical(scenario_data(path)[0])
+        if missing:
+            unit = {"mass": "kg", "arm": "m"}
+            given = ", ".join(f"{k} = {getattr(sc.plant, k):g} {unit[k]}" for k in missing)
+            warnings.warn(
+                f"[plant] gives no {' or '.join(missing)}: the paper scenario's {given} "
+                f"{'is' if len(missing) == 1 else 'are'} used, and the gravity torque depends on them",
+                stacklevel=2,
+            )
     return sc
 
 

@@ -58,6 +58,7 @@ __all__ = [
     "scenario_digest",
     "scenario_data",
     "scenario_toml",
+    "defaulted_physical",
 ]
 
 _SECTIONS: dict[str, type] = {
@@ -219,6 +220,20 @@ def scenario_data(path: str | Path | None = None, embedded: str = "paper.toml") 
         return tomllib.loads(text), name
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{name}: TOML syntax error: {e}") from None
+
+
+#: physical constants of the body that a [plant] section should give: taken from the paper
+#: scenario where left out, they change the gravity torque (docs/design.md item 14)
+PHYSICAL_KEYS = ("mass", "arm")
+
+
+def defaulted_physical(data: dict[str, Any]) -> tuple[str, ...]:
+    """The :data:`PHYSICAL_KEYS` a scenario's own ``[plant]`` leaves to the paper's defaults
+    (none when it has no ``[plant]``: then the body is the paper's whole)."""
+    plant = data.get("plant")
+    if not isinstance(plant, dict):
+        return ()
+    return tuple(k for k in PHYSICAL_KEYS if k not in plant)
 
 
 def paper_scenario() -> Scenario:
