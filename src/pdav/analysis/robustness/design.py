@@ -197,7 +197,7 @@ def design(
     feasible = sigma > 0.0
     fmin = min_feasible_sample_rate(sc, spec, prob.sample_rate, feasible, progress=tick)
     # sigma against the sample rate, for both sets of gains
-    rates = np.geomspace(prob.sample_rate / 4, prob.sample_rate * 4, 17)
+    rates = np.geomspace(prob.sample_rate / 4, prob.sample_rate * 4, 9)
     sd, ss = np.empty(len(rates)), np.empty(len(rates))
     for i, f in enumerate(rates):
         pr = design_problem(sc, float(f), spec)
