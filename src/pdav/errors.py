@@ -34,6 +34,11 @@ class ParameterError(PdavError, ValueError):
         self.field, self.value, self.rule = field, value, rule
         super().__init__(f"{field} = {short_repr(value)}: {rule}")
 
+    def __reduce__(self):
+        # rebuilt from its three parts: an error raised in a worker process reaches the
+        # user as itself (the default pickles the one message and cannot call __init__)
+        return (type(self), (self.field, self.value, self.rule))
+
 
 class ScenarioError(PdavError, ValueError):
     """A scenario file could not be read: bad TOML, an unknown key or a wrong type."""

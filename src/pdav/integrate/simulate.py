@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from pdav import so3_array
-from pdav.errors import IntegrationError
+from pdav.errors import IntegrationError, ParameterError
 from pdav.model.arrays import pack_scenario
 from pdav.model.params import Scenario, scenario_dict
 
@@ -230,6 +230,10 @@ def simulate(
 
     Raises :class:`IntegrationError` if the state stops being finite, naming the time.
     """
+    if not isinstance(sc, Scenario):
+        raise ParameterError(
+            "scenario", sc, "must be a pdav Scenario (pdav.load_scenario, pdav.paper_scenario)"
+        )
     integ = sc.integrator
     T = sc.reference.duration if duration is None else float(duration)
     if not (math.isfinite(T) and T > 0.0):

@@ -59,6 +59,8 @@ __all__ = [
     "scenario_data",
     "scenario_toml",
     "defaulted_physical",
+    "read_input_text",
+    "MAX_INPUT_BYTES",
 ]
 
 _SECTIONS: dict[str, type] = {
@@ -194,11 +196,53 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Read a scenario file; ``None`` gives the embedded paper scenario."""
+    if path is not None and not isinstance(path, (str, Path)):
+        raise ScenarioError(
+            f"load_scenario takes a file path (str or Path) or None, not {type(path).__name__}"
+        )
     data, name = scenario_data(path)
     try:
         return parse_scenario(data)
     except ScenarioError as e:
         raise ScenarioError(f"{name}: {e}") from None
+
+
+#: the largest input file pdav reads (bytes): a scenario or a sweep spec is a few kB
+MAX_INPUT_BYTES = 16 * 2**20
+
+
+def read_input_text(path: str | Path, what: str) -> str:
+    """The text of the input file ``path`` (UTF-8, a BOM allowed, as TOML allows): only a
+    regular file of at most :data:`MAX_INPUT_BYTES`, read with that bound (a device such as
+    ``/dev/urandom`` or ``/dev/zero``, a FIFO or a file that grows are refused in one line
+    instead of being read forever)."""
+    import stat
+
+    p = Path(path)
+    name = short_path(p)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise ScenarioError(f"{what} {name} does not exist") from None
+    except OSError as e:
+        raise ScenarioError(f"{what} {name} cannot be read: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ScenarioError(f"{what} {name} is a folder; give the TOML file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ScenarioError(f"{what} {name} is not a regular file (a device or a pipe); give a TOML file")
+    if st.st_size > MAX_INPUT_BYTES:
+        raise ScenarioError(f"{what} {name} is {st.st_size / 2**20:.0f} MiB; a TOML input is at most 16 MiB")
+    try:
+        with open(p, "rb") as f:
+            data = f.read(MAX_INPUT_BYTES + 1)
+    except OSError as e:
+        raise ScenarioError(f"{what} {name} cannot be read: {e.strerror or e}") from None
+    if len(data) > MAX_INPUT_BYTES:
+        raise ScenarioError(f"{what} {name} grew past 16 MiB while read; a TOML input is at most that")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{what} {name} is not a text (UTF-8 TOML) file") from None
 
 
 def scenario_data(path: str | Path | None = None, embedded: str = "paper.toml") -> tuple[dict[str, Any], str]:
@@ -210,12 +254,7 @@ def scenario_data(path: str | Path | None = None, embedded: str = "paper.toml") 
     else:
         p = Path(path)
         name = short_path(p)
-        try:
-            text = p.read_text(encoding="utf-8-sig")  # a UTF-8 BOM is legal TOML input
-        except FileNotFoundError:
-            raise ScenarioError(f"scenario file {name} does not exist") from None
-        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
-            raise ScenarioError(f"scenario file {name} cannot be read: {e}") from None
+        text = read_input_text(p, "scenario file")
     try:
         return tomllib.loads(text), name
     except tomllib.TOMLDecodeError as e:

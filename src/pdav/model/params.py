@@ -122,10 +122,15 @@ def _bounded(name: str, value: float, limit: float, unit: str = "") -> float:
 
 
 def _finite(name: str, value: object) -> float:
+    # a number, not its text or a truth value: float("1e6") and float(True) would pass
+    if isinstance(value, (str, bytes, bool, np.bool_)) or isinstance(value, complex):
+        raise ParameterError(name, value, "must be a real number")
     try:
         v = float(value)  # type: ignore[arg-type]  # anything float() takes; the rest is refused below
     except (TypeError, ValueError):
         raise ParameterError(name, value, "must be a real number") from None
+    except OverflowError:  # an integer beyond the largest float (a TOML 1e400 written out)
+        raise ParameterError(name, value, "must be finite (it exceeds the largest float, 1.8e308)") from None
     if not math.isfinite(v):
         raise ParameterError(name, value, "must be finite")
     return v
@@ -148,6 +153,8 @@ def _nonnegative(name: str, value: object) -> float:
 def _vector(name: str, value: object, *, nonzero: bool = False) -> tuple[float, float, float]:
     try:
         arr = np.asarray(value, dtype=float)
+    except OverflowError:
+        raise ParameterError(name, value, "every component must be finite (below 1.8e308)") from None
     except (TypeError, ValueError):
         raise ParameterError(name, value, "must be a list of 3 real numbers") from None
     if arr.shape != (3,):
@@ -162,6 +169,8 @@ def _vector(name: str, value: object, *, nonzero: bool = False) -> tuple[float, 
 def _check_inertia(name: str, value: object) -> tuple[tuple[float, ...], ...]:
     try:
         j = np.asarray(value, dtype=float)
+    except OverflowError:
+        raise ParameterError(name, value, "every entry must be finite (below 1.8e308)") from None
     except (TypeError, ValueError):
         raise ParameterError(name, value, "must be a 3x3 list of numbers") from None
     if j.shape != (3, 3):
@@ -451,6 +460,8 @@ class Reference:
         object.__setattr__(self, "spin", spin)
         hold = _bounded("hold", _nonnegative("hold", self.hold), MAX_DURATION, " s")
         object.__setattr__(self, "hold", hold)
+        if isinstance(self.segments, (str, bytes)) or not hasattr(self.segments, "__iter__"):
+            raise ParameterError("segments", self.segments, "must be a sequence of Segment (none: ())")
         segs = tuple(self.segments)
         for s in segs:
             if not isinstance(s, Segment):
@@ -542,6 +553,7 @@ class Scenario:
     design: DesignSpec | None = None
 
     def __post_init__(self) -> None:
+        _check_sections(self)
         check_run_size(self.reference.duration, self.integrator.step, self.integrator.sample_rate)
         check_spin_step(self.reference.spin, self.integrator.step, "integrator step")
 
@@ -559,6 +571,25 @@ class Scenario:
                 "[implementation]", None, "the sampled loop needs a sample_rate (Hz): add the section"
             )
         return self.implementation
+
+
+def _check_sections(sc: Scenario) -> None:
+    """Each section is its own type (a dict or None where one is needed is refused here, not
+    deep inside an integrator)."""
+    from pdav.model.design_spec import DesignSpec
+    from pdav.model.implementation import Actuator, Implementation, Sensors
+
+    need: dict[str, tuple[type, bool]] = {
+        "plant": (Plant, False), "gains": (Gains, False), "reference": (Reference, False),
+        "integrator": (Integrator, False), "initial": (Initial, False), "controller_model": (Plant, True),
+        "implementation": (Implementation, True), "actuator": (Actuator, True), "sensors": (Sensors, True),
+        "design": (DesignSpec, True),
+    }  # fmt: skip
+    for name, (cls, optional) in need.items():
+        v = getattr(sc, name)
+        if not (isinstance(v, cls) or (optional and v is None)):
+            what = f"a {cls.__name__}" + (" or None" if optional else "")
+            raise ParameterError(name, v, f"must be {what} (pdav.{cls.__name__})")
 
 
 #: the scenario's hardware sections: absent (None) means the ideal continuous loop

@@ -390,17 +390,12 @@ def _check_size(spec: SweepSpec) -> None:
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     """Read a SPEC.toml (see the module docstring)."""
+    from pdav.io.scenario import read_input_text
+
     p = Path(path)
+    text = read_input_text(p, "sweep spec")
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8-sig"))  # a BOM is legal TOML input
-    except FileNotFoundError:
-        raise ScenarioError(f"sweep spec {p} does not exist") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"sweep spec {p} is a folder; give the SPEC.toml file") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"sweep spec {p} is not a text (TOML) file") from None
-    except OSError as e:
-        raise ScenarioError(f"cannot read sweep spec {p}: {e.strerror or e}") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{p}: TOML syntax error: {e}") from None
     return parse_sweep_spec(data, p.parent)

@@ -1,0 +1,109 @@
+"""Hardening, third pass (issue 27): each class of input the fuzz pass found, kept as a test.
+
+Items covered here: 9 (unbounded reads), 10 (pdav's errors survive pickling, so a worker's
+error reaches the user as itself), 11 (internal errors from plain input) and 13 (API misuse
+gets pdav's own errors). Items 1 (a user's file lost to another command) is covered by
+tests/test_hardening_output.py's manifest tests.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import pickle
+import subprocess
+import sys
+
+import pytest
+from _cli import run_pdav
+
+import pdav
+import pdav.errors as errors_module
+from pdav.errors import ParameterError, PdavError, ScenarioError
+from pdav.io.scenario import MAX_INPUT_BYTES, load_scenario, read_input_text
+from pdav.model.params import Gains, Plant, Reference, Scenario
+
+
+def _pdav_errors() -> list[type]:
+    from pdav.interop.mujoco import MujocoMissingError
+
+    found = [c for _, c in inspect.getmembers(errors_module, inspect.isclass) if issubclass(c, PdavError)]
+    return [*found, MujocoMissingError]
+
+
+@pytest.mark.parametrize("cls", _pdav_errors(), ids=lambda c: c.__name__)
+def test_every_pdav_error_pickles_as_itself(cls):
+    e = cls("x", 1.5, "must be y") if cls is ParameterError else cls("something was wrong")
+    back = pickle.loads(pickle.dumps(e))
+    assert type(back) is cls and str(back) == str(e)
+    if cls is ParameterError:
+        assert (back.field, back.value, back.rule) == ("x", 1.5, "must be y")
+
+
+@pytest.mark.parametrize("device", ["/dev/urandom", "/dev/zero"])
+def test_a_device_is_not_read(device):
+    if not os.path.exists(device):
+        pytest.skip(f"{device} is not on this system")
+    with pytest.raises(ScenarioError, match="not a regular file"):
+        load_scenario(device)
+    r = run_pdav("sweep", device, timeout=60)
+    assert r.returncode == 2 and "not a regular file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_fifo_and_a_huge_file_are_refused(tmp_path):
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ScenarioError, match="not a regular file"):
+        read_input_text(fifo, "scenario file")  # would block for ever if opened
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as f:
+        f.truncate(MAX_INPUT_BYTES + 1)  # sparse: no disk used
+    with pytest.raises(ScenarioError, match="at most 16 MiB"):
+        load_scenario(big)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        f'analysis = "exponents"\nscenario = "{big}"\n[parameters]\n"reference.spin" = [1000.0]\n'
+    )
+    r = run_pdav("sweep", str(spec), "--out", str(tmp_path / "o"), timeout=60)
+    assert r.returncode == 2 and "16 MiB" in r.stderr
+
+
+def test_plain_input_gets_one_line_not_an_internal_error(tmp_path):
+    f = tmp_path / "huge.toml"
+    f.write_text("[gains]\nLambda = 1" + "0" * 400 + "\n")  # a TOML integer beyond any float
+    r = run_pdav("linearize", "--scenario", str(f), "--json", timeout=60)
+    assert r.returncode == 2 and "exceeds the largest float" in r.stderr and "internal" not in r.stderr
+    # a range given high to low is a range: ascending, as the sweep brackets its thresholds
+    from pdav.cli.linearize import parse_range
+
+    assert list(parse_range("4000:200:3")) == [200.0, 2100.0, 4000.0]
+
+
+@pytest.mark.parametrize(
+    ("call", "words"),
+    [
+        (lambda: Gains(Lambda=10**400), "largest float"),
+        (lambda: Gains(Lambda="1e6"), "real number"),
+        (lambda: Gains(Lambda=True), "real number"),
+        (lambda: Plant(inertia=((1e-4 + 1j, 0, 0), (0, 1e-4, 0), (0, 0, 1.5e-4))), "3x3 list"),
+        (lambda: Scenario(gains={}), "must be a Gains"),
+        (lambda: Reference(segments=None), "sequence of Segment"),
+        (lambda: load_scenario(123), "file path"),
+        (lambda: pdav.simulate(None), "pdav Scenario"),
+    ],
+)
+def test_api_misuse_gets_pdavs_own_errors(call, words):
+    with pytest.raises(PdavError, match=words):
+        call()
+
+
+def test_an_error_in_a_worker_reaches_the_user_as_itself():
+    """A ParameterError raised in another process comes back as itself (pickled), not as a
+    failed unpickling reported as "killed for memory?"."""
+    code = (
+        "import pickle, sys; from pdav.errors import ParameterError; "
+        "sys.stdout.buffer.write(pickle.dumps(ParameterError('delay', 2.0, 'is too long')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60, check=True).stdout
+    e = pickle.loads(out)
+    assert isinstance(e, ParameterError) and e.field == "delay" and "too long" in str(e)
