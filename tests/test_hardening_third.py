@@ -107,3 +107,26 @@ def test_an_error_in_a_worker_reaches_the_user_as_itself():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60, check=True).stdout
     e = pickle.loads(out)
     assert isinstance(e, ParameterError) and e.field == "delay" and "too long" in str(e)
+
+
+def test_stale_staging_folders_are_removed_by_the_next_run(tmp_path):
+    """Item 12: a run killed with -9 leaves ``.NAME.tmp-*``; the next run on NAME removes it
+    (and nothing else of that look: a file, a link, another folder's stage stay)."""
+    from pdav.report import Section, reproduce
+
+    def tiny(sc, out):
+        (out / "t.txt").write_text("1\n")
+        return Section("tiny", "tiny", "", {"x": 1}, files=["t.txt"])
+
+    out = tmp_path / "rep"
+    reproduce(pdav.paper_scenario(), out, {"tiny": tiny})
+    stale = tmp_path / ".rep.tmp-ab12cd_e"
+    (stale / "sub").mkdir(parents=True)
+    (stale / "sub" / "big.nc").write_text("x" * 1000)
+    other = tmp_path / ".other.tmp-ab12cd_e"
+    other.mkdir()
+    (tmp_path / ".rep.tmp-notastage").mkdir()
+    (tmp_path / ".rep.tmp-12345678").write_text("a file of that name")
+    reproduce(pdav.paper_scenario(), out, {"tiny": tiny})
+    assert not stale.exists() and other.is_dir()
+    assert (tmp_path / ".rep.tmp-notastage").is_dir() and (tmp_path / ".rep.tmp-12345678").is_file()

@@ -274,6 +274,7 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
         os.close(fd)
     else:  # pragma: no cover - five swaps in a row
         raise PdavError(f"--out {_p(out)} keeps changing; is another run writing it?")
+    _remove_stale_stages(out)
     with os.scandir(out) as it:  # an empty folder has nothing to lose: replaced whole too
         empty = not any(True for _ in it)
     owned = created or empty or (out / MARKER).is_file()
@@ -288,6 +289,24 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
         stage_in_parent=os.access(key.parent, os.W_OK | os.X_OK),
     )
     return out
+
+
+def _remove_stale_stages(out: Path) -> None:
+    """Remove the staging folders an earlier run on ``out`` left behind (killed with -9 before
+    its cleanup): with ``out`` locked by this run no other run can own one. Only folders of
+    :func:`staged_output`'s exact name pattern, beside ``out`` or inside it, never a link."""
+    import re
+
+    pattern = re.compile(rf"^\.{re.escape(out.name)}\.tmp-[a-z0-9_]{{8}}$")
+    for where in (out.parent, out):
+        try:
+            entries = list(os.scandir(where))
+        except OSError:
+            continue
+        for e in entries:
+            path = Path(e.path)
+            if pattern.match(e.name) and e.is_dir(follow_symlinks=False) and path not in _ACTIVE_STAGES:
+                shutil.rmtree(path, ignore_errors=True)
 
 
 def _release(key: Path, success: bool) -> None:
