@@ -73,10 +73,10 @@ def test_plain_input_gets_one_line_not_an_internal_error(tmp_path):
     f.write_text("[gains]\nLambda = 1" + "0" * 400 + "\n")  # a TOML integer beyond any float
     r = run_pdav("linearize", "--scenario", str(f), "--json", timeout=60)
     assert r.returncode == 2 and "exceeds the largest float" in r.stderr and "internal" not in r.stderr
-    # a range given high to low is a range: ascending, as the sweep brackets its thresholds
-    from pdav.cli.linearize import parse_range
-
-    assert list(parse_range("4000:200:3")) == [200.0, 2100.0, 4000.0]
+    # a sweep given high to low is a sweep: it brackets its thresholds between spins in order
+    r = run_pdav("stability-sweep", "--omega-d", "4000:200:3", "--json", timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "internal" not in r.stderr
 
 
 @pytest.mark.parametrize(
@@ -130,3 +130,33 @@ def test_stale_staging_folders_are_removed_by_the_next_run(tmp_path):
     reproduce(pdav.paper_scenario(), out, {"tiny": tiny})
     assert not stale.exists() and other.is_dir()
     assert (tmp_path / ".rep.tmp-notastage").is_dir() and (tmp_path / ".rep.tmp-12345678").is_file()
+
+
+def test_a_diverged_run_reports_no_maximum_and_a_run_without_a_sample_is_refused():
+    """Item 3: gyro noise of 1e9 rad/s/sqrt(Hz) destroys the loop at once: the summary says
+    diverged, when, and gives no maxima (not the zeros of the samples before)."""
+    import dataclasses
+    import math
+
+    from pdav.analysis.sampled.sampled_summary import sampled_summary
+    from pdav.integrate.sampled_loop import simulate_sampled
+    from pdav.model.implementation import Actuator, Implementation, Sensors
+    from pdav.model.params import Segment
+
+    sc = dataclasses.replace(
+        pdav.paper_scenario(),
+        implementation=Implementation(sample_rate=4000.0),
+        sensors=Sensors(gyro_noise_density=1e9),
+    )
+    s = sampled_summary(simulate_sampled(sc, duration=0.01, steps_per_sample=8))
+    assert s.diverged and s.diverged_at_s is not None and 0 < s.diverged_at_s <= 0.01
+    assert (
+        math.isnan(s.max_pointing_error_percent) and math.isnan(s.max_spin_error) and math.isnan(s.max_torque)
+    )
+    assert s.to_dict()["max_spin_error"] != 0.0
+    with pytest.raises(ParameterError, match="no sample within"):
+        dataclasses.replace(pdav.paper_scenario(), implementation=Implementation(sample_rate=1e-12))
+    with pytest.raises(ParameterError, match="cannot be normalized"):
+        Segment(axis=(1e308, 1e308, 0.0))
+    with pytest.raises(ParameterError, match="needs an \\[implementation\\]"):  # item 4: the API too
+        dataclasses.replace(pdav.paper_scenario(), actuator=Actuator(torque_limit=(0.3, 0.3, 0.3)))

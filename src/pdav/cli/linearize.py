@@ -113,8 +113,7 @@ MAX_RANGE_POINTS = 10_000
 
 
 def parse_range(text: str) -> np.ndarray:
-    """``START:STOP:N`` -> ``N`` evenly spaced values (inclusive), rad/s, ascending whichever
-    end comes first (the sweeps bracket thresholds between neighbouring spins)."""
+    """``START:STOP:N`` -> ``N`` evenly spaced values (inclusive), rad/s."""
     parts = text.split(":")
     try:
         if len(parts) != 3:
@@ -128,7 +127,7 @@ def parse_range(text: str) -> np.ndarray:
         raise ParameterError("--omega-d", text, "needs finite START, STOP and N >= 1")
     if n > MAX_RANGE_POINTS:  # refused before allocating (issue 11)
         raise ParameterError("--omega-d", text, f"N = {n} spins; the limit is {MAX_RANGE_POINTS}")
-    vals = np.linspace(min(start, stop), max(start, stop), n)
+    vals = np.linspace(start, stop, n)
     if np.any(vals == 0.0):
         raise ParameterError("--omega-d", text, "the range must not contain omega_d = 0")
     return vals
@@ -157,7 +156,7 @@ def stability_sweep_command(
     check_out(out)
     from pdav.analysis.summaries import stability_sweep_report
 
-    spins = parse_range(omega_d)
+    spins = np.sort(parse_range(omega_d))  # ascending: thresholds are bracketed between neighbours
     sc = get_scenario(scenario)
     console = Console(stderr=True)
     with progress_bar(console) as bar:

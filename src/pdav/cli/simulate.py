@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Literal
 
@@ -131,15 +132,22 @@ def _sampled(sc: Scenario, out: Path | None, json_: bool) -> None:
 
     def render(con) -> None:
         s = summary
+
+        def v(x: float, fmt: str = ".6g") -> str:  # a diverged run has no maximum to show
+            return format(x, fmt) if math.isfinite(x) else "unbounded (diverged)"
+
         rows = [
             ("loop", f"sampled at {s.sample_rate_hz:g} Hz, delay {s.delay_s:g} s"),
-            ("max pointing error Psi% (%)", f"{s.max_pointing_error_percent:.6g}"),
-            ("final pointing error Psi% (%)", f"{s.final_pointing_error_percent:.6g}"),
-            ("max spin error |e_omega3| (rad/s)", f"{s.max_spin_error:.6g}"),
-            ("max torque on the body |tau| (N m)", f"{s.max_torque:.6g}"),
-            ("max |tau1|, |tau2|, |tau3| (N m)", ", ".join(f"{c:.4g}" for c in s.max_torque_components)),
-            ("max |u1|, |u2|, |u3| commanded (N m)", ", ".join(f"{c:.4g}" for c in s.max_command_components)),
-            ("diverged", "YES" if s.diverged else "no"),
+            ("max pointing error Psi% (%)", v(s.max_pointing_error_percent)),
+            ("final pointing error Psi% (%)", v(s.final_pointing_error_percent)),
+            ("max spin error |e_omega3| (rad/s)", v(s.max_spin_error)),
+            ("max torque on the body |tau| (N m)", v(s.max_torque)),
+            ("max |tau1|, |tau2|, |tau3| (N m)", ", ".join(v(c, ".4g") for c in s.max_torque_components)),
+            (
+                "max |u1|, |u2|, |u3| commanded (N m)",
+                ", ".join(v(c, ".4g") for c in s.max_command_components),
+            ),
+            ("diverged", f"YES, at t = {s.diverged_at_s:.6g} s" if s.diverged else "no"),
             ("SO(3) drift max |R^T R - I|", f"{s.orthogonality_error:.3g}"),
             ("samples x RKMK4 steps each", f"{s.samples} x {s.steps_per_sample}"),
             ("duration (s)", f"{s.duration:g}"),

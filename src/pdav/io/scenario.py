@@ -37,7 +37,7 @@ from typing import Any
 from pdav.errors import ParameterError, ScenarioError, short_path
 from pdav.errors import short_repr as _r
 from pdav.model.design_spec import DesignSpec
-from pdav.model.implementation import Actuator, Implementation, Sensors, check_sections
+from pdav.model.implementation import Actuator, Implementation, Sensors
 from pdav.model.params import (
     OPTIONAL_SECTIONS,
     Gains,
@@ -178,20 +178,16 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
             if name == "implementation" and isinstance(table, dict) and "sample_rate" not in table:
                 raise ScenarioError("[implementation] needs sample_rate (Hz) for the zero-order hold")
             hardware[name] = _build(name, _SECTIONS[name], table)
-    sc = Scenario(
-        plant=plant,
-        controller_model=model,
-        gains=_build("gains", Gains, data.get("gains", {})),
-        reference=_build("reference", Reference, data.get("reference", {})),
-        integrator=_build("integrator", Integrator, data.get("integrator", {})),
-        initial=_build("initial", Initial, data.get("initial", {})),
-        **hardware,
-    )
-    try:
-        check_sections(sc)
+    parts = {
+        "gains": _build("gains", Gains, data.get("gains", {})),
+        "reference": _build("reference", Reference, data.get("reference", {})),
+        "integrator": _build("integrator", Integrator, data.get("integrator", {})),
+        "initial": _build("initial", Initial, data.get("initial", {})),
+    }
+    try:  # the cross-section rules (pdav.model.params.check_hardware_sections) apply here
+        return Scenario(plant=plant, controller_model=model, **parts, **hardware)
     except ParameterError as e:
         raise ScenarioError(str(e)) from None
-    return sc
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdav.errors import ParameterError
-from pdav.model.params import _nonnegative, _positive, _vector
+from pdav.model.params import _nonnegative, _positive, _vector, check_hardware_sections
 
 if TYPE_CHECKING:
     from pdav.model.params import Scenario
@@ -164,16 +164,9 @@ class Sensors:
 
 
 def check_sections(sc: Scenario) -> None:
-    """Cross-section rules: ``[actuator]`` and ``[sensors]`` belong to the sampled loop.
-
-    Raises :class:`ParameterError` if either is given without ``[implementation]`` (the
-    gyro is read and the actuator commanded at the sample instants).
-    """
-    for name in ("actuator", "sensors"):
-        if getattr(sc, name, None) is not None and getattr(sc, "implementation", None) is None:
-            raise ParameterError(
-                f"[{name}]", "given", "needs an [implementation] section with sample_rate (the sampled loop)"
-            )
+    """Cross-section rules (:func:`pdav.model.params.check_hardware_sections`, which every
+    :class:`Scenario` applies when it is made; kept here for the readers of this module)."""
+    check_hardware_sections(sc)
 
 
 def implementation_warnings(sc: Scenario) -> list[str]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -43,6 +43,7 @@ __all__ = [
     "scenario_dict",
     "HARDWARE_SECTIONS",
     "OPTIONAL_SECTIONS",
+    "check_hardware_sections",
 ]
 
 #: eq:Ji, the CAD inertia of the out-runner shell and propeller (kg m^2).
@@ -418,6 +419,14 @@ class Segment:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "axis", _vector("segment axis", self.axis, nonzero=True))
+        with np.errstate(over="ignore"):
+            n = float(np.linalg.norm(self.axis))
+        if not (math.isfinite(n) and np.all(np.isfinite(np.asarray(self.axis) / n))):
+            # [1e308, 1e308, 0]: its length overflows, the unit axis would be (0, 0, 0) and
+            # the segment would turn nothing without a word
+            raise ParameterError(
+                "segment axis", self.axis, "cannot be normalized (its length overflows); scale it down"
+            )
         angle = _finite("segment angle_deg", self.angle_deg)
         angle = _bounded("segment angle_deg", angle, MAX_ANGLE_DEG, " deg")
         object.__setattr__(self, "angle_deg", angle)
@@ -575,21 +584,46 @@ class Scenario:
 
 def _check_sections(sc: Scenario) -> None:
     """Each section is its own type (a dict or None where one is needed is refused here, not
-    deep inside an integrator)."""
-    from pdav.model.design_spec import DesignSpec
-    from pdav.model.implementation import Actuator, Implementation, Sensors
-
+    deep inside an integrator), and the hardware sections hang together
+    (:func:`check_hardware_sections`)."""
     need: dict[str, tuple[type, bool]] = {
         "plant": (Plant, False), "gains": (Gains, False), "reference": (Reference, False),
         "integrator": (Integrator, False), "initial": (Initial, False), "controller_model": (Plant, True),
-        "implementation": (Implementation, True), "actuator": (Actuator, True), "sensors": (Sensors, True),
-        "design": (DesignSpec, True),
     }  # fmt: skip
     for name, (cls, optional) in need.items():
         v = getattr(sc, name)
         if not (isinstance(v, cls) or (optional and v is None)):
             what = f"a {cls.__name__}" + (" or None" if optional else "")
             raise ParameterError(name, v, f"must be {what} (pdav.{cls.__name__})")
+    # the hardware and design types live in modules that import this one: they are checked
+    # by what they are (frozen dataclass instances), not imported here
+    for name in OPTIONAL_SECTIONS:
+        v = getattr(sc, name)
+        if v is not None and not (is_dataclass(v) and not isinstance(v, type)):
+            raise ParameterError(
+                name, v, "must be that section's pdav type (e.g. pdav.model.implementation) or None"
+            )
+    check_hardware_sections(sc)
+
+
+def check_hardware_sections(sc: Scenario) -> None:
+    """Cross-section rules: ``[actuator]`` and ``[sensors]`` belong to the sampled loop (the
+    gyro is read and the actuator commanded at the sample instants), so each needs
+    ``[implementation]``; and its sample rate must give at least one sample within the
+    manoeuvre. Raises :class:`ParameterError`."""
+    impl = sc.implementation
+    for name in ("actuator", "sensors"):
+        if getattr(sc, name, None) is not None and impl is None:
+            raise ParameterError(
+                f"[{name}]", "given", "needs an [implementation] section with sample_rate (the sampled loop)"
+            )
+    if impl is not None and impl.period > sc.reference.duration:
+        raise ParameterError(
+            "[implementation] sample_rate",
+            impl.sample_rate,
+            f"gives no sample within the {sc.reference.duration:g} s manoeuvre (one every "
+            f"{impl.period:.3g} s); raise it above {1.0 / sc.reference.duration:.3g} Hz",
+        )
 
 
 #: the scenario's hardware sections: absent (None) means the ideal continuous loop

@@ -31,8 +31,10 @@ class SampledSummary:
     instant (also between samples, where a delay switches the command);
     ``max_command_components``: the commands ``u_k`` (N m); ``final_pointing_error_percent``
     at the end; ``orthogonality_error``: ``max |R^T R - I|`` over the samples; ``diverged``:
-    the state stopped being finite or ``Psi`` reached 1 (90 degrees off); ``controller``:
-    where eq:u came from (``pdav``, or the C export ``c`` / ``c32``).
+    the state stopped being finite or ``Psi`` reached 1 (90 degrees off), first at
+    ``diverged_at_s``; ``controller``: where eq:u came from (``pdav``, or the C export ``c``
+    / ``c32``). Where the state stopped being finite the maxima are NaN (``null`` in JSON:
+    unbounded), never the maxima of the few samples before it (issue 27 item 3).
     """
 
     loop: str
@@ -53,6 +55,7 @@ class SampledSummary:
     reference: str
     warnings: tuple[str, ...]
     controller: str = "pdav"
+    diverged_at_s: float | None = None
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -78,14 +81,22 @@ def sampled_summary(res: SampledResult) -> SampledSummary:
     sc = res.scenario
     impl = sc.sampled_implementation
     drift = orthogonality_error(res.R)
+    bad = ~np.isfinite(res.Psi) | (res.Psi >= 1.0)
+    at = float(res.t[int(np.argmax(bad))]) if bad.any() else None
+    unbounded = not np.all(np.isfinite(res.Psi))
+    nan3 = (math.nan, math.nan, math.nan)
+
+    def m(x: float) -> float:
+        return math.nan if unbounded else float(x)
+
     return SampledSummary(
         loop="sampled",
-        max_pointing_error_percent=float(100.0 * _nanmax(res.Psi) / 2.0),  # Psi% = 100 Psi / 2
+        max_pointing_error_percent=m(100.0 * _nanmax(res.Psi) / 2.0),  # Psi% = 100 Psi / 2
         final_pointing_error_percent=float(100.0 * res.Psi[-1] / 2.0),
-        max_spin_error=float(_nanmax(np.abs(res.e_omega[:, 2]))),
-        max_torque=float(_nanmax(np.linalg.norm(res.torque, axis=1))),
-        max_torque_components=_axis_maxima(res.torque_peak),
-        max_command_components=_axis_maxima(np.abs(res.u)),
+        max_spin_error=m(_nanmax(np.abs(res.e_omega[:, 2]))),
+        max_torque=m(_nanmax(np.linalg.norm(res.torque, axis=1))),
+        max_torque_components=nan3 if unbounded else _axis_maxima(res.torque_peak),
+        max_command_components=nan3 if unbounded else _axis_maxima(np.abs(res.u)),
         orthogonality_error=float(_nanmax(drift)),
         diverged=res.diverged,
         sample_rate_hz=float(impl.sample_rate),
@@ -97,4 +108,5 @@ def sampled_summary(res: SampledResult) -> SampledSummary:
         reference=sc.reference.kind,
         warnings=tuple(implementation_warnings(sc)),
         controller=res.controller,
+        diverged_at_s=at,
     )
