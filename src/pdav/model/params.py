@@ -162,7 +162,9 @@ def _vector(name: str, value: object, *, nonzero: bool = False) -> tuple[float, 
         raise ParameterError(name, value, "must be a list of 3 real numbers")
     if not np.all(np.isfinite(arr)):
         raise ParameterError(name, value, "every component must be finite")
-    if nonzero and not np.linalg.norm(arr) > 0.0:
+    with np.errstate(over="ignore"):  # a length that overflows is judged by the caller
+        length = np.linalg.norm(arr)
+    if nonzero and not length > 0.0:
         raise ParameterError(name, value, "must be a nonzero vector")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
