@@ -59,7 +59,7 @@ __all__ = [
     "dumps_json",
 ]
 
-#: The file that marks a folder as pdav's own (written by pdav, replaced whole next time).
+#: The file that marks a folder as pdav's own and lists what pdav wrote there (its manifest).
 MARKER = ".pdav-output"
 #: the first line of :data:`MARKER`; the lines after it name the entries pdav wrote there
 #: (the manifest). A marker of an older pdav (any other first line) lists nothing: every

@@ -127,7 +127,6 @@ def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignCon
     a, g = gains.Lambda / gains.eta, gains.gamma
     radii = prob.radii(np.array(a), np.array(g))
     out: dict[str, dict[str, Any]] = {}
-    peak = math.nan
     for kind in dict.fromkeys(p.kind for p in prob.points):
         idx = [i for i, p in enumerate(prob.points) if p.kind == kind]
         worst = max(idx, key=lambda i: radii[i])
