@@ -361,3 +361,20 @@ def test_a_rerun_of_a_command_keeps_the_users_file(tmp_path, capsys):
         main(args)
     assert e.value.code == 2 and "not pdav's" in capsys.readouterr().err
     assert (out / "my_notes.txt").is_file() and (out / "summary.json").is_file()
+
+
+def test_another_command_does_not_replace_a_commands_folder(tmp_path, capsys):
+    """Issue 27 item 1: ``pdav simulate --out R; echo n > R/my_notes.txt; pdav montecarlo
+    --out R`` lost simulate's results and the note; now it is refused before any work."""
+    out = tmp_path / "R"
+    main(["simulate", "--segment-duration", "0.05", "--out", str(out), "--json"])
+    (out / "my_notes.txt").write_text("n\n")
+    before = sorted(p.name for p in out.iterdir())
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(["export", "mjcf", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "holds the results of `pdav simulate`" in err and err.count("\n") == 1
+    assert sorted(p.name for p in out.iterdir()) == before
+    main(["simulate", "--segment-duration", "0.05", "--out", str(out), "--json"])  # the same command may
+    assert (out / "my_notes.txt").read_text() == "n\n"

@@ -37,17 +37,19 @@ ForceOption = typer.Option(
 )
 
 
-def _with_force(fn: Callable[..., typing.Any]) -> Callable[..., typing.Any]:
+def _with_force(fn: Callable[..., typing.Any], command: str) -> Callable[..., typing.Any]:
     """``fn`` with a ``--force`` option if it takes ``--out``: every command gets it from
-    here, through one helper, instead of each command declaring and forwarding it."""
+    here, through one helper, instead of each command declaring and forwarding it. The
+    command's name (``pdav simulate``) is what its output folder's marker records: another
+    command does not replace that folder (:func:`pdav.io.output.claim_output`)."""
     sig = inspect.signature(fn, eval_str=True)
     if "out" not in sig.parameters or "force" in sig.parameters:
         return fn
-    from pdav.io.output import overwrite_allowed
+    from pdav.io.output import overwrite_allowed, writing_command
 
     @functools.wraps(fn)
     def wrapper(*args: typing.Any, force: bool = False, **kwargs: typing.Any) -> typing.Any:
-        with overwrite_allowed(force):
+        with overwrite_allowed(force), writing_command(command):
             return fn(*args, **kwargs)
 
     force = inspect.Parameter("force", inspect.Parameter.KEYWORD_ONLY, default=ForceOption, annotation=bool)
@@ -65,9 +67,11 @@ class _App(typer.Typer):
 
     def command(self, *args: typing.Any, **kwargs: typing.Any) -> Callable[[_F], _F]:
         register = super().command(*args, **kwargs)
+        group = "" if self.info.name in (None, "pdav") else f" {self.info.name}"
 
         def decorator(fn: _F) -> _F:
-            register(_with_force(fn))
+            name = args[0] if args else kwargs.get("name") or fn.__name__.replace("_", "-")
+            register(_with_force(fn, f"pdav{group} {name}"))
             return fn
 
         return decorator
@@ -168,7 +172,7 @@ def check_out(out: Path | None, *, estimate_bytes: int = 0) -> Path | None:
     refuse one that cannot become pdav's folder, lock it against a second run."""
     from pdav.io.output import claim_output
 
-    if out is not None:
+    if out is not None:  # the running command (writing_command, set by _App) is recorded
         claim_output(out, estimate_bytes=estimate_bytes)
     return out
 

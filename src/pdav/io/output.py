@@ -45,6 +45,8 @@ __all__ = [
     "MARKER",
     "MARKER_HEADER",
     "read_manifest",
+    "read_owner",
+    "writing_command",
     "claim_output",
     "release_outputs",
     "overwrite_allowed",
@@ -67,8 +69,25 @@ MARKER = ".pdav-output"
 MARKER_HEADER = "written by pdav: a rerun replaces the entries listed below and keeps every other"
 
 
-def _marker_text(entries: Sequence[str]) -> str:
-    return "\n".join([MARKER_HEADER, *sorted(entries)]) + "\n"
+#: the marker's line naming the command whose results the folder holds
+OWNER_PREFIX = "# command: "
+
+
+def _marker_text(entries: Sequence[str], command: str | None = None) -> str:
+    owner = [f"{OWNER_PREFIX}{command}"] if command else []
+    return "\n".join([MARKER_HEADER, *owner, *sorted(entries)]) + "\n"
+
+
+def read_owner(out: str | Path) -> str | None:
+    """The command whose results the pdav folder ``out`` holds (its marker's
+    :data:`OWNER_PREFIX` line), or ``None`` (an older pdav's folder, or an API run's)."""
+    try:
+        lines = (Path(out) / MARKER).read_text().splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not lines or lines[0] != MARKER_HEADER:
+        return None
+    return next((line[len(OWNER_PREFIX) :] for line in lines[1:] if line.startswith(OWNER_PREFIX)), None)
 
 
 def read_manifest(out: str | Path) -> set[str] | None:
@@ -80,7 +99,7 @@ def read_manifest(out: str | Path) -> set[str] | None:
         return None
     if not lines or lines[0] != MARKER_HEADER:
         return None
-    return {line for line in lines[1:] if line}
+    return {line for line in lines[1:] if line and not line.startswith("# ")}
 
 
 def _not_pdavs(out: Path) -> list[str]:
@@ -106,6 +125,20 @@ _SPARE_BYTES = 16 * 2**20
 
 #: set by ``--force``: an existing non-empty folder pdav did not write may be written into
 _FORCE: contextvars.ContextVar[bool] = contextvars.ContextVar("pdav_force", default=False)
+#: the command line's running command (``pdav simulate``), recorded in the folders it claims
+_COMMAND: contextvars.ContextVar[str | None] = contextvars.ContextVar("pdav_command", default=None)
+
+
+@contextlib.contextmanager
+def writing_command(name: str) -> Iterator[None]:
+    """Within the block, output folders are claimed for the command ``name``: a folder that
+    holds another command's results is refused (:func:`claim_output`)."""
+    token = _COMMAND.set(name)
+    try:
+        yield
+    finally:
+        _COMMAND.reset(token)
+
 
 #: staging folders and temporary files of this process still open, and output folders it
 #: created; the command line's signal handler removes them before it exits (a handler
@@ -122,6 +155,7 @@ class _Claim:
     parents: tuple[Path, ...]  # missing parents this process made, deepest first
     owned: bool  # pdav's folder (marker present or created now): replaced whole
     stage_in_parent: bool  # the parent is writable: stage beside the folder, swap whole
+    command: str | None = None  # the command writing it (recorded in the marker)
 
 
 _CLAIMS: dict[Path, _Claim] = {}
@@ -241,7 +275,7 @@ def _lock(fd: int, out: Path) -> None:
         ) from None
 
 
-def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
+def claim_output(out: str | Path, *, estimate_bytes: int = 0, command: str | None = None) -> Path:
     """Check ``out`` (:func:`check_output_folder`), create it if missing and lock it.
 
     The claim lasts until :func:`release_outputs` (the command line calls it at exit) or
@@ -274,6 +308,14 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
         os.close(fd)
     else:  # pragma: no cover - five swaps in a row
         raise PdavError(f"--out {_p(out)} keeps changing; is another run writing it?")
+    owner = read_owner(out)
+    command = command if command is not None else _COMMAND.get()
+    if command is not None and owner is not None and owner != command and read_manifest(out):
+        os.close(fd)  # nothing changed: refused before any work
+        raise PdavError(
+            f"--out {_p(out)} holds the results of `{owner}`; `{command}` does not replace another "
+            "command's: give another folder, or remove that one first"
+        )
     _remove_stale_stages(out)
     with os.scandir(out) as it:  # an empty folder has nothing to lose: replaced whole too
         empty = not any(True for _ in it)
@@ -287,6 +329,7 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0) -> Path:
         parents=parents if created else (),
         owned=owned,
         stage_in_parent=os.access(key.parent, os.W_OK | os.X_OK),
+        command=command or owner,
     )
     return out
 
@@ -452,7 +495,7 @@ def _commit(stage: Path, out: Path, key: Path, claim: _Claim, keep: Sequence[str
         written = {p.name for p in stage.iterdir() if p.name != MARKER}
         _merge_in(stage, out)
         if claim.owned:
-            atomic_write_text(out / MARKER, _marker_text(sorted(before | written)))
+            atomic_write_text(out / MARKER, _marker_text(sorted(before | written), claim.command))
         return
     moved = []
     for name in keep:
@@ -461,7 +504,9 @@ def _commit(stage: Path, out: Path, key: Path, claim: _Claim, keep: Sequence[str
         if (src.exists() or src.is_symlink()) and not (stage / name).exists():
             os.replace(src, stage / name)
             moved.append(name)
-    (stage / MARKER).write_text(_marker_text([p.name for p in stage.iterdir() if p.name != MARKER]))
+    (stage / MARKER).write_text(
+        _marker_text([p.name for p in stage.iterdir() if p.name != MARKER], claim.command)
+    )
     for name in user:  # the user's entries go over as they are (a link stays a link)
         os.replace(out / name, stage / name)
         moved.append(name)
