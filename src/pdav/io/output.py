@@ -78,28 +78,28 @@ def _marker_text(entries: Sequence[str], command: str | None = None) -> str:
     return "\n".join([MARKER_HEADER, *owner, *sorted(entries)]) + "\n"
 
 
-def read_owner(out: str | Path) -> str | None:
-    """The command whose results the pdav folder ``out`` holds (its marker's
-    :data:`OWNER_PREFIX` line), or ``None`` (an older pdav's folder, or an API run's)."""
+def _marker_lines(out: str | Path) -> list[str] | None:
+    """The lines of ``out``'s marker after its header, or ``None`` where there is no marker of
+    this version (none at all, or an older pdav's)."""
     try:
         lines = (Path(out) / MARKER).read_text().splitlines()
     except (OSError, UnicodeDecodeError):
         return None
-    if not lines or lines[0] != MARKER_HEADER:
-        return None
-    return next((line[len(OWNER_PREFIX) :] for line in lines[1:] if line.startswith(OWNER_PREFIX)), None)
+    return lines[1:] if lines and lines[0] == MARKER_HEADER else None
+
+
+def read_owner(out: str | Path) -> str | None:
+    """The command whose results the pdav folder ``out`` holds (its marker's
+    :data:`OWNER_PREFIX` line), or ``None`` (an older pdav's folder, or an API run's)."""
+    lines = _marker_lines(out) or []
+    return next((line[len(OWNER_PREFIX) :] for line in lines if line.startswith(OWNER_PREFIX)), None)
 
 
 def read_manifest(out: str | Path) -> set[str] | None:
     """The entries of ``out`` that pdav wrote (its :data:`MARKER`'s manifest), or ``None``
     for a folder an older pdav wrote (whose marker lists nothing: all of it is pdav's)."""
-    try:
-        lines = (Path(out) / MARKER).read_text().splitlines()
-    except (OSError, UnicodeDecodeError):
-        return None
-    if not lines or lines[0] != MARKER_HEADER:
-        return None
-    return {line for line in lines[1:] if line and not line.startswith("# ")}
+    lines = _marker_lines(out)
+    return None if lines is None else {line for line in lines if line and not line.startswith("# ")}
 
 
 def _not_pdavs(out: Path) -> list[str]:
