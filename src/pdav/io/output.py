@@ -329,7 +329,7 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0, command: str | Non
         parents=parents if created else (),
         owned=owned,
         stage_in_parent=os.access(key.parent, os.W_OK | os.X_OK),
-        command=command or owner,
+        command=command,  # None (an API run): the marker then names no command
     )
     return out
 
