@@ -156,6 +156,9 @@ def test_a_diverged_run_reports_no_maximum_and_a_run_without_a_sample_is_refused
     assert s.to_dict()["max_spin_error"] != 0.0
     with pytest.raises(ParameterError, match="no sample within"):
         dataclasses.replace(pdav.paper_scenario(), implementation=Implementation(sample_rate=1e-12))
+    # the constant reference of no duration (the flows' and linearizations') is not a manoeuvre
+    hw = dataclasses.replace(pdav.paper_scenario(), implementation=Implementation(sample_rate=1e3))
+    dataclasses.replace(hw, reference=Reference(segments=(), hold=0.0))
     with pytest.raises(ParameterError, match="cannot be normalized"):
         Segment(axis=(1e308, 1e308, 0.0))
     with pytest.raises(ParameterError, match="needs an \\[implementation\\]"):  # item 4: the API too

@@ -162,10 +162,14 @@ def _vector(name: str, value: object, *, nonzero: bool = False) -> tuple[float, 
         raise ParameterError(name, value, "must be a list of 3 real numbers")
     if not np.all(np.isfinite(arr)):
         raise ParameterError(name, value, "every component must be finite")
-    with np.errstate(over="ignore"):  # a length that overflows is judged by the caller
-        length = np.linalg.norm(arr)
-    if nonzero and not length > 0.0:
-        raise ParameterError(name, value, "must be a nonzero vector")
+    if nonzero:  # a direction: its length must be positive and finite to normalize it
+        with np.errstate(over="ignore"):
+            length = np.linalg.norm(arr)
+        if not length > 0.0:
+            raise ParameterError(name, value, "must be a nonzero vector")
+        if not (math.isfinite(length) and np.all(np.isfinite(arr / length))):
+            # [1e308, 1e308, 0]: the length overflows, the unit vector would be (0, 0, 0)
+            raise ParameterError(name, value, "cannot be normalized (its length overflows); scale it down")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
@@ -421,14 +425,6 @@ class Segment:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "axis", _vector("segment axis", self.axis, nonzero=True))
-        with np.errstate(over="ignore"):
-            n = float(np.linalg.norm(self.axis))
-        if not (math.isfinite(n) and np.all(np.isfinite(np.asarray(self.axis) / n))):
-            # [1e308, 1e308, 0]: its length overflows, the unit axis would be (0, 0, 0) and
-            # the segment would turn nothing without a word
-            raise ParameterError(
-                "segment axis", self.axis, "cannot be normalized (its length overflows); scale it down"
-            )
         angle = _finite("segment angle_deg", self.angle_deg)
         angle = _bounded("segment angle_deg", angle, MAX_ANGLE_DEG, " deg")
         object.__setattr__(self, "angle_deg", angle)
@@ -619,7 +615,9 @@ def check_hardware_sections(sc: Scenario) -> None:
             raise ParameterError(
                 f"[{name}]", "given", "needs an [implementation] section with sample_rate (the sampled loop)"
             )
-    if impl is not None and impl.period > sc.reference.duration:
+    # a reference of no duration is the constant one of the flows and linearizations (no
+    # sampled run of it is made): the rule is for manoeuvres
+    if impl is not None and 0.0 < sc.reference.duration < impl.period:
         raise ParameterError(
             "[implementation] sample_rate",
             impl.sample_rate,
