@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from pdav.errors import PdavError
-from pdav.interop.mjcf import BODY, JOINT, MjcfModel, mjcf_model
+from pdav.interop.mjcf import BODY, JOINT, MjcfModel, friction_as_damping, mjcf_model
 from pdav.model.params import Scenario
 
 __all__ = ["MujocoMissingError", "require_mujoco", "load_model", "PdavController", "INSTALL_HINT"]
@@ -79,7 +79,6 @@ class PdavController:
 
     def __init__(self, sc: Scenario, model: Any) -> None:
         from pdav.integrate.compiled import control_at, control_into
-        from pdav.interop.mjcf import friction_as_damping
         from pdav.model.arrays import pack_plant, pack_scenario, plant_arrays
 
         self._mujoco = require_mujoco()

@@ -62,6 +62,3 @@ class DesignSpec:
             "delay_margin_s": self.delay_margin_s,
             "inertia_uncertainty": self.inertia_uncertainty,
         }
-
-    def is_trivial(self) -> bool:
-        return self.gain_margin_db == 0.0 and self.delay_margin_s == 0.0 and self.inertia_uncertainty == 0.0

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdav.errors import ParameterError
-from pdav.model.params import _nonnegative, _positive, _vector, check_hardware_sections
+from pdav.model.params import _nonnegative, _positive, _vector
 
 if TYPE_CHECKING:
     from pdav.model.params import Scenario
@@ -43,7 +43,6 @@ __all__ = [
     "Sensors",
     "MAX_DELAY_PERIODS",
     "implementation_warnings",
-    "check_sections",
     "noise_samples",
 ]
 
@@ -161,12 +160,6 @@ class Sensors:
     @property
     def noisy(self) -> bool:
         return self.gyro_noise_density > 0.0 or self.attitude_noise > 0.0
-
-
-def check_sections(sc: Scenario) -> None:
-    """Cross-section rules (:func:`pdav.model.params.check_hardware_sections`, which every
-    :class:`Scenario` applies when it is made; kept here for the readers of this module)."""
-    check_hardware_sections(sc)
 
 
 def implementation_warnings(sc: Scenario) -> list[str]:

@@ -161,10 +161,15 @@ class GainDesign:
 
 
 def _case(prob: DesignProblem, a: float, g: float) -> tuple[float, dict[str, Any]]:
-    sigma, bind = prob.decay(np.array(a), np.array(g))
+    """``(sigma, worst case)`` of the gains ``(a, g)``: the binding point and its radius."""
     r = prob.radii(np.array(a), np.array(g))
-    p = prob.points[int(bind)]
-    return float(sigma), {"kind": p.kind, "value": p.value, "spectral_radius": float(r[int(bind)])}
+    i = int(np.argmax(r))
+    p = prob.points[i]
+    return float(-np.log(r[i]) / prob.period), {
+        "kind": p.kind,
+        "value": p.value,
+        "spectral_radius": float(r[i]),
+    }
 
 
 def design(

@@ -19,6 +19,8 @@ from pdav.analysis.robustness.gain_design import (
 )
 from pdav.analysis.sampled.confirm import step_scenario
 from pdav.analysis.sampled.sampled_map import loop_point
+from pdav.analysis.sampled.saturation import pointing_error_deg
+from pdav.analysis.sampled.zoh import reduced
 from pdav.model.params import Gains, Scenario
 
 __all__ = ["DesignConfirmation", "at_point", "confirm_design", "measured_decay"]
@@ -106,9 +108,8 @@ def measured_decay(t: np.ndarray, y: np.ndarray, rate: float, next_rate: float) 
 
 def _rates(prob: DesignProblem, i: int, a: float, g: float) -> tuple[float, float]:
     """The slowest and the next-slowest decay rates (1/s) of point ``i``'s loop."""
-    M = prob.points[i].matrices(np.array(a), np.array(g))
-    keep = [j for j in range(M.shape[-1]) if j != 2]
-    mods = np.sort(np.abs(np.linalg.eigvals(M[np.ix_(keep, keep)])))[::-1]
+    M = reduced(prob.points[i].matrices(np.array(a), np.array(g)))
+    mods = np.sort(np.abs(np.linalg.eigvals(M)))[::-1]
     rho = mods[0]
     rest = mods[mods < rho * (1.0 - 1e-6)]
     nxt = rest[0] if len(rest) else 0.0
@@ -132,7 +133,7 @@ def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignCon
         worst = max(idx, key=lambda i: radii[i])
         sc = at_point(base, prob.points[worst])
         res = simulate_sampled(sc, steps_per_sample=STEPS)
-        err = np.degrees(np.arccos(np.clip(1.0 - res.Psi, -1.0, 1.0)))
+        err = pointing_error_deg(res)
         # settled: finite, within 0.1 degree over the last 5 % of the run and not growing there
         # (a scaled torque leaves a small forced error where gravity turns with the spin)
         m = max(2, len(err) // 20)

@@ -31,13 +31,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pdav.analysis.sampled.sampled_map import LoopPoint, controller_gain, loop_point
-from pdav.analysis.sampled.zoh import _loop_matrix, body_plant_model
+from pdav.analysis.sampled.zoh import body_plant_model, loop_holds, loop_matrix, reduced
 from pdav.errors import ParameterError
 from pdav.model.design_spec import DesignSpec
 from pdav.model.params import Gains, Plant, Scenario
 
 __all__ = [
-    "FAMILIES",
     "UncertaintyPoint",
     "DesignProblem",
     "gain_basis",
@@ -47,8 +46,6 @@ __all__ = [
     "PlaneSearch",
     "search_plane",
 ]
-
-FAMILIES = ("gain", "delay", "inertia")
 
 #: points per family over its interval (ends included): the worst case of a family is at an
 #: end in every case measured (the spectral radius is monotone in the delay and, away from
@@ -145,9 +142,7 @@ class DesignProblem:
         a, gamma = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(gamma, dtype=float))
         out = np.empty((len(self.points),) + a.shape)
         for i, p in enumerate(self.points):
-            M = p.matrices(a, gamma)
-            keep = [j for j in range(M.shape[-1]) if j != 2]  # eta_3: the symmetry's neutral mode
-            M = M[..., keep, :][..., :, keep]
+            M = reduced(p.matrices(a, gamma))  # eta_3: the symmetry's neutral mode set aside
             out[i] = np.abs(np.linalg.eigvals(M)).max(axis=-1)
         return out
 
@@ -172,8 +167,9 @@ def design_problem(
     points: list[UncertaintyPoint] = []
 
     def add(kind: str, value: float, scale: float, A: np.ndarray, B: np.ndarray, pt: LoopPoint) -> None:
-        C0 = _loop_matrix(A, B, np.zeros((3, 6)), pt, "expm")
-        L = tuple(_loop_matrix(A, B, K, pt, "expm") - C0 for K in basis)
+        holds = loop_holds(A, B, pt, "expm")  # once: the map is affine in K
+        C0 = loop_matrix(holds, np.zeros((3, 6)), pt)
+        L = tuple(loop_matrix(holds, K, pt) - C0 for K in basis)
         points.append(UncertaintyPoint(kind, value, scale, C0, (L[0], L[1], L[2], L[3])))
 
     kmin, kmax = spec.gain_interval

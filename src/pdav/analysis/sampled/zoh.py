@@ -27,6 +27,8 @@ __all__ = [
     "zoh_jacobian",
     "frozen_zoh_jacobian",
     "reduced",
+    "loop_holds",
+    "loop_matrix",
     "symmetry_residual",
     "spectral_radius",
 ]
@@ -96,12 +98,21 @@ def _zoh(A: np.ndarray, B: np.ndarray, dt: float, method: str) -> tuple[np.ndarr
     return E[:n, :n], E[:n, n:]
 
 
-def _loop_matrix(A, B, K, pt: LoopPoint, method: str) -> np.ndarray:
-    """The discrete loop ``X_{k+1} = M X_k``, ``X = (x, buffer)``, in :func:`_chart_map`'s order."""
+def loop_holds(A: np.ndarray, B: np.ndarray, pt: LoopPoint, method: str) -> tuple[np.ndarray, ...]:
+    """The zero-order holds of one period, ``(P, G)`` or, with a delay fraction ``f``, ``(P1,
+    G1, P2, G2)`` over ``f`` and ``T - f``: what :func:`loop_matrix` needs of the plant,
+    independent of the controller's gain (computed once for many gains)."""
+    _, f = pt.implementation.delay_periods
+    if pt.layout(1 if pt.delay == 0.0 else 2).split:
+        return (*_zoh(A, B, f, method), *_zoh(A, B, pt.period - f, method))
+    return _zoh(A, B, pt.period, method)
+
+
+def loop_matrix(holds: tuple[np.ndarray, ...], K: np.ndarray, pt: LoopPoint) -> np.ndarray:
+    """The discrete loop ``X_{k+1} = M X_k``, ``X = (x, buffer)``, in :func:`_chart_map`'s
+    order, from :func:`loop_holds` and the gain ``K`` (``M`` is affine in ``K``)."""
     lay = pt.layout(1 if pt.delay == 0.0 else 2)
-    n, f = pt.implementation.delay_periods
-    T = pt.period
-    nx, nb = A.shape[0], lay.n_buffer
+    nx, nb = holds[0].shape[0], lay.n_buffer
     N = 6 + 3 * nb + (nx - 6)
     # commands as rows of X: buffer j, then u_k = K (eta, dw)
     cmd = []
@@ -117,14 +128,18 @@ def _loop_matrix(A, B, K, pt: LoopPoint, method: str) -> np.ndarray:
     if nx > 6:
         sel_x[6:, 6 + 3 * nb :] = np.eye(nx - 6)
     if lay.split:
-        P1, G1 = _zoh(A, B, f, method)
-        P2, G2 = _zoh(A, B, T - f, method)
+        P1, G1, P2, G2 = holds
         x_next = P2 @ (P1 @ sel_x + G1 @ cmd[0]) + G2 @ cmd[1]
     else:
-        P, G = _zoh(A, B, T, method)
+        P, G = holds
         x_next = P @ sel_x + G @ cmd[0]
     rows = [x_next[:6]] + cmd[1:] + ([x_next[6:]] if nx > 6 else [])
     return np.vstack(rows)
+
+
+def _loop_matrix(A, B, K, pt: LoopPoint, method: str) -> np.ndarray:
+    """:func:`loop_matrix` of the holds of ``(A, B)``."""
+    return loop_matrix(loop_holds(A, B, pt, method), K, pt)
 
 
 def zoh_jacobian(pt: LoopPoint, method: str = "control") -> np.ndarray:
@@ -159,9 +174,10 @@ def reduced(M: np.ndarray) -> np.ndarray:
 
     ``M e_eta3 = e_eta3`` (a turn about the pointing axis stays a turn), so ``M`` is block
     triangular in ``(eta_3, rest)`` and the rest's eigenvalues are those of this matrix.
+    Leading axes batch (``(..., N, N)``).
     """
-    keep = [i for i in range(M.shape[0]) if i != 2]
-    return M[np.ix_(keep, keep)]
+    keep = [i for i in range(M.shape[-1]) if i != 2]
+    return M[..., keep, :][..., :, keep]
 
 
 def symmetry_residual(M: np.ndarray) -> float:
