@@ -51,7 +51,6 @@ def design_command(
     def render(con) -> None:
         g, g0 = res.gains, sc.gains
         s_own = "fails the spec" if res.scenario_decay_rate is None else f"{res.scenario_decay_rate:.4g}"
-        fmin = res.min_feasible_sample_rate_hz
         rows = [
             ("meets the spec", "yes" if res.feasible else "NO: no gains can", ""),
             ("Lambda (1/s^2)", f"{g.Lambda:.4g}", f"{g0.Lambda:.4g}"),
@@ -60,8 +59,8 @@ def design_command(
             ("worst-case decay rate sigma (1/s)", f"{res.decay_rate:.4g}", s_own),
             ("binds", f"{res.worst_case['kind']} = {res.worst_case['value']:.4g}",
              f"{res.scenario_worst_case['kind']} = {res.scenario_worst_case['value']:.4g}"),
-            ("lowest sample rate any gains meet it (Hz)",
-             "none up to 1024x" if fmin is None else f"{fmin:.4g}", ""),
+            ("lowest sample rate any gains meet it",
+             res.rate_answer, ""),
         ]  # fmt: skip
         c = res.confirmation
         if c is not None:

@@ -42,6 +42,7 @@ __all__ = [
     "Actuator",
     "Sensors",
     "MAX_DELAY_PERIODS",
+    "max_modelled_rate",
     "implementation_warnings",
     "noise_samples",
 ]
@@ -50,6 +51,15 @@ __all__ = [
 #: that many commands in flight, and a value so large is almost always a unit slip (ms
 #: written as s). No flight computer adds more than a few periods of latency.
 MAX_DELAY_PERIODS = 8
+
+
+def max_modelled_rate(delay: float) -> float:
+    """The highest sample rate (Hz) at which ``delay`` (s) is still at most
+    :data:`MAX_DELAY_PERIODS` periods (inf without a delay). An analysis that varies the
+    rate with the delay held in seconds stays below it rather than shorten the delay (a
+    boundary found with a shortened delay would belong to other hardware; issue 27, item 2).
+    """
+    return math.inf if delay <= 0.0 else MAX_DELAY_PERIODS / delay * (1.0 - 1e-9)
 
 
 @dataclass(frozen=True)

@@ -62,9 +62,7 @@ def plane_figure(d: GainDesign) -> Figure:
         )
     else:
         rate = d.min_feasible_sample_rate_hz
-        need = (
-            f"a sample rate of {rate:.4g} Hz would" if rate is not None else "no sample rate up to 1024x does"
-        )
+        need = f"a sample rate of {rate:.4g} Hz would" if rate is not None else f"any rate: {d.rate_answer}"
         text = (
             f"No gains meet the spec at {d.sample_rate_hz:g} Hz (the plane is red everywhere); the closest "
             f"are marked ({d.worst_case['kind']} binds); {need}."

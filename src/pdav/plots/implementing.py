@@ -114,8 +114,13 @@ def noise_figure(ne: NoiseEffect) -> Figure:
     a.grid(True, which="both", alpha=0.3)
     a.legend(fontsize=8, title="gyro noise density")
     pos = ne.densities > 0.0
-    b.loglog(ne.densities[pos], ne.rms_deg[pos], "o-", label="RMS")
-    b.loglog(ne.densities[pos], ne.max_deg[pos], "^--", label="max")
+    # an error of exactly 0 has no place on a log axis (and matplotlib warns about it)
+    for y, style, label in ((ne.rms_deg, "o-", "RMS"), (ne.max_deg, "^--", "max")):
+        show = pos & (y > 0.0)
+        if show.any():
+            b.loglog(ne.densities[show], y[show], style, label=label)
+        else:
+            b.plot([], [], " ", label=f"{label}: 0 at every density")
     if (~pos).any() and ne.rms_deg[~pos][0] > 0.0:
         b.axhline(float(ne.rms_deg[~pos][0]), color="0.5", ls=":", label="RMS without noise")
     b.set_xlabel("gyro noise density (rad/s/sqrt(Hz))")
@@ -131,12 +136,23 @@ def noise_figure(ne: NoiseEffect) -> Figure:
         d, r = ne.densities[pos], ne.rms_deg[pos]
         lo, hi = int(np.argmin(d)), int(np.argmax(d))
         span = math.log(d[hi] / d[lo])
-        slope = f", growing as density^{math.log(r[hi] / r[lo]) / span:.2f}"
         rows = ne.psi_spectrum[pos]
-        gain = math.log(float(np.mean(rows[hi])) / float(np.mean(rows[lo]))) / span
-        spec = (
-            f"; Psi's spectrum (Psi is about half the squared pointing angle) scales as density^{gain:.2f}, "
-            f"its largest bin at {float(f[int(np.argmax(rows[hi]))]):.3g} Hz"
+        p_lo, p_hi = float(np.mean(rows[lo])), float(np.mean(rows[hi]))
+        # a slope on log axes needs both ends above zero: a loop whose torque limit holds it
+        # still (or a noise that never moves it) has an error of exactly 0 (issue 27, item 2)
+        if r[lo] > 0.0 and r[hi] > 0.0:
+            slope = f", growing as density^{math.log(r[hi] / r[lo]) / span:.2f}"
+        if p_lo > 0.0 and p_hi > 0.0:
+            spec = (
+                f"; Psi's spectrum (Psi is about half the squared pointing angle) scales as "
+                f"density^{math.log(p_hi / p_lo) / span:.2f}, its largest bin at "
+                f"{float(f[int(np.argmax(rows[hi]))]):.3g} Hz"
+            )
+    if not np.any(ne.max_deg > 0.0):
+        return set_caption(
+            fig,
+            "The pointing error over the hold is exactly 0 at every gyro noise density: the noisy "
+            "commands never move the body (a torque limit or actuator that passes no torque does this).",
         )
     set_caption(
         fig,

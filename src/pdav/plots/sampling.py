@@ -39,13 +39,12 @@ def sampling_figure(sw: SamplingSweep) -> Figure:
     for lam, name, ls in ((lam_s, "Lambda/eta", (0, (5, 2))), (lam_g, "gamma", (0, (1, 3)))):
         ax.axhline(abs(lam) / (2 * math.pi), color="0.5", ls=ls, lw=1, label=f"continuous |{name}| / (2 pi)")
     if sw.confirmed_below is not None:
-        good = sw.confirmed_below & sw.confirmed_above
+        good = sw.confirmed_below & sw.confirmed_above & sw.has_boundary
         ax.plot(w[good], sw.critical_hz[good], "o", mfc="none", mec="C0", ms=13,
                 label="confirmed by simulation (diverges at 0.8x, converges at 1.2x)")  # fmt: skip
-        if (~good).any():
-            ax.plot(
-                w[~good], sw.critical_hz[~good], "s", color="r", ms=10, label="NOT confirmed by simulation"
-            )
+        bad = ~good & sw.has_boundary
+        if bad.any():
+            ax.plot(w[bad], sw.critical_hz[bad], "s", color="r", ms=10, label="NOT confirmed by simulation")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("spin omega_d (rad/s)")
@@ -55,25 +54,34 @@ def sampling_figure(sw: SamplingSweep) -> Figure:
     ax.set_title(f"Sample rate the sampled PDAV loop needs (zero-order hold{extra})")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    k = int(np.argmax(sw.critical_hz))
+    b = sw.has_boundary
+    if not b.any():
+        return set_caption(
+            fig,
+            "No sample rate stabilizes this loop at any spin shown: it is unstable at every rate "
+            "scanned (from 50 times its fastest rate, no higher than where the delay is 8 periods).",
+        )
+    k = int(np.argmax(np.where(b, sw.critical_hz, -np.inf)))
     conf = {
         True: "every boundary is confirmed",
         False: "NOT every boundary is confirmed",
         None: "unconfirmed",
     }
-    agree = float(np.nanmax(np.abs(sw.critical_zoh_hz / sw.critical_hz - 1.0)))
-    fro = sw.critical_frozen_zoh_hz / sw.critical_hz - 1.0
-    frozen = f"the frozen model's ZOH is off by up to {np.nanmax(np.abs(fro)):.0%}" if ok.any() else ""
+    agree = float(np.nanmax(np.abs(sw.critical_zoh_hz[b] / sw.critical_hz[b] - 1.0)))
+    both = ok & b
+    fro = sw.critical_frozen_zoh_hz[both] / sw.critical_hz[both] - 1.0
+    frozen = f"the frozen model's ZOH is off by up to {np.max(np.abs(fro)):.0%}" if both.any() else ""
     if (~ok).any():
         frozen += (
             " and" if frozen else "the frozen model"
         ) + f" has no stable rate at {int((~ok).sum())} spin{'s' if int((~ok).sum()) > 1 else ''}"
     set_caption(
         fig,
-        f"The loop needs at least {sw.critical_hz.min():.4g} Hz over the spins shown and "
+        f"The loop needs at least {sw.critical_hz[b].min():.4g} Hz over the spins shown and "
         f"{sw.critical_hz[k]:.4g} Hz at omega_d = {w[k]:g} rad/s; the exact map and python-control's "
         f"ZOH agree {'to the last digit' if agree == 0.0 else f'to {agree:.1e}'}, {frozen}, and "
-        f"{conf[sw.confirmed]} by simulation.",
+        f"{conf[sw.confirmed]} by simulation"
+        + ("." if b.all() else f"; no rate stabilizes it at {int((~b).sum())} of the spins."),
     )
     return fig
 

@@ -43,7 +43,6 @@ def design_study(sc: Scenario, out: Path, progress=None) -> Section:
     write_design_figures(r, out)
     g, g0, s = r.gains, sc.gains, r.spec
     own = "fails the spec" if r.scenario_decay_rate is None else f"{r.scenario_decay_rate:.4g} 1/s"
-    fmin = r.min_feasible_sample_rate_hz
     rows = [
         Row("meets the spec", "", "yes" if r.feasible else "no gains can", note=""),
         Row("designed Lambda, eta, gamma", "", f"{g.Lambda:.4g} 1/s^2, {g.eta:.4g} 1/s, {g.gamma:.4g} 1/s",
@@ -53,7 +52,7 @@ def design_study(sc: Scenario, out: Path, progress=None) -> Section:
         Row("where it binds", "", _binds(r.worst_case),
             note=f"the scenario's: {_binds(r.scenario_worst_case)}"),
         Row("lowest sample rate any gains meet it", "",
-            "none up to 1024 times this rate" if fmin is None else f"{fmin:.4g} Hz",
+            r.rate_answer,
             note=f"this scenario's: {r.sample_rate_hz:g} Hz (delay kept at {r.delay_s:g} s)"),
     ]  # fmt: skip
     c = r.confirmation
@@ -82,10 +81,10 @@ def design_study(sc: Scenario, out: Path, progress=None) -> Section:
             )
         )
     if not r.feasible:
-        need = "no rate up to 1024 times this one" if fmin is None else f"{fmin:.4g} Hz"
         findings.append(
             Finding(
-                f"No gains meet the spec at {r.sample_rate_hz:g} Hz; the loop needs {need}.",
+                f"No gains meet the spec at {r.sample_rate_hz:g} Hz; the lowest rate at which some do: "
+                f"{r.rate_answer}.",
                 f"best worst-case sigma {r.decay_rate:.4g} 1/s; {_binds(r.worst_case)} binds.",
                 cmd("design", "--json"),
             )

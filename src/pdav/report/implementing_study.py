@@ -27,6 +27,24 @@ def _us(s: float) -> str:
     return f"{1e6 * s:.4g} us"
 
 
+#: where the critical-rate scan looks (pdav.analysis.sampled.critical.critical_sample_rate)
+_SCAN_WORDS = (
+    "scanned down from 50 times the fastest closed-loop rate, and no higher than the rate at which "
+    "the delay is 8 sample periods (the delay is held in seconds, never shortened)"
+)
+
+
+def _no_crit(crit: float) -> str:
+    """A critical rate that is not a number, in words (NaN: unstable at the scan's top; 0:
+    stable to its bottom)."""
+    if crit == 0.0:
+        return "none: stable at every rate scanned, down to 1e-3 of the top"
+    return (
+        "none: unstable at every rate scanned (sampling faster does not stabilize this loop, its delay "
+        "or its actuator)"
+    )
+
+
 def _vec(v) -> str:
     return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
 
@@ -49,6 +67,9 @@ def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
     except CompilerError as e:
         return [Row(f"{what}: single precision suffices?", "", "not run", "", str(e))]
     c, m = res.exported, res.model
+    if m.diverged:
+        return [Row(f"{what}: single precision suffices?", "", "not compared", "",
+                    "the sampled loop diverges with pdav's own law here: nothing to match")]  # fmt: skip
     verdict = {True: "yes", False: "NO"}[bool(res.single_precision_suffices)]
     return [
         Row(
@@ -71,9 +92,80 @@ def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
     ]
 
 
+def _basin_and_noise(tb, ne, peak: float | None, least: float | None, cmd) -> tuple[list[Row], str, Finding]:
+    """The rows of the torque-limited basin and of the gyro noise, the basin's command, and
+    its finding."""
+    rows: list[Row] = []
+    x, f = tb.limit_scale, tb.fraction_converged
+    full = x[f >= tb.fraction_free]
+    k_peak = None if peak is None else int(np.argmin(np.abs(np.log(x / peak))))
+    rows += [
+        Row(
+            f"basin: peak demand from {tb.points.shape[0]} initial attitudes (largest axis)",
+            "",
+            f"up to {np.nanmax(tb.peak_demand):.4g} N m "
+            f"(median {np.median(tb.peak_demand.max(axis=1)):.3g} N m)",
+            "",
+            f"R_d = I held, {tb.horizon_s:.3g} s at {tb.sample_rate_hz:.4g} Hz; converged: {eq('eq:dmet')} "
+            f"below {tb.tol:g} at the last sample",
+        ),
+        Row(
+            "basin: fraction converged without a limit / with every limit down to",
+            "",
+            f"{tb.fraction_free:.3g} / " + (f"{full.min():.4g} N m" if full.size else "none of the limits"),
+            "",
+            "fraction against the limit: "
+            + ", ".join(f"{a:.3g} N m: {b:.2f}" for a, b in zip(x, f, strict=True)),
+        ),
+        Row(
+            "basin: fraction converged at about the manoeuvre's peak demand",
+            "",
+            "-" if k_peak is None else f"{f[k_peak]:.2f} at {x[k_peak]:.3g} N m",
+            "",
+            "the fraction " + ("never rises" if tb.monotone else "is NOT monotone") + " as the limit shrinks",
+        ),
+    ]
+    for nd, mx, rms in zip(ne.densities, ne.max_deg, ne.rms_deg, strict=True):
+        rows.append(
+            Row(
+                f"pointing error with gyro noise {nd:g} rad/s/sqrt(Hz)",
+                "",
+                f"{rms:.3g} deg RMS, {mx:.3g} deg max" if math.isfinite(mx) else "the loop diverges",
+                "",
+                f"over a {ne.hold_s:g} s hold at the desired equilibrium, seed {ne.seed}",
+            )
+        )
+    basin_cmd = cmd(
+        "basin",
+        "--torque-limits",
+        ",".join(f"{v:.12g}" for v in x),
+        "--sample-rate",
+        f"{tb.sample_rate_hz:.12g}",
+        "--points",
+        str(tb.points.shape[0]),
+        "--horizon",
+        f"{tb.horizon_s:g}",
+        "--json",
+    )
+    finding = Finding(
+        (
+            f"Recovering from a large initial error demands far more torque than the manoeuvre: up to "
+            f"{np.nanmax(tb.peak_demand):.3g} N m against the manoeuvre's {peak:.3g} N m; under a limit "
+            f"near the manoeuvre's peak {f[k_peak]:.0%} of the initial attitudes converge."
+            if peak is not None
+            else f"Recovering from a large initial error demands up to {np.nanmax(tb.peak_demand):.3g} N m."
+        ),
+        f"{tb.points.shape[0]} attitudes of the basin map's lattice, sampled loop at "
+        f"{tb.sample_rate_hz:.4g} Hz, {tb.horizon_s:.3g} s"
+        + ("" if least is None else f"; the manoeuvre survives limits down to {least:.3g} N m"),
+        basin_cmd,
+    )
+    return rows, basin_cmd, finding
+
+
 def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
     """Sample rate, delay, actuator and sensor requirements of this scenario's loop."""
-    from pdav.analysis.sampled.implementing import BASIN_HORIZON, STEPS, implementing_pdav, sweep_option
+    from pdav.analysis.sampled.implementing import STEPS, implementing_pdav, sweep_option
     from pdav.plots.implementing import write_noise_figure, write_torque_basin_figure
     from pdav.plots.sampling import write_sampling_figure
     from pdav.report.study_files import SCENARIO_FILE, captioned
@@ -88,13 +180,15 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
     sw, at, tm, tb, ne = r.sweep, r.at_spin, r.torque, r.basin, r.noise
     atomic_write_text(out / "implementing.json", dumps_json(r.to_dict()))
     write_netcdf(sw.to_xarray(), out / "sampling.nc")
-    write_netcdf(tb.to_xarray(), out / "torque_basin.nc")
-    write_netcdf(ne.to_xarray(), out / "gyro_noise.nc")
     write_sampling_figure(sw, out / "sampling.png")
     peak = None if tm is None else float(max(tm.peak_torque))
     least = None if tm is None else float(max(tm.min_limit))
-    write_torque_basin_figure(tb, out / "torque_basin.png", manoeuvre_peak=peak, manoeuvre_min=least)
-    write_noise_figure(ne, out / "gyro_noise.png")
+    if tb is not None:
+        write_netcdf(tb.to_xarray(), out / "torque_basin.nc")
+        write_torque_basin_figure(tb, out / "torque_basin.png", manoeuvre_peak=peak, manoeuvre_min=least)
+    if ne is not None:
+        write_netcdf(ne.to_xarray(), out / "gyro_noise.nc")
+        write_noise_figure(ne, out / "gyro_noise.png")
     if progress is not None:
         progress(len(STEPS), len(STEPS))
 
@@ -108,31 +202,45 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
         "2x critical": "twice the critical rate rounded up; the scenario has no [implementation] section",
         "given": "the rate asked for",
     }[r.rate_source]
-    rows = [
-        Row(
-            f"critical zero-order-hold rate at omega_d = {spin:g} rad/s",
-            "",
-            f"{crit:.6g} Hz",
-            "",
-            f"exact one-sample map; python-control ZOH of the body-frame model {at.critical_zoh_hz:.6g} Hz "
-            f"(relative difference {at.zoh_agreement:.1g}); a 1-degree step diverges at 0.8x and "
-            f"converges at 1.2x: {conf[both]}",
-        ),
-        Row(
-            "critical rate over the nutation estimate",
-            "",
-            f"{crit / at.nutation_hz:.3g}",
-            "",
-            f"{eq('eq:freqest')} gives {at.nutation_hz:.4g} Hz at this spin",
-        ),
-        Row(
-            "critical rate over the continuous exponents |lambda|/(2 pi)",
-            "",
-            f"{2 * math.pi * crit / abs(lam_s):.3g} (Lambda/eta), "
-            f"{2 * math.pi * crit / abs(lam_g):.3g} (gamma)",
-            "",
-            f"Lambda/eta = {abs(lam_s):.4g} 1/s, gamma = {abs(lam_g):.4g} 1/s",
-        ),
+    has_crit = math.isfinite(crit) and crit > 0.0
+    found = sw.critical_hz[np.isfinite(sw.critical_hz) & (sw.critical_hz > 0.0)]
+    sweep_range = (
+        "none at any spin"
+        if found.size == 0
+        else f"{found.min():.5g} .. {found.max():.5g} Hz"
+        + ("" if found.size == sw.spins.size else f" (none at {sw.spins.size - found.size} of the spins)")
+    )
+    if has_crit:
+        rows = [
+            Row(
+                f"critical zero-order-hold rate at omega_d = {spin:g} rad/s",
+                "",
+                f"{crit:.6g} Hz",
+                "",
+                f"exact one-sample map; python-control ZOH of the body-frame model {at.critical_zoh_hz:.6g} "
+                f"Hz (relative difference {at.zoh_agreement:.1g}); a 1-degree step diverges at 0.8x and "
+                f"converges at 1.2x: {conf[both]}",
+            ),
+            Row(
+                "critical rate over the nutation estimate",
+                "",
+                f"{crit / at.nutation_hz:.3g}",
+                "",
+                f"{eq('eq:freqest')} gives {at.nutation_hz:.4g} Hz at this spin",
+            ),
+            Row(
+                "critical rate over the continuous exponents |lambda|/(2 pi)",
+                "",
+                f"{2 * math.pi * crit / abs(lam_s):.3g} (Lambda/eta), "
+                f"{2 * math.pi * crit / abs(lam_g):.3g} (gamma)",
+                "",
+                f"Lambda/eta = {abs(lam_s):.4g} 1/s, gamma = {abs(lam_g):.4g} 1/s",
+            ),
+        ]
+    else:
+        rows = [Row(f"critical zero-order-hold rate at omega_d = {spin:g} rad/s", "", _no_crit(crit), "",
+                    _SCAN_WORDS)]  # fmt: skip
+    rows += [
         Row(
             "critical rate by the ZOH of the frozen model (wrong frame)",
             "",
@@ -145,9 +253,13 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
         Row(
             f"critical rate over omega_d = {sw.spins.min():g} .. {sw.spins.max():g} rad/s",
             "",
-            f"{np.nanmin(sw.critical_hz):.5g} .. {np.nanmax(sw.critical_hz):.5g} Hz",
+            sweep_range,
             "",
-            "every boundary confirmed by simulation" if sw.confirmed else "NOT every boundary confirmed",
+            {
+                True: "every boundary confirmed by simulation",
+                False: "NOT every boundary confirmed",
+                None: "no boundary to confirm" if sw.confirmed_below is not None else "not confirmed",
+            }[sw.confirmed],
         ),
         Row("hardware rate of the rows below", "", f"{fs:.6g} Hz (T = {_us(T)})", "", rate_words),
     ]
@@ -202,89 +314,45 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
             ),
         ]
     rows += manoeuvre
-    x, f = tb.limit_scale, tb.fraction_converged
-    full = x[f >= tb.fraction_free]
-    k_peak = None if peak is None else int(np.argmin(np.abs(np.log(x / peak))))
-    rows += [
-        Row(
-            f"basin: peak demand from {tb.points.shape[0]} initial attitudes (largest axis)",
-            "",
-            f"up to {np.nanmax(tb.peak_demand):.4g} N m "
-            f"(median {np.median(tb.peak_demand.max(axis=1)):.3g} N m)",
-            "",
-            f"R_d = I held, {tb.horizon_s:.3g} s at {tb.sample_rate_hz:.4g} Hz; converged: {eq('eq:dmet')} "
-            f"below {tb.tol:g} at the last sample",
-        ),
-        Row(
-            "basin: fraction converged without a limit / with every limit down to",
-            "",
-            f"{tb.fraction_free:.3g} / " + (f"{full.min():.4g} N m" if full.size else "none of the limits"),
-            "",
-            "fraction against the limit: "
-            + ", ".join(f"{a:.3g} N m: {b:.2f}" for a, b in zip(x, f, strict=True)),
-        ),
-        Row(
-            "basin: fraction converged at about the manoeuvre's peak demand",
-            "",
-            "-" if k_peak is None else f"{f[k_peak]:.2f} at {x[k_peak]:.3g} N m",
-            "",
-            "the fraction " + ("never rises" if tb.monotone else "is NOT monotone") + " as the limit shrinks",
-        ),
-    ]
-    for nd, mx, rms in zip(ne.densities, ne.max_deg, ne.rms_deg, strict=True):
+    basin_cmd, more = None, []
+    if tb is None or ne is None:
         rows.append(
-            Row(
-                f"pointing error with gyro noise {nd:g} rad/s/sqrt(Hz)",
-                "",
-                f"{rms:.3g} deg RMS, {mx:.3g} deg max" if math.isfinite(mx) else "the loop diverges",
-                "",
-                f"over a {ne.hold_s:g} s hold at the desired equilibrium, seed {ne.seed}",
-            )
+            Row("basin under a torque limit; pointing error with gyro noise", "", "not run", "", r.skipped)
         )
+    else:
+        part, basin_cmd, finding = _basin_and_noise(tb, ne, peak, least, cmd)
+        rows += part
+        more.append(finding)
     for w in at.warnings:
         rows.append(Row("sensor warning", "", w))
     rows += _float_rows(sc, cmd)
 
-    basin_cmd = cmd(
-        "basin",
-        "--torque-limits",
-        ",".join(f"{v:.12g}" for v in x),
-        "--sample-rate",
-        f"{tb.sample_rate_hz:.12g}",
-        "--points",
-        str(tb.points.shape[0]),
-        "--horizon",
-        f"{BASIN_HORIZON:g}",
-        "--json",
-    )
-    ratio = crit / at.nutation_hz
     fz = at.critical_frozen_zoh_hz
-    findings = [
-        Finding(
+    frozen = "no stable rate" if not math.isfinite(fz) else f"{fz:.4g} Hz"
+    if has_crit:
+        first = Finding(
             "The sample rate this loop needs is set by its gains and spin, not by the nutation "
-            f"frequency alone: at omega_d = {spin:g} rad/s it needs {crit:.4g} Hz, {ratio:.3g} times "
-            f"the {eq('eq:freqest')} estimate, and between {np.nanmin(sw.critical_hz):.4g} and "
-            f"{np.nanmax(sw.critical_hz):.4g} Hz over {sw.spins.min():g} .. {sw.spins.max():g} rad/s.",
+            f"frequency alone: at omega_d = {spin:g} rad/s it needs {crit:.4g} Hz, "
+            f"{crit / at.nutation_hz:.3g} times the {eq('eq:freqest')} estimate, and {sweep_range} over "
+            f"{sw.spins.min():g} .. {sw.spins.max():g} rad/s.",
             f"exact one-sample map against python-control's ZOH: {at.zoh_agreement:.1g} relative; "
             "discretizing the frozen model instead gives "
-            + ("no stable rate" if not math.isfinite(fz) else f"{fz:.4g} Hz ({fz / crit:.3g} times)"),
+            + (frozen if not math.isfinite(fz) else f"{frozen} ({fz / crit:.3g} times)"),
             cmd("sampling", "--omega-d", sweep_option(sc), "--json"),
-        ),
-        Finding(
-            (
-                f"Recovering from a large initial error demands far more torque than the manoeuvre: up to "
-                f"{np.nanmax(tb.peak_demand):.3g} N m against the manoeuvre's {peak:.3g} N m; under a limit "
-                f"near the manoeuvre's peak {f[k_peak]:.0%} of the initial attitudes converge."
-                if peak is not None
-                else f"Recovering from a large initial error demands up to {np.nanmax(tb.peak_demand):.3g} "
-                "N m."
+        )
+    else:
+        first = Finding(
+            f"No critical sample rate at omega_d = {spin:g} rad/s: {_no_crit(crit)}"
+            + (
+                f"; the delay margin at {fs:.4g} Hz is {_us(r.max_delay_s)} against the scenario's "
+                f"{_us(sw.delay_s)}."
+                if sw.delay_s > 0.0 and math.isfinite(r.max_delay_s)
+                else "."
             ),
-            f"{tb.points.shape[0]} attitudes of the basin map's lattice, sampled loop at "
-            f"{tb.sample_rate_hz:.4g} Hz, {tb.horizon_s:.3g} s"
-            + ("" if least is None else f"; the manoeuvre survives limits down to {least:.3g} N m"),
-            basin_cmd,
-        ),
-    ]
+            _SCAN_WORDS,
+            cmd("sampling", "--json"),
+        )
+    findings = [first, *more]
     figures = [
         captioned(
             out,
@@ -319,12 +387,15 @@ def implementing_study(sc: Scenario, out: Path, progress=None) -> Section:
             + cmd("sampling", "--json")
             + "; "
             + cmd("sampling", "--omega-d", sweep_option(sc), "--json")
-            + "; "
-            + basin_cmd
+            + ("" if basin_cmd is None else "; " + basin_cmd)
         ),
         summary=r.to_dict(),
         rows=rows,
-        figures=figures,
+        figures=[fg for fg in figures if (out / fg.path).is_file()],
         findings=findings,
-        files=["implementing.json", "sampling.nc", "torque_basin.nc", "gyro_noise.nc"],
+        files=[
+            n
+            for n in ("implementing.json", "sampling.nc", "torque_basin.nc", "gyro_noise.nc")
+            if (out / n).is_file()
+        ],  # fmt: skip
     )

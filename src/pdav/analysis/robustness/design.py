@@ -15,9 +15,10 @@ import numpy as np
 from pdav.analysis.robustness.design_confirm import DesignConfirmation, confirm_design
 from pdav.analysis.robustness.gain_design import DesignProblem, design_problem, search_plane
 from pdav.model.design_spec import DesignSpec
+from pdav.model.implementation import MAX_DELAY_PERIODS, max_modelled_rate
 from pdav.model.params import Gains, Scenario
 
-__all__ = ["GainDesign", "design", "min_feasible_sample_rate"]
+__all__ = ["GainDesign", "design", "max_search_rate", "min_feasible_sample_rate"]
 
 #: the sample-rate answer is bracketed by factors of 2 up to this many times, then bisected
 MAX_DOUBLINGS = 10
@@ -26,6 +27,16 @@ RATE_TOLERANCE = 0.01
 
 def _best_sigma(sc: Scenario, fs: float, spec: DesignSpec) -> float:
     return search_plane(design_problem(sc, fs, spec), points=32, zooms=1).sigma
+
+
+def max_search_rate(sc: Scenario, start: float) -> float:
+    """The highest sample rate (Hz) the rate search may try from ``start``: ``2^10`` times it,
+    or lower where the scenario's delay (kept in seconds) would pass
+    :data:`~pdav.model.implementation.MAX_DELAY_PERIODS` sample periods there, the most the
+    sampled loop models (a 1 ms delay allows at most 8 kHz; issue 27, item 2)."""
+    impl = sc.implementation
+    top = min(start * 2.0**MAX_DOUBLINGS, max_modelled_rate(0.0 if impl is None else impl.delay))
+    return max(top, start)
 
 
 def min_feasible_sample_rate(
@@ -37,11 +48,14 @@ def min_feasible_sample_rate(
 ) -> float | None:
     """The lowest sample rate (Hz, delay kept in seconds) at which some gains meet ``spec``,
     to 1 %: bracketed by factors of two from ``start``, then bisected geometrically. ``None``
-    when even ``2^10`` times ``start`` does not do."""
+    when even :func:`max_search_rate` does not do."""
     lo, hi = (None, start) if feasible_at_start else (start, None)
     f = start
+    top = max_search_rate(sc, start)
     for _ in range(MAX_DOUBLINGS):
-        f = f / 2 if feasible_at_start else f * 2
+        if not feasible_at_start and f >= top:
+            break
+        f = f / 2 if feasible_at_start else min(f * 2, top)
         ok = _best_sigma(sc, f, spec) > 0
         if progress is not None:
             progress()
@@ -82,7 +96,9 @@ class GainDesign:
         scenario_decay_rate: ``sigma`` of the scenario's own gains under the same spec
             (``None`` where they fail it); scenario_worst_case: where theirs binds.
         min_feasible_sample_rate_hz: the lowest rate at which the spec is feasible (to 1 %,
-            the delay kept in seconds), ``None`` if none up to 1024 times the scenario's.
+            the delay kept in seconds), ``None`` if none up to ``max_searched_rate_hz``.
+        max_searched_rate_hz: the highest rate the search may try (:func:`max_search_rate`):
+            1024 times the scenario's, or where its delay becomes 8 sample periods.
         sample_rate_hz, delay_s, bandwidth_hz: the hardware; spec: the ``[design]`` section.
         optimum_on_boundary: the best point lay on the searched plane's edge after widening.
         confirmation: the nonlinear check (:class:`DesignConfirmation`), ``None`` if skipped.
@@ -98,6 +114,7 @@ class GainDesign:
     scenario_decay_rate: float | None
     scenario_worst_case: dict[str, Any]
     min_feasible_sample_rate_hz: float | None
+    max_searched_rate_hz: float
     sample_rate_hz: float
     delay_s: float
     bandwidth_hz: float | None
@@ -108,6 +125,19 @@ class GainDesign:
     plane: tuple[np.ndarray, np.ndarray, np.ndarray] = field(repr=False)
     rates: tuple[np.ndarray, np.ndarray, np.ndarray] = field(repr=False)
     wall_time: float = 0.0
+
+    @property
+    def rate_answer(self) -> str:
+        """The lowest feasible rate in words: ``"2343 Hz"``, or why there is none."""
+        if self.min_feasible_sample_rate_hz is not None:
+            return f"{self.min_feasible_sample_rate_hz:.4g} Hz"
+        top = self.max_searched_rate_hz
+        if top < self.sample_rate_hz * 2.0**MAX_DOUBLINGS * (1.0 - 1e-6):
+            return (
+                f"none up to {top:.4g} Hz, where the {self.delay_s:g} s delay reaches {MAX_DELAY_PERIODS} "
+                "sample periods, the most pdav models"
+            )
+        return f"none up to {top:.4g} Hz ({2**MAX_DOUBLINGS} times this rate)"
 
     @property
     def scenario_feasible(self) -> bool:
@@ -131,6 +161,7 @@ class GainDesign:
             "scenario_decay_rate": self.scenario_decay_rate,
             "scenario_worst_case": self.scenario_worst_case,
             "min_feasible_sample_rate_hz": self.min_feasible_sample_rate_hz,
+            "max_searched_rate_hz": self.max_searched_rate_hz,
             "sample_rate_hz": self.sample_rate_hz,
             "delay_s": self.delay_s,
             "bandwidth_hz": self.bandwidth_hz,
@@ -202,7 +233,8 @@ def design(
     feasible = sigma > 0.0
     fmin = min_feasible_sample_rate(sc, spec, prob.sample_rate, feasible, progress=tick)
     # sigma against the sample rate, for both sets of gains
-    rates = np.geomspace(prob.sample_rate / 4, prob.sample_rate * 4, 9)
+    top = min(prob.sample_rate * 4, max_search_rate(sc, prob.sample_rate))
+    rates = np.geomspace(prob.sample_rate / 4, top, 9)
     sd, ss = np.empty(len(rates)), np.empty(len(rates))
     for i, f in enumerate(rates):
         pr = design_problem(sc, float(f), spec)
@@ -220,6 +252,7 @@ def design(
         scenario_decay_rate=s_sigma if s_sigma > 0 else None,
         scenario_worst_case=s_worst,
         min_feasible_sample_rate_hz=fmin,
+        max_searched_rate_hz=max_search_rate(sc, prob.sample_rate),
         sample_rate_hz=prob.sample_rate,
         delay_s=impl.delay,
         bandwidth_hz=None if sc.actuator is None else sc.actuator.bandwidth_hz,

@@ -10,7 +10,7 @@ import numpy as np
 
 from pdav.analysis.sampled.sampled_map import LoopPoint, exact_jacobian
 from pdav.analysis.sampled.zoh import spectral_radius
-from pdav.model.implementation import MAX_DELAY_PERIODS, Implementation
+from pdav.model.implementation import Implementation, max_modelled_rate
 from pdav.model.params import Scenario
 
 __all__ = ["step_scenario", "confirm_boundary"]
@@ -33,14 +33,13 @@ def step_scenario(pt: LoopPoint, sample_rate: float, degrees: float = 1.0, durat
     over 1000 s is 2e7 samples), though the sampled run never records it."""
     sc = pt.scenario
     ref = dataclasses.replace(sc.reference, segments=(), hold=duration, spin=pt.spin)
-    d = min(pt.delay, 0.999 * MAX_DELAY_PERIODS / sample_rate)
     return dataclasses.replace(
         sc,
         reference=ref,
         initial=dataclasses.replace(
             sc.initial, rotation_vector=(math.radians(degrees), 0.0, 0.0), omega=(0.0, 0.0, pt.spin)
         ),
-        implementation=Implementation(sample_rate=sample_rate, delay=d),
+        implementation=Implementation(sample_rate=sample_rate, delay=pt.delay),
         actuator=pt.actuator,
         sensors=None,
     )
@@ -59,8 +58,10 @@ def confirm_boundary(pt: LoopPoint, critical_hz: float, factors: tuple[float, fl
     from pdav.integrate.sampled_loop import simulate_sampled
 
     out = []
+    top = max_modelled_rate(pt.delay)
     for fct in factors:
-        fs = fct * critical_hz
+        # above the boundary, no higher than the delay allows (the boundary itself is below it)
+        fs = min(fct * critical_hz, top)
         rho = spectral_radius(exact_jacobian(dataclasses.replace(pt, sample_rate=fs))[0])
         need = 2.0 * math.log(1e4) / (2.0 * max(abs(math.log(rho)), 1e-3))
         n = 1 << (max(CONFIRM_SAMPLES, min(4096, math.ceil(need))) - 1).bit_length()

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pdav.analysis.sampled.sampled_map import LoopPoint, exact_jacobian
 from pdav.analysis.sampled.zoh import frozen_zoh_jacobian, spectral_radius, zoh_jacobian
 from pdav.errors import ParameterError
-from pdav.model.implementation import MAX_DELAY_PERIODS
+from pdav.model.implementation import MAX_DELAY_PERIODS, max_modelled_rate
 
 __all__ = ["critical_sample_rate", "max_delay", "min_actuator_bandwidth"]
 
@@ -86,20 +86,17 @@ def critical_sample_rate(pt: LoopPoint, method: str = "exact", rtol: float = 1e-
     Scans down from ``50 max_rate / (2 pi)`` by factors 0.85 until the radius reaches 1,
     then bisects; the boundary is the highest rate with an unstable neighbour below, so
     isolated stable islands at lower rates do not count. With a delay, the delay in seconds
-    is held fixed while the rate changes (capped at the allowed number of periods). NaN if
-    the loop is unstable even at the start rate, 0 if stable down to 1e-3 of it.
+    is held fixed while the rate changes, and the scan starts no higher than
+    :func:`~pdav.model.implementation.max_modelled_rate` (the delay is never shortened to
+    fit: a boundary found so would belong to other hardware). NaN if the loop is unstable
+    even at the start rate, 0 if stable down to 1e-3 of it.
     """
 
     def at(kind: str) -> Callable[[float], float]:
         r = _radius_fn(kind)
+        return lambda fs: r(dataclasses.replace(pt, sample_rate=fs))
 
-        def f(fs: float) -> float:
-            d = min(pt.delay, 0.999 * MAX_DELAY_PERIODS / fs)
-            return r(dataclasses.replace(pt, sample_rate=fs, delay=d))
-
-        return f
-
-    start = _start_rate(pt)
+    start = min(_start_rate(pt), max_modelled_rate(pt.delay))
     fast = at("zoh") if method == "exact" else None
     out = _boundary(at(method), start, lambda x: 0.85 * x, 1e-3 * start, rtol, fast)
     return 0.0 if out is None else out

@@ -103,7 +103,9 @@ class ImplementingPdav:
     margin of the manoeuvre; ``None`` when it cannot be found, ``torque_error`` says why),
     ``basin`` (fraction converged against the torque limit), ``noise`` (pointing error
     against the gyro noise, steady hold); ``steps_per_sample`` of those simulations;
-    ``rtol`` of the bisections."""
+    ``rtol`` of the bisections. ``basin`` and ``noise`` are ``None`` where the loop with the
+    scenario's hardware is unstable at that rate (``skipped`` says so in words): every
+    path would diverge, and no number would describe it (issue 27, item 2)."""
 
     sweep: SamplingSweep
     at_spin: SamplingResult
@@ -112,11 +114,12 @@ class ImplementingPdav:
     max_delay_s: float
     min_actuator_bandwidth_hz: float
     torque: TorqueMargin | None
-    basin: TorqueBasin
-    noise: NoiseEffect
+    basin: TorqueBasin | None
+    noise: NoiseEffect | None
     steps_per_sample: int
     rtol: float
     torque_error: str = ""
+    skipped: str = ""
 
     def to_dict(self) -> dict:
         return {
@@ -128,8 +131,9 @@ class ImplementingPdav:
             "min_actuator_bandwidth_hz": self.min_actuator_bandwidth_hz,
             "torque": None if self.torque is None else self.torque.to_dict(),
             "torque_error": self.torque_error,
-            "torque_basin": self.basin.to_dict(),
-            "noise": self.noise.to_dict(),
+            "torque_basin": None if self.basin is None else self.basin.to_dict(),
+            "noise": None if self.noise is None else self.noise.to_dict(),
+            "skipped": self.skipped,
             "steps_per_sample": self.steps_per_sample,
             "rtol": self.rtol,
         }
@@ -221,6 +225,14 @@ def implementing_pdav(
     except ParameterError as e:  # the manoeuvre fails without a limit, or at every limit
         tm, tm_error = None, str(e)
     say(STEPS[4])  # basin under a torque limit
+    if at.stable is False:
+        why = (
+            f"the loop is unstable at {fs:.6g} Hz with the scenario's hardware (spectral "
+            f"radius {at.spectral_radius:.4g} of the one-sample map), so every path diverges"
+        )
+        return ImplementingPdav(
+            sweep, at, float(fs), source, dmax, bwmin, tm, None, None, m, RTOL, tm_error, skipped=why
+        )
     basin = torque_basin(
         sc,
         None,

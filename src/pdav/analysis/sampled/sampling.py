@@ -250,11 +250,20 @@ class SamplingSweep:
     confirmed_above: np.ndarray | None = None
 
     @property
+    def has_boundary(self) -> np.ndarray:
+        """Where a critical rate exists (finite and positive; NaN: unstable at every rate
+        scanned, 0: stable at every one), per spin."""
+        c = self.critical_hz
+        return np.isfinite(c) & (c > 0.0)
+
+    @property
     def confirmed(self) -> bool | None:
-        """Whether every boundary was confirmed on both sides (``None``: not run)."""
-        if self.confirmed_below is None:
+        """Whether every boundary that exists was confirmed on both sides (``None``: not run,
+        or no spin has a boundary to confirm)."""
+        b = self.has_boundary
+        if self.confirmed_below is None or not b.any():
             return None
-        return bool(np.all(self.confirmed_below) and np.all(self.confirmed_above))
+        return bool(np.all(self.confirmed_below[b]) and np.all(self.confirmed_above[b]))
 
     def to_dict(self) -> dict:
         return {

@@ -127,8 +127,9 @@ def torque_margin(
     peak = np.abs(res0.torque).max(axis=0)
     e0 = float(pointing_error_deg(res0).max())
     if not e0 <= tolerance_deg:
+        how = f"error {e0:.3g} deg" if math.isfinite(e0) else "the loop diverges"
         raise ParameterError(
-            "tolerance_deg", tolerance_deg, f"the manoeuvre fails even without a limit (error {e0:.3g} deg)"
+            "tolerance_deg", tolerance_deg, f"the manoeuvre fails even without a limit ({how})"
         )
     hi = float(np.max(peak / shape)) * 1.001  # no axis saturates: the unlimited run
     e_hi = run(hi)
