@@ -32,12 +32,12 @@ def _median_ms(x) -> str:
 
 def manifold_figure_set(st) -> dict[str, Figure]:
     """The study's figures, ``file name -> matplotlib Figure`` (each with its caption)."""
-    from pdav.analysis.flows.manifold import FIG3_TIMES, FIG5_TIMES, LEAVE_DISTANCE
+    from pdav.analysis.flows.manifold import LEAVE_DISTANCE, snapshot_times
 
     anti = st.points.equilibrium == "antipodal"
     # look at the equilibrium the points start from, then from the opposite side
     views = ((-35.0, -60.0), (35.0, 120.0)) if anti else ((35.0, -60.0), (-35.0, 120.0))
-    snaps = [s for s in (FIG3_TIMES[:4] if anti else FIG5_TIMES[:4]) if s <= st.t_max]
+    snaps = [s for s in snapshot_times(st.scenario, st.points.equilibrium)[:4] if s <= st.t_max]
     b, fs, fb = st.backward, st.forward_from_sample, st.forward_from_backward
     tag = "saddle" if anti else "focus"
     where = "the antipodal saddle (-q_d, -omega_d)" if anti else "the desired equilibrium (q_d, omega_d)"

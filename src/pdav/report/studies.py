@@ -13,6 +13,7 @@ are the ones that print the numbers shown (run in the report folder, whose
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -440,12 +441,14 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
     import numpy as np
 
     from pdav.analysis.linear.linearize_report import linearize_report
+    from pdav.analysis.linear.stability import frozen_threshold, report_spins
     from pdav.analysis.summaries import stability_sweep_report
     from pdav.io.output import write_netcdf
     from pdav.plots.stability import sweep_figure
 
     cmd = _cmd(sc)
-    spins = np.linspace(200.0, 2000.0, 10)
+    start, stop, n_spins = report_spins(sc)
+    spins = np.linspace(start, stop, n_spins)
     n_steps = 2 + spins.size
     reps = {}
     for k, w in enumerate(("desired", "antipodal")):
@@ -502,7 +505,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
     sweep_figure(ds, out / "stability_sweep.png")
     write_netcdf(ds, out / "stability_sweep.nc")
     g = sc.gains
-    threshold = float(np.sqrt(g.gamma * g.Lambda / g.eta))
+    threshold = frozen_threshold(sc)
     spin = abs(sc.reference.spin)
     fmt = lambda r: ", ".join(_fmt_z(complex(z)) for z in r.body.eigenvalues)  # noqa: E731
     findings = [
@@ -523,14 +526,23 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
         Finding(
             f"The frozen analysis calls the desired equilibrium unstable for |omega_d| > "
             f"sqrt(gamma Lambda/eta) = {threshold:.4f} rad/s (this scenario's spin {spin:g} rad/s is "
-            f"{100 * (threshold / spin - 1):+.1f} % from it; near that threshold the frozen Re lambda_1 "
-            "is small); the nonlinear flow decays at -gamma at every spin.",
-            "frozen critical spin on the grid "
-            + (", ".join(f"{c:.4f}" for c in sweep.critical_spins) or "none")
-            + " rad/s; frozen-unstable but nonlinearly stable at omega_d = "
-            + (", ".join(f"{w:g}" for w in sweep.false_instability_spins) or "none")
-            + " rad/s",
-            cmd("stability-sweep", "--omega-d", "200:2000:10", "--json"),
+            f"{_relative(spin, threshold)}; near that threshold the frozen Re lambda_1 is small); the "
+            "nonlinear flow decays at -gamma at every spin.",
+            (
+                "frozen critical spin on the grid "
+                + ", ".join(f"{c:.4f}" for c in sweep.critical_spins)
+                + " rad/s"
+                if sweep.critical_spins
+                else f"no frozen critical spin between {start:g} and {stop:g} rad/s"
+            )
+            + (
+                "; frozen-unstable but nonlinearly stable at omega_d = "
+                + ", ".join(f"{w:.4g}" for w in sweep.false_instability_spins)
+                + " rad/s"
+                if sweep.false_instability_spins
+                else "; no spin of the grid where the frozen analysis is wrong about the flow"
+            ),
+            cmd("stability-sweep", "--omega-d", f"{start:g}:{stop:g}:{n_spins}", "--json"),
         ),
     ]
     figures = [
@@ -572,11 +584,38 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
     )
 
 
+def _relative(x: float, ref: float) -> str:
+    """Where ``x`` lies against ``ref`` in words: "2.0 % below it", "4.47 times it"."""
+    r = x / ref
+    if r >= 2.0 or r <= 0.5:
+        return f"{r:.3g} times it"
+    return f"{100 * abs(r - 1):.1f} % {'above' if r >= 1 else 'below'} it"
+
+
+def _stay(c, t_forward: float) -> str:
+    """A comparison's median stay near the saddle in words (ms)."""
+    x = 1e3 * c.median_time_leaving
+    return f"{x:.2f} ms" if math.isfinite(x) else f"beyond the {1e3 * t_forward:.4g} ms window"
+
+
+def _leave(c, t_forward: float) -> str:
+    x = 1e3 * c.median_time_leaving
+    return (
+        f"after a median {x:.2f} ms" if math.isfinite(x) else f"none of them within {1e3 * t_forward:.4g} ms"
+    )
+
+
 def _median(xs) -> float:
     import numpy as np
 
     a = np.asarray([x for x in xs if x is not None], dtype=float)
+    a = a[np.isfinite(a)]  # a path without the event (no crossing, never left) has none
     return float(np.median(a)) if a.size else float("nan")
+
+
+def _or(x: float, fmt: str, missing: str) -> str:
+    """``x`` formatted, or the words for its absence (never "nan" in a report)."""
+    return format(x, fmt) if math.isfinite(x) else missing
 
 
 #: at most this many samples per path in an interactive sphere (a screen shows no more)
@@ -590,6 +629,29 @@ def _thin(q, spin, n: int = SPHERE_SAMPLES):
     m = q.shape[1]
     idx = np.unique(np.r_[np.arange(0, m, max(1, -(-m // n))), m - 1])
     return q[:, idx], spin[:, idx]
+
+
+def _steps(*summaries) -> str:
+    """The flows' steps in words: one value, or each where the default was shortened."""
+    steps = sorted({round(x, 15) for m in summaries for x in (m.step, m.forward_step)})
+    if len(steps) == 1:
+        return f"{steps[0]:g} s"
+    return (
+        ", ".join(f"{x:.3g}" for x in steps)
+        + " s (the default step, shortened for the flows that turn fastest)"
+    )
+
+
+def _window_words(sc: Scenario) -> str:
+    """Why the section's windows are not the paper's, when they are not."""
+    from pdav.model.time_scales import time_scale
+
+    if all(time_scale(sc.gains, w) == 1.0 for w in ("gamma", "sliding")):
+        return ""
+    return (
+        " (the paper's windows scaled to this loop's rates: as many time constants 1/gamma, "
+        "eta/Lambda as the paper's gains give)"
+    )
 
 
 def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) -> Section:
@@ -636,18 +698,19 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     assert so is not None and fo is not None and cmp is not None and lim is not None
     spin = sc.reference.spin
     pitch = _median(so["backward_spiral_pitch"])
+    first_crossing = abs(_median(fo["backward_first_equator_time"]))
     trs = saddle.trajectories
     rows = [
         Row(
             "saddle, backward: log-spiral pitch |d ln(rho)/d phi| near the saddle (dimensionless)",
             "approximately logarithmic spirals" if paper else "",
-            f"{pitch:.4f}",
+            _or(pitch, ".4f", "not fitted (no path has 8 samples in the band)"),
             "",
             f"true prediction gamma/omega_d = {so['predicted_pitch_true'][0]:.4g}; "
             f"frozen {so['predicted_pitch_frozen'][0]:.4g}",
         ),
         Row(
-            f"saddle, backward: turns about the pole by t = {saddle.t_max:g} s",
+            f"saddle, backward: turns about the pole by t = {saddle.t_max:.4g} s",
             "wrap around S^2 in an intricate manner" if paper else "",
             f"{min(so['backward_azimuth_turns']):.3g} to {max(so['backward_azimuth_turns']):.3g} turns",
             "",
@@ -664,8 +727,7 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
             "very close to the saddle" if paper else "",
             f"median {cmp['paper'].median_min_distance:.3g}",
             "",
-            f"they leave (d > {saddle.leave_distance:g}) after a median "
-            f"{1e3 * cmp['paper'].median_time_leaving:.2f} ms",
+            f"they leave (d > {saddle.leave_distance:g}) " + _leave(cmp["paper"], saddle.t_forward),
         ),
         Row(
             "saddle, forward: final distance d to the desired equilibrium",
@@ -675,17 +737,23 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
         Row(
             "pdav's true-subspace points: closest approach d / stay (ms)",
             "(not in the paper)" if paper else "",
-            f"median {cmp['true'].median_min_distance:.3g} / {1e3 * cmp['true'].median_time_leaving:.2f} ms",
+            f"median {cmp['true'].median_min_distance:.3g} / "
+            + _or(
+                1e3 * cmp["true"].median_time_leaving, ".2f", f"none leaves by {1e3 * saddle.t_forward:.4g}"
+            )
+            + " ms",
             "",
             f"double-precision bound on the stay {1e3 * lim['max_time_near_saddle']:.2f} ms",
         ),
         Row(
             "focus, backward: first equator crossing, s",
             "between Fig. 5b (t = 0.0068 s) and 5c (t = 0.0083 s)" if paper else "",
-            f"t = {abs(_median(fo['backward_first_equator_time'])):.4f} s",
+            f"t = {first_crossing:.4f} s"
+            if math.isfinite(first_crossing)
+            else f"no path crosses the equator by t = {focus.t_max:.4g} s",
         ),
         Row(
-            f"focus, backward: spin at t = {focus.t_max:g} s, rad/s",
+            f"focus, backward: spin at t = {focus.t_max:.4g} s, rad/s",
             "changes sign past the equator, then begins to increase" if paper else "",
             f"{min(fo['backward_spin_at_t_max']):.1f} to {max(fo['backward_spin_at_t_max']):.1f} rad/s",
             "",
@@ -693,8 +761,16 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
             f"{fo['backward_spin_range'][1]:.1f} rad/s",
         ),
     ]
-    times3 = ", ".join(f"{t:g}" for t in mf.FIG3_TIMES)
-    times5 = ", ".join(f"{t:g}" for t in mf.FIG5_TIMES)
+
+    def times(paper_times, which: str) -> str:
+        # the paper's snapshots, and this loop's counterparts where its gains differ
+        mine = mf.snapshot_times(sc, which)
+        text = ", ".join(f"{t:g}" for t in paper_times)
+        if mine != tuple(paper_times):
+            text += " (this loop's counterparts: " + ", ".join(f"{t:.4g}" for t in mine) + ")"
+        return text
+
+    times3, times5 = times(mf.FIG3_TIMES, "antipodal"), times(mf.FIG5_TIMES, "desired")
     spec = [
         ("saddle_backward.png", f"Fig. 3a-f: backward flow from eq:elocs at t = {times3} s (both sides)",
          "backward flow phi^-t of the points near the saddle, snapshots and both sides of S^2"),
@@ -731,8 +807,8 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
             "leaves the saddle after a few ms, as the paper saw. Points from the true stable subspace stay "
             "until the double-precision floor.",
             f"|x_u| of the paper's points {min(un):.2g} to {max(un):.2g}; stays "
-            f"{1e3 * cmp['paper'].median_time_leaving:.2f} ms (paper points) against "
-            f"{1e3 * cmp['true'].median_time_leaving:.2f} ms (true subspace); bound "
+            f"{_stay(cmp['paper'], saddle.t_forward)} (paper points) against "
+            f"{_stay(cmp['true'], saddle.t_forward)} (true subspace); bound "
             f"ln(1e-3/(eps omega_d))/lambda_u = {1e3 * lim['max_time_near_saddle']:.2f} ms with the true "
             f"lambda_u = {lim['unstable_exponent_true']:.2f} 1/s (frozen {lim['unstable_exponent_frozen']:.2f} 1/s)",
             cmd("manifold", "--json") + "; " + cmd("manifold", "--method", "true", "--json"),
@@ -751,8 +827,9 @@ def manifold_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
         intro=(
             f"{saddle.points} points from {eq('eq:elocs')} (epsilon = varsigma = 1e-6, sigma = 1 + 1i) and "
             f"{focus.points} from {eq('eq:deslocs')} (epsilon = 1e-6, varsigma = 1e-7), flowed backward "
-            f"(to t = {saddle.t_max:g} s and {focus.t_max:g} s) and forward with the {saddle.integrator} "
-            f"integrator at h = {saddle.step:g} s; R_d = I, omega_d = {spin:g} e3 rad/s (the section's "
+            f"(to t = {saddle.t_max:.4g} s and {focus.t_max:.4g} s) and forward (to {saddle.t_forward:.4g} s "
+            f"and {focus.t_forward:.4g} s) with the {saddle.integrator} integrator at h = {_steps(saddle, focus)}"
+            f"{_window_words(sc)}; R_d = I, omega_d = {spin:g} e3 rad/s (the section's "
             f"constant reference; the manoeuvre's segments do not enter). d is the distance "
             f"{eq('eq:dmet')}, which adds the dimensionless Psi to |omega - omega_d| in rad/s; |x_u| is the "
             "size of a point's component along the true unstable subspace. Shown by: "

@@ -69,6 +69,7 @@ from pdav.analysis.flows.manifold_points import (
     focus_points,
     manifold_scenario,
     saddle_points,
+    snapshot_times,
     state_from_x,
     theta_grid,
     unstable_split,
@@ -104,6 +105,7 @@ __all__ = [
     "unstable_split",
     "saddle_points",
     "focus_points",
+    "snapshot_times",
     "dmet",
     "flow",
     "study",
@@ -200,6 +202,8 @@ class Comparison:
 class ManifoldSummary:
     """What ``pdav manifold`` reports for one study (``to_dict()``: its ``--json`` object).
 
+    ``step``: the backward flow's step (s), ``forward_step`` the forward flows' (the default
+    step is shortened where a flow turns too fast for it: ``manifold_flow.resolved_flow``);
     ``precision_limit`` and ``comparison`` exist for the antipodal saddle only;
     ``observations`` (:func:`observations`) when computed; ``files`` once written.
     """
@@ -216,6 +220,7 @@ class ManifoldSummary:
     max_newton_residual: float
     max_orthogonality_error: float
     max_angle_per_step: float
+    forward_step: float
     precision_limit: Mapping[str, float] | None = None
     comparison: Mapping[str, Comparison] | None = None
     observations: Mapping[str, Any] | None = None
@@ -230,6 +235,7 @@ class ManifoldSummary:
             "t_forward": self.t_forward,
             "integrator": self.integrator,
             "step": self.step,
+            "forward_step": self.forward_step,
             "leave_distance": self.leave_distance,
             "trajectories": [t.to_dict() for t in self.trajectories],
             "checks": {
@@ -283,6 +289,14 @@ def precision_limit(
     }
 
 
+def _finite_median(x: np.ndarray) -> float:
+    """The median of the finite entries (NaN: a flow that never left has no leaving time),
+    NaN when there are none, without numpy's all-NaN warning reaching the terminal."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if x.size else math.nan
+
+
 def _comparison(pts: Points, a: Approach, lim: dict) -> Comparison:
     un = np.maximum(np.nan_to_num(pts.unstable_norm), lim["rate_floor"])
     return Comparison(
@@ -292,8 +306,8 @@ def _comparison(pts: Points, a: Approach, lim: dict) -> Comparison:
         time_leaving_saddle=a.time_leaving_saddle,
         predicted_time_leaving=np.log(LEAVE_DISTANCE / un) / lim["unstable_exponent_true"],
         final_distance_to_desired=a.final_distance_to_desired,
-        median_time_leaving=float(np.nanmedian(a.time_leaving_saddle)),
-        median_min_distance=float(np.nanmedian(a.min_distance_to_saddle)),
+        median_time_leaving=_finite_median(a.time_leaving_saddle),
+        median_min_distance=_finite_median(a.min_distance_to_saddle),
     )
 
 
@@ -339,6 +353,7 @@ def summarize(
         t_forward=st.t_forward,
         integrator=st.backward.integrator,
         step=abs(st.backward.h),
+        forward_step=max(abs(st.forward_from_sample.h), abs(st.forward_from_backward.h)),
         leave_distance=LEAVE_DISTANCE,
         trajectories=trajectories,
         max_newton_residual=max(f.newton_residual for f in flows),

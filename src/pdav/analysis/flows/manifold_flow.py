@@ -12,8 +12,7 @@ import pdav._jax  # noqa: F401  (float64 before any JAX use)
 import numpy as np
 
 from pdav.analysis.flows.manifold_points import (
-    FIG3_TIMES,
-    FIG5_TIMES,
+    FORWARD_EXTRA,
     INTEGRATORS,
     LEAVE_DISTANCE,
     LGVI_STEP_DIVISOR,
@@ -23,17 +22,29 @@ from pdav.analysis.flows.manifold_points import (
     PAPER_SIGMA,
     PAPER_VARSIGMA_FOCUS,
     PAPER_VARSIGMA_SADDLE,
+    WINDOW_RATES,
     Points,
     focus_points,
     manifold_scenario,
     saddle_points,
+    snapshot_times,
 )
 from pdav.errors import IntegrationError, ParameterError
 from pdav.model.closed_loop import LoopArrays, loop_arrays
-from pdav.model.params import Scenario, integrator_name
+from pdav.model.params import MAX_STEPS, Scenario, integrator_name
+from pdav.model.time_scales import time_scale
 from pdav.so3_array import orthogonality_error
 
-__all__ = ["MAX_ANGLE_PER_STEP", "Approach", "Flow", "flow", "Study", "study"]
+__all__ = [
+    "MAX_ANGLE_PER_STEP",
+    "Approach",
+    "Flow",
+    "UnresolvedFlowError",
+    "flow",
+    "resolved_flow",
+    "Study",
+    "study",
+]
 
 
 class Approach(NamedTuple):
@@ -93,6 +104,40 @@ class Flow(NamedTuple):
 #: Measured on the backward saddle flows to 0.045 s: RKMK4 at 0.16 rad/step is converged
 #: to 4 digits in q, the LGVI at 0.16 is off by 8e-2 and at 0.04 by 5e-3 (docs/manifold.md).
 MAX_ANGLE_PER_STEP = 0.2
+
+
+class UnresolvedFlowError(IntegrationError):
+    """A flow turned more than :data:`MAX_ANGLE_PER_STEP` per step; ``angle`` (rad) is how
+    much it did."""
+
+    def __init__(self, angle: float, message: str) -> None:
+        super().__init__(message)
+        self.angle = angle
+
+    def __reduce__(self):  # pickles as itself (issue 27, item 10)
+        return (type(self), (self.angle, str(self)))
+
+
+#: a flow refused as unresolved at the default step is rerun with a step that turns it about
+#: this much per step (the LGVI's error in q at 0.05 rad per step is ~5e-3, docs/manifold.md),
+#: at most this many times
+RETRY_ANGLE, RETRIES = 0.05, 3
+
+
+def resolved_flow(model: Scenario, R0: np.ndarray, w0: np.ndarray, duration: float, h: float, **kw) -> Flow:
+    """:func:`flow` at step ``h``, rerun with a shorter step (to :data:`RETRY_ANGLE` per step)
+    where the flow turns too fast for it: a backward flow's ``|omega|`` grows like
+    ``exp(gamma t)`` once it leaves the equilibrium's neighbourhood, and how far depends on
+    the vehicle (the paper's to 33 times its spin at 0.045 s, a slow sensor head's to 360
+    times at its 2.81 s), so no step fixed in advance fits every scenario."""
+    for _ in range(RETRIES):
+        try:
+            return flow(model, R0, w0, duration, h=h, **kw)
+        except UnresolvedFlowError as e:
+            h = h * min(0.5, RETRY_ANGLE / e.angle)
+            if abs(duration) / h > MAX_STEPS:
+                raise
+    return flow(model, R0, w0, duration, h=h, **kw)
 
 
 def flow(
@@ -156,9 +201,10 @@ def flow(
     angle = float(wmax) * abs(h_eff)
     if not angle <= MAX_ANGLE_PER_STEP:
         # backward flows of this high-gain loop escape: |omega| grows without bound
-        raise IntegrationError(
+        raise UnresolvedFlowError(
+            angle,
             f"the {integrator} flow is not resolved: |omega| reached {float(wmax):.3g} rad/s, "
-            f"{angle:.2g} rad per step of {abs(h_eff):g} s; shorten the horizon or the step"
+            f"{angle:.2g} rad per step of {abs(h_eff):g} s; shorten the horizon or the step",
         )
     if integrator == "lgvi" and not rmax <= check_residual:
         raise IntegrationError(
@@ -227,7 +273,9 @@ def study(
     ``which``: ``"antipodal"`` (eq:elocs) or ``"desired"`` (eq:deslocs). Defaults: ``t_max``
     the last snapshot of Fig. 3 (0.045 s) or Fig. 5 (0.025 s); ``t_forward = t_max +
     0.05 s`` (long enough to settle at the desired equilibrium, whose slowest true exponent
-    is ``-gamma``). ``h`` defaults to the scenario step for RKMK4 and a quarter of it for
+    is ``-gamma``); each for the paper's gains, and for others scaled by the rate the window
+    is about (:data:`WINDOW_RATES`, :mod:`pdav.model.time_scales`: a slow sensor head's
+    Fig. 3 window is 2.81 s). ``h`` defaults to the scenario step for RKMK4 and a quarter of it for
     the LGVI (:data:`LGVI_STEP_DIVISOR`); a given ``h`` must be a positive step (s): the
     direction of each flow comes from its horizon, never from the sign of the step.
     """
@@ -243,7 +291,7 @@ def study(
             method,
             spin_vector,
         )
-        t_max = FIG3_TIMES[-1] if t_max is None else t_max
+        t_max = snapshot_times(sc, which)[-1] if t_max is None else t_max
     elif which == "desired":
         if method not in METHODS:
             raise ParameterError("method", method, "must be 'paper' or 'true'")
@@ -256,23 +304,24 @@ def study(
                 "(use --method paper, the default, near the desired equilibrium)",
             )
         pts = focus_points(sc, n_points, epsilon, PAPER_VARSIGMA_FOCUS if varsigma is None else varsigma)
-        t_max = FIG5_TIMES[-1] if t_max is None else t_max
+        t_max = snapshot_times(sc, which)[-1] if t_max is None else t_max
     else:
         raise ParameterError("equilibrium", which, "must be 'antipodal' or 'desired'")
     if not (math.isfinite(t_max) and t_max > 0.0):
         raise ParameterError("t_max", t_max, "must be a positive time in s")
-    t_forward = t_max + 0.05 if t_forward is None else t_forward
+    if t_forward is None:
+        t_forward = t_max + FORWARD_EXTRA * time_scale(sc.gains, WINDOW_RATES["forward"])  # type: ignore[arg-type]
     if not (math.isfinite(t_forward) and t_forward > 0.0):
         raise ParameterError("t_forward", t_forward, "must be a positive time in s")
     integrator = integrator_name(integrator, INTEGRATORS)
+    given_h = h is not None
     if h is None:
         h = sc.integrator.step / (LGVI_STEP_DIVISOR if integrator == "lgvi" else 1)
-    from pdav.model.params import MAX_STEPS  # refused before allocating (issue 11)
-
-    for name, t in (("t_max", t_max), ("t_forward", t_forward)):
+    for name, t in (("t_max", t_max), ("t_forward", t_forward)):  # refused before allocating (issue 11)
         if t / h > MAX_STEPS:
             raise ParameterError(name, t, f"gives {t / h:.3g} steps of {h:g} s; the limit is {MAX_STEPS:.0e}")
-    run = partial(flow, sc, h=h, integrator=integrator, max_samples=max_samples)
+    # a step the user gave is used as it is (and refused if unresolved); the default adapts
+    run = partial(flow if given_h else resolved_flow, sc, h=h, integrator=integrator, max_samples=max_samples)
     back = run(pts.R, pts.w, -t_max)
     fwd_b = run(back.R[:, -1], back.w[:, -1], t_forward)
     fwd_s = run(pts.R, pts.w, t_forward)

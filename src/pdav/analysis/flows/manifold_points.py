@@ -20,6 +20,7 @@ from pdav.analysis.linear.linearize import frozen_eigen
 from pdav.errors import ParameterError
 from pdav.model.equilibria import Equilibrium, equilibrium
 from pdav.model.params import Reference, Scenario
+from pdav.model.time_scales import time_scale
 
 __all__ = [
     "PAPER_EPSILON",
@@ -29,6 +30,9 @@ __all__ = [
     "PAPER_POINTS",
     "FIG3_TIMES",
     "FIG5_TIMES",
+    "FORWARD_EXTRA",
+    "WINDOW_RATES",
+    "snapshot_times",
     "LEAVE_DISTANCE",
     "LGVI_STEP_DIVISOR",
     "METHODS",
@@ -50,6 +54,16 @@ PAPER_SIGMA = 1.0 + 1.0j
 PAPER_POINTS = 10
 FIG3_TIMES = (0.0366, 0.0409, 0.0420, 0.0433, 0.0450)  # s, backward (Fig. saddle)
 FIG5_TIMES = (0.0058, 0.0068, 0.0083, 0.0250)  # s, backward (Fig. focus)
+#: s: the forward flows run this much longer than the backward one (the paper's gains: 25
+#: time constants 1/gamma, enough to settle at the desired equilibrium)
+FORWARD_EXTRA = 0.05
+#: the rate (pdav.model.time_scales) each window is about: backward from the saddle its
+#: stable modes (-gamma) grow; backward from the focus both modes grow (the sliding one
+#: first: the equator crossing at 0.0068 s is ln(1/epsilon) / (Lambda/eta)), and neither may
+#: grow through more time constants than the paper's (a sensor head with Lambda/eta close
+#: to gamma overflows in a window scaled by Lambda/eta alone); forward, the flows settle at
+#: the slowest one
+WINDOW_RATES = {"antipodal": "gamma", "desired": "every", "forward": "slowest"}
 #: A flow "leaves" the saddle when eq:dmet to it rises above this again (the issue's choice).
 LEAVE_DISTANCE = 1e-3
 #: The LGVI is 2nd order: by default :func:`study` runs it at the scenario step / 4
@@ -62,6 +76,16 @@ SPIN_VECTORS = ("v4", "v3")
 INTEGRATORS = ("lgvi", "rkmk4")
 
 _E3 = np.array([0.0, 0.0, 1.0])
+
+
+def snapshot_times(sc: Scenario, which: str) -> tuple[float, ...]:
+    """Fig. 3's (``"antipodal"``) or Fig. 5's (``"desired"``) backward snapshot times for
+    ``sc``'s gains (s): the paper's times :func:`pdav.model.time_scales.time_scale` of the
+    window's rate, so the last one is :func:`pdav.analysis.flows.manifold.study`'s default
+    horizon; the paper's own for its gains."""
+    times = FIG3_TIMES if which == "antipodal" else FIG5_TIMES
+    k = time_scale(sc.gains, WINDOW_RATES[which])  # type: ignore[arg-type]
+    return tuple(t * k for t in times)
 
 
 def manifold_scenario(sc: Scenario) -> Scenario:

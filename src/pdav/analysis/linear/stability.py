@@ -39,7 +39,30 @@ __all__ = [
     "critical_spins",
     "refine_critical_spin",
     "SweepWindow",
+    "frozen_threshold",
+    "report_spins",
 ]
+
+#: the report's sweep: a fifth of the spin to twice it in N points (the paper's 200..2000
+#: rad/s about 1000), widened where needed to half and 1.5 times the frozen threshold
+#: sqrt(gamma Lambda/eta), so that the crossing the section is about lies inside (issue 25:
+#: a 40 rad/s sensor head's threshold is 8.9 rad/s, which 200..2000 missed)
+REPORT_SPAN = (0.2, 2.0, 10)
+
+
+def frozen_threshold(sc: Scenario) -> float:
+    """``sqrt(gamma Lambda / eta)`` (rad/s): above this spin the frozen eq:mat calls the
+    desired equilibrium unstable (its Re lambda_1 crosses zero)."""
+    g = sc.gains
+    return math.sqrt(g.gamma * g.Lambda / g.eta)
+
+
+def report_spins(sc: Scenario) -> tuple[float, float, int]:
+    """``(start, stop, n)`` of the report's stability sweep (rad/s, 3 significant digits;
+    :data:`REPORT_SPAN`): 200, 2000, 10 for the paper."""
+    w, c = abs(float(sc.reference.spin)), frozen_threshold(sc)
+    lo, hi, n = REPORT_SPAN
+    return float(f"{min(lo * w, 0.5 * c):.3g}"), float(f"{max(hi * w, 1.5 * c):.3g}"), n
 
 
 class SweepWindow(NamedTuple):

@@ -39,6 +39,7 @@ from pdav.analysis.sampled.saturation import NoiseEffect, TorqueMargin, noise_ef
 from pdav.errors import ParameterError
 from pdav.model.implementation import Implementation
 from pdav.model.params import Scenario
+from pdav.model.time_scales import time_scale
 
 __all__ = [
     "ImplementingPdav",
@@ -61,7 +62,7 @@ RTOL = 1e-2
 #: initial attitudes of the torque-limited basin, torque limits tried, and its horizon (s)
 BASIN_POINTS = 24
 BASIN_LIMITS = 8
-BASIN_HORIZON = 0.25
+BASIN_HORIZON = 0.25  # s for the paper's gains; scaled to the loop's slowest rate (issue 25)
 #: the sub-steps :func:`implementing_pdav` announces through ``progress``, in order
 STEPS = (
     "critical rate against the spin",
@@ -239,7 +240,7 @@ def implementing_pdav(
         basin_points,
         n_limits=BASIN_LIMITS,
         lowest=None if tm is None else 0.5 * min(tm.min_limit),
-        horizon=BASIN_HORIZON,
+        horizon=BASIN_HORIZON * time_scale(sc.gains, "slowest"),
         sample_rate=fs,
         steps_per_sample=m,
     )
