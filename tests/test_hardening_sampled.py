@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
+from importlib.resources import files
 
 import numpy as np
 import pytest
+from _cli import run_pdav
 from matplotlib.figure import Figure
 
 from pdav.analysis.robustness.design import max_search_rate, min_feasible_sample_rate
@@ -23,12 +26,21 @@ from pdav.analysis.sampled.implementing import implementing_pdav
 from pdav.analysis.sampled.sampled_map import exact_jacobian, loop_point
 from pdav.analysis.sampled.saturation import NoiseEffect
 from pdav.analysis.sampled.zoh import spectral_radius
+from pdav.errors import ParameterError
 from pdav.io.output import dumps_json
 from pdav.io.scenario import paper_scenario
 from pdav.model.design_spec import DesignSpec
-from pdav.model.implementation import MAX_DELAY_PERIODS, Implementation, max_modelled_rate
+from pdav.model.implementation import (
+    MAX_DELAY_PERIODS,
+    MAX_STEPS_PER_SAMPLE,
+    Actuator,
+    Implementation,
+    max_modelled_rate,
+)
 from pdav.plots._common import caption
 from pdav.plots.implementing import noise_figure
+
+PAPER_TOML = files("pdav.scenarios").joinpath("paper.toml").read_text()
 
 
 def _paper_at(rate: float, delay: float):
@@ -85,3 +97,30 @@ def test_a_noise_figure_with_every_error_exactly_zero():
     fig = noise_figure(ne)
     assert isinstance(fig, Figure)
     assert "exactly 0 at every gyro noise density" in caption(fig)
+
+
+# --------------------------------------------------------------------------------------
+# Item 8: the work an analysis does per sample is bounded
+# --------------------------------------------------------------------------------------
+
+
+def test_a_lag_too_fast_to_resolve_is_refused_at_once(tmp_path):
+    sc = dataclasses.replace(_paper_at(5000.0, 0.0), actuator=Actuator(bandwidth_hz=1e12))
+    t0 = time.perf_counter()
+    with pytest.raises(ParameterError, match="ideal actuator: remove bandwidth_hz"):
+        loop_point(sc).steps()
+    assert time.perf_counter() - t0 < 1.0
+    # at most MAX_STEPS_PER_SAMPLE: 16384 steps of h 2 pi f_b <= 0.2 at 5 kHz is 2.6e6 Hz
+    loop_point(dataclasses.replace(sc, actuator=Actuator(bandwidth_hz=2.5e6))).steps()
+    f = tmp_path / "lag.toml"
+    f.write_text(PAPER_TOML + "[implementation]\nsample_rate = 5000.0\n[actuator]\nbandwidth_hz = 1e12\n")
+    r = run_pdav("sampling", "--scenario", str(f), "--json", timeout=120)  # ran for minutes
+    assert r.returncode == 2 and "ideal actuator" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_rate_too_slow_to_resolve_is_refused_with_the_least_that_is():
+    # the paper loop's fastest rate is Lambda/eta = 2083 1/s: 0.5 Hz would take 2e5 steps a sample
+    with pytest.raises(ParameterError, match=r"give at least 6\.36 Hz"):
+        loop_point(paper_scenario(), sample_rate=0.5).steps()
+    pt = loop_point(paper_scenario(), sample_rate=6.4)
+    assert pt.steps() <= MAX_STEPS_PER_SAMPLE and pt.min_rate() == pytest.approx(6.358, rel=1e-3)

@@ -43,6 +43,8 @@ __all__ = [
     "Sensors",
     "MAX_DELAY_PERIODS",
     "max_modelled_rate",
+    "MAX_STEPS_PER_SAMPLE",
+    "lag_steps",
     "implementation_warnings",
     "noise_samples",
 ]
@@ -51,6 +53,28 @@ __all__ = [
 #: that many commands in flight, and a value so large is almost always a unit slip (ms
 #: written as s). No flight computer adds more than a few periods of latency.
 MAX_DELAY_PERIODS = 8
+
+
+#: the most RKMK4 steps an analysis takes per sample period to resolve an actuator lag
+#: (the exact one-sample map's Jacobian is traced through every step). A lag that needs more
+#: is hundreds of times faster than the sample rate: an ideal actuator to the loop.
+MAX_STEPS_PER_SAMPLE = 1 << 14
+
+
+def lag_steps(sample_rate: float, bandwidth_hz: float, h_lag: float) -> int:
+    """RKMK4 steps per period that keep ``h 2 pi bandwidth <= h_lag``; a lag that would need
+    more than :data:`MAX_STEPS_PER_SAMPLE` is refused with the largest bandwidth that would
+    do (issue 27, item 8: 1e12 Hz ran for minutes)."""
+    n = math.ceil(2.0 * math.pi * bandwidth_hz / (sample_rate * h_lag))
+    if n > MAX_STEPS_PER_SAMPLE:
+        top = MAX_STEPS_PER_SAMPLE * h_lag * sample_rate / (2.0 * math.pi)
+        raise ParameterError(
+            "actuator bandwidth_hz",
+            bandwidth_hz,
+            f"needs {n:.2g} steps per {sample_rate:.6g} Hz sample; a lag this fast is an ideal "
+            f"actuator: remove bandwidth_hz (at most {top:.3g} Hz here)",
+        )
+    return n
 
 
 def max_modelled_rate(delay: float) -> float:

@@ -42,7 +42,7 @@ import xarray as xr
 
 from pdav.analysis.flows.basin import basin_scenario, basin_states, desired_state, fibonacci_sphere
 from pdav.errors import ParameterError
-from pdav.model.implementation import Actuator, Implementation
+from pdav.model.implementation import Actuator, Implementation, lag_steps
 from pdav.model.params import Scenario
 
 __all__ = [
@@ -98,7 +98,7 @@ def sampled_steps(sc: Scenario, impl: Implementation) -> int:
     pt = loop_point(sc, sample_rate=impl.sample_rate, delay=impl.delay)
     n = math.ceil(pt.period * pt.max_rate() / H_RATE)
     if pt.bandwidth_hz is not None:
-        n = max(n, math.ceil(pt.period * 2.0 * math.pi * pt.bandwidth_hz / H_LAG))
+        n = max(n, lag_steps(pt.sample_rate, pt.bandwidth_hz, H_LAG))
     return max(4, n)
 
 

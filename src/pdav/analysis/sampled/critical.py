@@ -89,7 +89,8 @@ def critical_sample_rate(pt: LoopPoint, method: str = "exact", rtol: float = 1e-
     is held fixed while the rate changes, and the scan starts no higher than
     :func:`~pdav.model.implementation.max_modelled_rate` (the delay is never shortened to
     fit: a boundary found so would belong to other hardware). NaN if the loop is unstable
-    even at the start rate, 0 if stable down to 1e-3 of it.
+    even at the start rate, 0 if stable down to 1e-3 of it (or to the slowest rate an
+    analysis resolves, :meth:`LoopPoint.min_rate`).
     """
 
     def at(kind: str) -> Callable[[float], float]:
@@ -98,7 +99,9 @@ def critical_sample_rate(pt: LoopPoint, method: str = "exact", rtol: float = 1e-
 
     start = min(_start_rate(pt), max_modelled_rate(pt.delay))
     fast = at("zoh") if method == "exact" else None
-    out = _boundary(at(method), start, lambda x: 0.85 * x, 1e-3 * start, rtol, fast)
+    out = _boundary(
+        at(method), start, lambda x: 0.85 * x, max(1e-3 * start, pt.min_rate() / 0.85), rtol, fast
+    )
     return 0.0 if out is None else out
 
 

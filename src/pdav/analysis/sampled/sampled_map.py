@@ -22,7 +22,7 @@ from pdav.model.arrays import gain_arrays, pack_gains, pack_plant, plant_arrays
 from pdav.model.backends import numpy_backend
 from pdav.model.control import control_torque
 from pdav.model.equilibria import constant_reference
-from pdav.model.implementation import Actuator, Implementation
+from pdav.model.implementation import MAX_STEPS_PER_SAMPLE, Actuator, Implementation, lag_steps
 from pdav.model.params import Scenario
 
 __all__ = ["LoopPoint", "loop_point", "exact_jacobian", "exact_jacobian_fd", "controller_gain"]
@@ -68,6 +68,11 @@ class LoopPoint:
         pend = math.sqrt(abs(p.mass * p.gravity * p.arm) / float(np.min(np.linalg.eigvalsh(p.J))))
         return max(abs(self.spin), g.gamma, g.Lambda / g.eta, pend, 1.0)
 
+    def min_rate(self) -> float:
+        """The slowest sample rate (Hz) an analysis resolves in at most
+        :data:`~pdav.model.implementation.MAX_STEPS_PER_SAMPLE` steps per period."""
+        return self.max_rate() / (_H_RATE * MAX_STEPS_PER_SAMPLE)
+
     def steps(self) -> int:
         """RKMK4 steps per period (a power of two, so few distinct compilations).
 
@@ -75,8 +80,16 @@ class LoopPoint:
         ``h w_b <= _H_LAG`` (RK4 error of a decaying exponential ``(h w_b)^5 / 120``).
         """
         n = max(_MIN_STEPS, math.ceil(self.period * self.max_rate() / _H_RATE))
+        if n > MAX_STEPS_PER_SAMPLE:  # bounded work (issue 27, item 8)
+            least = self.min_rate()
+            raise ParameterError(
+                "sample_rate",
+                self.sample_rate,
+                f"is too slow to analyse: the loop's fastest rate, {self.max_rate():.4g} 1/s, needs {n:.2g} "
+                f"steps per sample period; give at least {least:.3g} Hz",
+            )
         if self.bandwidth_hz is not None:
-            n = max(n, math.ceil(self.period * 2.0 * math.pi * self.bandwidth_hz / _H_LAG))
+            n = max(n, lag_steps(self.sample_rate, self.bandwidth_hz, _H_LAG))
         return 1 << (n - 1).bit_length()
 
     def layout(self, steps: int | None = None) -> HoldLayout:
