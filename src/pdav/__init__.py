@@ -23,6 +23,9 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from pdav._version import __version__
+from pdav._writable import matplotlib_config_dir
+
+matplotlib_config_dir()
 
 #: public name -> (module, attribute in that module)
 _EXPORTS: dict[str, tuple[str, str]] = {

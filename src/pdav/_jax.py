@@ -13,7 +13,8 @@ The persistent compilation cache keeps XLA executables on disk between processes
 second ``pdav linearize`` loads its compiled Jacobians instead of compiling them again.
 Where: ``$PDAV_JAX_CACHE`` if set (an empty value turns pdav's cache off), else JAX's own
 ``$JAX_COMPILATION_CACHE_DIR`` if set (JAX reads that itself), else
-``$XDG_CACHE_HOME/pdav/jax`` (``~/.cache/pdav/jax``). Entries are keyed by JAX, jaxlib and
+``$XDG_CACHE_HOME/pdav/jax`` (``~/.cache/pdav/jax``), and none (said once) where that
+cannot be written. Entries are keyed by JAX, jaxlib and
 the compiled program, so a stale entry is never used; deleting the folder is always safe
 (it is not size-capped: JAX's LRU eviction needs the ``filelock`` package, which pdav does
 not depend on; entries are 10-100 kB).
@@ -30,6 +31,8 @@ from pathlib import Path
 from typing import Any
 
 import jax
+
+from pdav._writable import can_create, notice_once
 
 __all__ = ["cache_dir", "jit_traced_cache"]
 
@@ -48,7 +51,14 @@ def cache_dir() -> str | None:
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "pdav", "jax")
+    path = os.path.join(base, "pdav", "jax")
+    if not can_create(path):  # no writable home: JAX would warn at every cache read
+        notice_once(
+            f"no writable cache folder ({base}): JAX's compiled programs are not kept between runs; "
+            "set XDG_CACHE_HOME or PDAV_JAX_CACHE to a writable folder"
+        )
+        return None
+    return path
 
 
 _dir = cache_dir()

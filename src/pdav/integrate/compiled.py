@@ -38,7 +38,7 @@ from pdav._rebind import build_backend, source_digest
 from pdav.integrate import batch_source, kernel_source, lgvi_source
 from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
-from pdav.model.backends import NUMBA_INLINE, NUMBA_OPTIONS, numba_backend, numba_primitives
+from pdav.model.backends import NUMBA_INLINE, numba_backend, numba_options, numba_primitives
 
 __all__ = [
     "pack",
@@ -55,8 +55,8 @@ __all__ = [
 ]
 
 _NB = numba_backend()
-_jit = nb.njit(**NUMBA_OPTIONS)
-_jit_inline = nb.njit(**NUMBA_OPTIONS, inline="always")  # see pdav.model.backends.NUMBA_INLINE
+_jit = nb.njit(**numba_options())
+_jit_inline = nb.njit(**numba_options(inline="always"))  # see pdav.model.backends.NUMBA_INLINE
 _closed_loop = _NB.closed_loop
 _closed_loop_at = _NB.closed_loop_at
 _reference = _NB.reference
@@ -239,7 +239,7 @@ def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> 
     """:mod:`pdav.integrate.kernel_source` over :func:`_identity_flow_field` (or, with
     ``same_model``, :func:`_identity_same_flow_field`), the model source and the steps
     compiled with fastmath ``flags`` (the reductions without)."""
-    opts = {**NUMBA_OPTIONS, "fastmath": set(flags)}
+    opts = numba_options(fastmath=set(flags))
     jit, jit_inline = nb.njit(**opts), nb.njit(**opts, inline="always")
 
     def compile_fast(f):

@@ -29,15 +29,15 @@ from pdav._backend_types import SampledBackend
 from pdav._rebind import build_backend, source_digest
 from pdav.integrate import kernel_source, sampled_source
 from pdav.model import backends, equations
-from pdav.model.backends import NUMBA_OPTIONS, numba_backend
+from pdav.model.backends import numba_backend, numba_options
 from pdav.model.implementation import noise_samples
 from pdav.model.params import Scenario
 
 __all__ = ["sampled_kernels", "sampled_kernels_with", "PackedRun", "pack_run", "run_packed"]
 
 _NB = numba_backend()
-_jit = nb.njit(**NUMBA_OPTIONS)
-_jit_inline = nb.njit(**NUMBA_OPTIONS, inline="always")
+_jit = nb.njit(**numba_options())
+_jit_inline = nb.njit(**numba_options(inline="always"))
 _held_omega_dot = _NB.held_omega_dot
 
 
@@ -89,7 +89,7 @@ def sampled_kernels_with(control: Callable) -> SampledBackend:
     the signature of :func:`pdav.model.equations.control_torque` (the compiled C export of
     :func:`pdav.integrate.c_controller.c_control_torque`). Compiled anew, not cached on disk:
     the function it calls lives at an address of this process only."""
-    jit = nb.njit(**{**NUMBA_OPTIONS, "cache": False})
+    jit = nb.njit(**numba_options(cache=False))
     return _loop_build(control, jit, "smp_sil_")
 
 

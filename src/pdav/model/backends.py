@@ -27,6 +27,7 @@ from typing import Any, cast
 from pdav import _rebind, so3_scalar
 from pdav._backend_types import ModelBackend
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
+from pdav._writable import notice_once
 from pdav.model import equations, layout, params
 
 __all__ = [
@@ -36,13 +37,45 @@ __all__ = [
     "numba_primitives",
     "model_modules",
     "NUMBA_OPTIONS",
+    "numba_can_cache",
+    "numba_options",
     "NUMBA_INLINE",
 ]
 
 #: Options of every Numba compilation of the source. ``error_model="numpy"``: a division by
 #: zero gives inf/NaN as in the other backends instead of raising (``select`` evaluates both
 #: of its sides); ``fastmath`` stays off so that every backend rounds alike.
+#: ``cache``: on where Numba can write its disk cache (:func:`numba_options`).
 NUMBA_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+@functools.cache
+def numba_can_cache() -> bool:
+    """Whether Numba can keep compiled functions on disk: a ``__pycache__`` it may write
+    beside pdav's sources, or its user-wide cache (``$NUMBA_CACHE_DIR``, else under
+    ``~/.cache``). Neither exists for a user without a writable home on a read-only install
+    (a container, ``nobody``), where ``cache=True`` made every Numba command fail with
+    "no locator available" (issue 27, item 5); there pdav compiles without a disk cache and
+    says so once."""
+    import numba as nb
+
+    def probe(x):  # a function of this file: the same locators as every pdav build
+        return x
+
+    try:
+        nb.njit(cache=True)(probe)
+    except RuntimeError:
+        notice_once(
+            "Numba cannot write its disk cache (no writable __pycache__, $NUMBA_CACHE_DIR or ~/.cache): "
+            "each run compiles again; set NUMBA_CACHE_DIR to a writable folder"
+        )
+        return False
+    return True
+
+
+def numba_options(**extra: Any) -> dict[str, Any]:
+    """:data:`NUMBA_OPTIONS` with ``cache`` as :func:`numba_can_cache` finds, and ``extra``."""
+    return {**NUMBA_OPTIONS, "cache": numba_can_cache(), **extra}
 
 
 #: Source functions that Numba inlines into their callers at its own IR level. They return
@@ -67,13 +100,13 @@ def numba_primitives() -> dict[str, Any]:
 
     import numba as nb
 
-    jit = nb.njit(**NUMBA_OPTIONS)
+    jit = nb.njit(**numba_options())
 
     @jit
     def select(c, a, b):
         return a if c else b
 
-    @nb.njit(**NUMBA_OPTIONS, inline="always")
+    @nb.njit(**numba_options(inline="always"))
     def branch(c, f, g, x):  # a branch: only the side taken is evaluated
         if c:
             return f(x)
@@ -101,7 +134,7 @@ def numba_backend() -> ModelBackend:
     # Numba's cache checks only a function's own file: the digest covers every text that
     # reaches the compiled code (the layout's offsets are folded in as constants)
     prefix = f"nb_{source_digest(*model_modules())}_"
-    jit, jit_inline = nb.njit(**NUMBA_OPTIONS), nb.njit(**NUMBA_OPTIONS, inline="always")
+    jit, jit_inline = nb.njit(**numba_options()), nb.njit(**numba_options(inline="always"))
 
     def compile_fn(f):
         return jit_inline(f) if f.__name__ in NUMBA_INLINE else jit(f)
