@@ -154,8 +154,10 @@ class _Claim:
     created: bool  # this process made the folder (removed again if the run fails)
     parents: tuple[Path, ...]  # missing parents this process made, deepest first
     owned: bool  # pdav's folder (marker present or created now): replaced whole
-    stage_in_parent: bool  # the parent is writable: stage beside the folder, swap whole
+    stage_in_parent: bool  # the parent is writable, same file system: stage beside, swap whole
     command: str | None = None  # the command writing it (recorded in the marker)
+    was_empty: bool = False  # an empty folder the user gave: its marker goes again on failure
+    ancestors: tuple[int, ...] = ()  # shared locks on the pdav folders above it (item 7)
 
 
 _CLAIMS: dict[Path, _Claim] = {}
@@ -288,50 +290,101 @@ def claim_output(out: str | Path, *, estimate_bytes: int = 0, command: str | Non
     if key in _CLAIMS:
         return out
     check_output_folder(out, estimate_bytes=estimate_bytes)
-    created = False
-    parents = tuple(p for p in _key(out).parents if not p.exists())  # deepest first
+    ancestors = _lock_pdav_ancestors(key)  # before anything is made (issue 27, item 7)
     try:
-        out.mkdir(parents=True)
-        created = True
-    except FileExistsError:
-        pass
-    except OSError as e:
-        raise PdavError(f"--out {_p(out)}: cannot create it ({e.strerror})") from None
-    for _ in range(5):  # the folder can be swapped by the run holding it: lock what is there
+        created = False
+        parents = tuple(p for p in _key(out).parents if not p.exists())  # deepest first
         try:
-            fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+            out.mkdir(parents=True)
+            created = True
+        except FileExistsError:
+            pass
         except OSError as e:
-            raise PdavError(f"--out {_p(out)}: cannot open it ({e.strerror})") from None
-        _lock(fd, out)
-        if os.fstat(fd).st_ino == os.stat(out, follow_symlinks=False).st_ino:
-            break
-        os.close(fd)
-    else:  # pragma: no cover - five swaps in a row
-        raise PdavError(f"--out {_p(out)} keeps changing; is another run writing it?")
-    owner = read_owner(out)
-    command = command if command is not None else _COMMAND.get()
-    if command is not None and owner is not None and owner != command and read_manifest(out):
-        os.close(fd)  # nothing changed: refused before any work
-        raise PdavError(
-            f"--out {_p(out)} holds the results of `{owner}`; `{command}` does not replace another "
-            "command's: give another folder, or remove that one first"
-        )
-    _remove_stale_stages(out)
-    with os.scandir(out) as it:  # an empty folder has nothing to lose: replaced whole too
-        empty = not any(True for _ in it)
-    owned = created or empty or (out / MARKER).is_file()
-    if created:
-        with contextlib.suppress(OSError):
-            (out / MARKER).write_text(_marker_text([]))
+            raise PdavError(f"--out {_p(out)}: cannot create it ({e.strerror})") from None
+        for _ in range(5):  # the folder can be swapped by the run holding it: lock what is there
+            try:
+                fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+            except OSError as e:
+                raise PdavError(f"--out {_p(out)}: cannot open it ({e.strerror})") from None
+            _lock(fd, out)
+            if os.fstat(fd).st_ino == os.stat(out, follow_symlinks=False).st_ino:
+                break
+            os.close(fd)
+        else:  # pragma: no cover - five swaps in a row
+            raise PdavError(f"--out {_p(out)} keeps changing; is another run writing it?")
+        owner = read_owner(out)
+        command = command if command is not None else _COMMAND.get()
+        if command is not None and owner is not None and owner != command and read_manifest(out):
+            os.close(fd)  # nothing changed: refused before any work
+            raise PdavError(
+                f"--out {_p(out)} holds the results of `{owner}`; `{command}` does not replace another "
+                "command's: give another folder, or remove that one first"
+            )
+        _remove_stale_stages(out)
+        with os.scandir(out) as it:  # an empty folder has nothing to lose: replaced whole too
+            empty = not any(True for _ in it)
+        owned = created or empty or (out / MARKER).is_file()
+        if created or empty:
+            # marked at once: a run that fails after writing into it (a Monte Carlo's chunks)
+            # leaves a folder the next run recognizes as pdav's and resumes
+            with contextlib.suppress(OSError):
+                (out / MARKER).write_text(_marker_text([]))
+    except BaseException:
+        for f in ancestors:
+            os.close(f)
+        raise
     _CLAIMS[key] = _Claim(
         fd=fd,
         created=created,
         parents=parents if created else (),
         owned=owned,
-        stage_in_parent=os.access(key.parent, os.W_OK | os.X_OK),
+        stage_in_parent=_can_swap(key),
         command=command,  # None (an API run): the marker then names no command
+        was_empty=empty and not created,
+        ancestors=ancestors,
     )
     return out
+
+
+def _can_swap(key: Path) -> bool:
+    """Whether the folder ``key`` can be replaced whole by a stage beside it: the parent is
+    writable and on the same file system, and ``key`` is not a mount point (issue 27, item 6:
+    a rename there fails with "Device or resource busy", and one across file systems with
+    "Invalid cross-device link", after all the work). Otherwise the stage goes inside the
+    folder and its files are moved in one by one."""
+    try:
+        same_device = os.stat(key).st_dev == os.stat(key.parent).st_dev
+    except OSError:
+        return False
+    return same_device and not os.path.ismount(key) and os.access(key.parent, os.W_OK | os.X_OK)
+
+
+def _lock_pdav_ancestors(key: Path) -> tuple[int, ...]:
+    """Shared locks on every pdav output folder above ``key`` (issue 27, item 7). A run that
+    writes one of them holds it exclusively and replaces it whole when it ends, which would
+    take a folder inside it away from a run still writing there; with these held, neither
+    run can start while the other runs. Folders this process claimed itself are skipped."""
+    import fcntl
+
+    fds: list[int] = []
+    for p in key.parents:
+        if p in _CLAIMS or not (p / MARKER).is_file():
+            continue
+        try:
+            fd = os.open(p, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            for f in (fd, *fds):
+                os.close(f)
+            raise PdavError(
+                f"--out {_p(key)} is inside {_p(p)}, which another pdav run is writing; wait for it "
+                "or give a folder outside it"
+            ) from None
+        fds.append(fd)
+    return tuple(fds)
 
 
 def _remove_stale_stages(out: Path) -> None:
@@ -363,8 +416,13 @@ def _release(key: Path, success: bool) -> None:
                 shutil.rmtree(key, ignore_errors=True)
                 for parent in claim.parents:  # and the parents it made, if still empty
                     os.rmdir(parent)
-    with contextlib.suppress(OSError):
-        os.close(claim.fd)
+    if claim.was_empty and not success:  # the user's empty folder is left empty again
+        with contextlib.suppress(OSError):
+            if os.listdir(key) == [MARKER]:
+                os.unlink(key / MARKER)
+    for fd in (claim.fd, *claim.ancestors):
+        with contextlib.suppress(OSError):
+            os.close(fd)
 
 
 def release_outputs(success: bool) -> None:
@@ -419,6 +477,14 @@ def _swap_in(stage: Path, out: Path) -> None:
         raise
     os.replace(old / "x", stage)
     os.rmdir(old)
+
+
+def _remove_entry(p: Path) -> None:
+    """Remove a file or a folder of pdav's (a link itself, never what it points to)."""
+    if p.is_symlink() or p.is_file():
+        p.unlink(missing_ok=True)
+    elif p.is_dir():
+        shutil.rmtree(p)
 
 
 def _merge_in(stage: Path, out: Path) -> None:
@@ -495,7 +561,12 @@ def _commit(stage: Path, out: Path, key: Path, claim: _Claim, keep: Sequence[str
         written = {p.name for p in stage.iterdir() if p.name != MARKER}
         _merge_in(stage, out)
         if claim.owned:
-            atomic_write_text(out / MARKER, _marker_text(sorted(before | written), claim.command))
+            # pdav's folder that cannot be swapped (a mount point): what the last run wrote
+            # and this one did not goes, as the swap would have dropped it
+            kept = {n for n in keep if (out / n).exists() or (out / n).is_symlink()}
+            for name in sorted(before - written - kept):
+                _remove_entry(out / name)
+            atomic_write_text(out / MARKER, _marker_text(sorted(written | kept), claim.command))
         return
     moved = []
     for name in keep:
