@@ -13,30 +13,13 @@ into a folder inside another pdav folder.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
-import textwrap
 
 import pytest
+from _cli import hold_claim
 
 from pdav.errors import PdavError
 from pdav.io import output
 from pdav.io.output import MARKER, claim_output, read_manifest, release_outputs, staged_output
-
-
-def _hold(path) -> subprocess.Popen:
-    """Another process that claims ``path`` and keeps it until killed."""
-    p = subprocess.Popen(
-        [sys.executable, "-c", textwrap.dedent(f"""
-            import time
-            from pdav.io.output import claim_output
-            claim_output({str(path)!r}); print("held", flush=True); time.sleep(60)
-        """)],
-        stdout=subprocess.PIPE,
-        text=True,
-    )  # fmt: skip
-    assert p.stdout.readline().strip() == "held"
-    return p
 
 
 def _write(out, **files) -> None:
@@ -54,7 +37,7 @@ def _released():
 def test_a_folder_inside_a_pdav_folder_being_written_is_refused(tmp_path):
     outer = tmp_path / "NA"
     _write(outer, a="1")  # a pdav folder (it holds the marker)
-    holder = _hold(outer)
+    holder = hold_claim(outer)
     try:
         with pytest.raises(PdavError, match=r"is inside .*NA, which another pdav run is writing"):
             claim_output(outer / "rep")
@@ -69,7 +52,7 @@ def test_a_folder_inside_a_pdav_folder_being_written_is_refused(tmp_path):
 def test_a_pdav_folder_with_a_run_inside_it_is_not_replaced(tmp_path):
     outer = tmp_path / "NA"
     _write(outer, a="1")
-    holder = _hold(outer / "rep")
+    holder = hold_claim(outer / "rep")
     try:
         with pytest.raises(PdavError, match="in use by another pdav run"):
             claim_output(outer)

@@ -14,6 +14,7 @@ import textwrap
 import numpy as np
 import pytest
 import xarray as xr
+from _cli import hold_claim
 
 from pdav.analysis.robustness import sweep
 from pdav.cli import main
@@ -140,17 +141,8 @@ def test_force_is_a_cli_option_of_every_command_with_out(tmp_path, capsys):
 
 def test_a_second_run_on_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "rep"
-    holder = subprocess.Popen(
-        [sys.executable, "-c", textwrap.dedent(f"""
-            import sys, time
-            from pdav.io.output import claim_output
-            claim_output({str(out)!r}); print("held", flush=True); time.sleep(60)
-        """)],
-        stdout=subprocess.PIPE,
-        text=True,
-    )  # fmt: skip
+    holder = hold_claim(out)
     try:
-        assert holder.stdout.readline().strip() == "held"
         with pytest.raises(PdavError, match="in use by another pdav run"):
             reproduce(paper_scenario(), out, {"tiny": tiny})
         assert CALLS == []
