@@ -163,3 +163,30 @@ def test_a_diverged_run_reports_no_maximum_and_a_run_without_a_sample_is_refused
         Segment(axis=(1e308, 1e308, 0.0))
     with pytest.raises(ParameterError, match="needs an \\[implementation\\]"):  # item 4: the API too
         dataclasses.replace(pdav.paper_scenario(), actuator=Actuator(torque_limit=(0.3, 0.3, 0.3)))
+
+
+def test_the_api_says_when_it_leaves_the_hardware_out(tmp_path):
+    # item 4: pdav.simulate on a scenario with [implementation] and a 0.3 N m torque limit
+    # reported 19 N m (the continuous loop) without a word
+    import dataclasses
+    import warnings
+
+    from pdav.model.implementation import Actuator, Implementation
+
+    sc = dataclasses.replace(
+        pdav.paper_scenario(),
+        implementation=Implementation(sample_rate=5000.0),
+        actuator=Actuator(torque_limit=(0.3, 0.3, 0.3)),
+    )
+    with pytest.warns(RuntimeWarning, match="ignores the hardware sections; pdav.simulate_sampled"):
+        pdav.simulate(sc, duration=0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pdav.simulate(sc, duration=0.01, loop="continuous")
+        pdav.simulate(pdav.paper_scenario(), duration=0.01)  # no hardware: nothing to say
+    with pytest.raises(ParameterError, match="pdav.simulate_sampled"):
+        pdav.simulate(sc, duration=0.01, loop="sampled")
+    sampled = pdav.simulate_sampled(
+        dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, hold=0.0))
+    )
+    assert float(abs(sampled.torque).max()) <= 0.3 + 1e-12  # the sampled loop applies the limit

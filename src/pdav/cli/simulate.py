@@ -83,7 +83,7 @@ def simulate_command(
     console = Console(stderr=True)
     with progress_bar(console, "s") as bar:
         task = bar.add_task("integrating", total=sc.reference.duration)
-        res = simulate(sc, progress=lambda done, total: bar.update(task, completed=done))
+        res = simulate(sc, progress=lambda done, total: bar.update(task, completed=done), loop="continuous")
     spec = spectra(res)
     summary = tracking_summary(res, spec)
 

@@ -18,9 +18,10 @@ from __future__ import annotations
 import functools
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -224,15 +225,38 @@ def _run_adaptive(sc: Scenario, la, R0, w0, ts: np.ndarray, progress: Progress |
 
 
 def simulate(
-    sc: Scenario, *, duration: float | None = None, progress: Progress | None = None
+    sc: Scenario,
+    *,
+    duration: float | None = None,
+    progress: Progress | None = None,
+    loop: Literal["continuous"] | None = None,
 ) -> SimulationResult:
-    """Integrate the closed loop of ``sc`` over ``duration`` (default: the whole reference).
+    """Integrate the continuous closed loop of ``sc`` (the paper's: eq:u applied at every
+    instant) over ``duration`` (default: the whole reference).
+
+    A scenario with ``[implementation]`` describes hardware that samples, delays and
+    saturates the law; ``pdav simulate`` flies that sampled loop, and so does
+    :func:`pdav.simulate_sampled`. Here the hardware sections are not used, and a
+    :class:`RuntimeWarning` says so unless ``loop="continuous"`` asks for this loop
+    explicitly (issue 27, item 4: a 0.3 N m torque limit was silently ignored).
 
     Raises :class:`IntegrationError` if the state stops being finite, naming the time.
     """
     if not isinstance(sc, Scenario):
         raise ParameterError(
             "scenario", sc, "must be a pdav Scenario (pdav.load_scenario, pdav.paper_scenario)"
+        )
+    if loop not in (None, "continuous"):
+        raise ParameterError(
+            "loop", loop, "must be 'continuous' (for the sampled loop: pdav.simulate_sampled)"
+        )
+    if loop is None and sc.implementation is not None:
+        warnings.warn(
+            "this scenario has [implementation]: pdav.simulate integrates the continuous loop and "
+            "ignores the hardware sections; pdav.simulate_sampled flies the sampled loop as `pdav "
+            "simulate` does (pass loop='continuous' to ask for the continuous one)",
+            RuntimeWarning,
+            stacklevel=2,
         )
     integ = sc.integrator
     T = sc.reference.duration if duration is None else float(duration)

@@ -131,7 +131,7 @@ def crosscheck(
             "the cross-check takes one fixed step in both: use rkmk4",
         )
     mujoco = require_mujoco()
-    ours = simulate(sc, duration=duration)
+    ours = simulate(sc, duration=duration, loop="continuous")
     model, data = load_model(sc)
     controller = PdavController(sc, model)
     n = len(ours.t)

@@ -97,7 +97,9 @@ def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
 
     cmd = _cmd(sc)
     total = 2 * sc.reference.duration
-    res = simulate(sc, progress=lambda t, _: _tick(progress, int(1000 * t), int(1000 * total)))
+    res = simulate(
+        sc, progress=lambda t, _: _tick(progress, int(1000 * t), int(1000 * total)), loop="continuous"
+    )
     spec = spectra(res)
     summary = tracking_summary(res, spec)
     write_netcdf(res.to_xarray(), out / "simulation.nc")
@@ -107,7 +109,11 @@ def simulate_study(sc: Scenario, out: Path, progress: Progress | None = None) ->
     other_sc = dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, kind=other_kind))
     d = sc.reference.duration
     other = tracking_summary(
-        simulate(other_sc, progress=lambda t, _: _tick(progress, int(1000 * (d + t)), int(1000 * total)))
+        simulate(
+            other_sc,
+            progress=lambda t, _: _tick(progress, int(1000 * (d + t)), int(1000 * total)),
+            loop="continuous",
+        )
     )
     summary_all = {
         **summary.to_dict(),

@@ -135,7 +135,7 @@ def frequency_report(
 
     est = nutation_estimate(sc)
     if res is None:
-        res = simulate(sc, progress=progress)
+        res = simulate(sc, progress=progress, loop="continuous")
     spec = measure(res)
     names = [n for n in MAIN_SIGNALS if n in spec] + [n for n in spec if n not in MAIN_SIGNALS]
     if est.omega_d == PAPER_SPIN:

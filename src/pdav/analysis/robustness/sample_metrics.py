@@ -139,7 +139,7 @@ def evaluate_scenarios(
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray] | None] = []
     for k, sc in enumerate(scenarios):
         try:
-            r = simulate(sc, duration=duration)
+            r = simulate(sc, duration=duration, loop="continuous")
             m = r.step_max  # per-step maxima: Psi, |e_omega3|, |u1..3|, |u|
             rows.append((r.t, m[:, 0], m[:, 1], m[:, 2:5].max(axis=0), r.orthogonality_error, r.Psi))
         except IntegrationError:

@@ -80,7 +80,7 @@ def actuator_demand(
     for i, dur in enumerate(d):
         for j, spin in enumerate(w):
             s = with_spin_and_duration(sc, float(spin), float(dur))
-            res = simulate(s)
+            res = simulate(s, loop="continuous")
             m = res.step_max
             peak[i, j] = m[:, 5].max()
             peak_c[i, j] = m[:, 2:5].max(axis=0)
