@@ -13,6 +13,7 @@ import os
 import pickle
 import subprocess
 import sys
+from importlib.resources import files
 
 import pytest
 from _cli import run_pdav
@@ -22,6 +23,8 @@ import pdav.errors as errors_module
 from pdav.errors import ParameterError, PdavError, ScenarioError
 from pdav.io.scenario import MAX_INPUT_BYTES, load_scenario, read_input_text
 from pdav.model.params import Gains, Plant, Reference, Scenario
+
+PAPER_TOML = files("pdav.scenarios").joinpath("paper.toml").read_text()
 
 
 def _pdav_errors() -> list[type]:
@@ -190,3 +193,52 @@ def test_the_api_says_when_it_leaves_the_hardware_out(tmp_path):
         dataclasses.replace(sc, reference=dataclasses.replace(sc.reference, hold=0.0))
     )
     assert float(abs(sampled.torque).max()) <= 0.3 + 1e-12  # the sampled loop applies the limit
+
+
+def test_the_rest_of_plain_input_gets_one_line(tmp_path):
+    # item 11: a nesting too deep for tomllib (RecursionError), a seed beyond int64 (refused
+    # after the whole campaign, writing the NetCDF), spins beyond a scenario's cap
+    deep = tmp_path / "deep.toml"
+    deep.write_text("[plant]\ninertia = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ScenarioError, match="nested too deeply"):
+        load_scenario(deep)
+    r = run_pdav("sweep", str(deep), timeout=60)
+    assert r.returncode == 2 and "nested too deeply" in r.stderr
+    from pdav.model.dispersions import CampaignSettings
+
+    CampaignSettings(seed=2**63 - 1)
+    with pytest.raises(ScenarioError, match=r"from 0 to 2\*\*63 - 1"):
+        CampaignSettings(seed=2**64)
+    r = run_pdav("montecarlo", "--seed", str(2**64), "--samples", "2", "--json", cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "--seed" in r.stderr and not list(tmp_path.glob("montecarlo*"))
+    r = run_pdav("basin", "--spins", "1e300", "--points", "4", "--json", timeout=60)
+    assert r.returncode == 2 and "at most 1e+07 rad/s" in r.stderr
+    r = run_pdav("sampling", "--omega-d", "1e300:1e301:2", "--json", timeout=60)
+    assert r.returncode == 2 and "1e+07 rad/s" in r.stderr and "internal" not in r.stderr
+
+
+def test_paths_and_sizes_are_checked_before_any_work(tmp_path):
+    # item 13: a 300-byte name and a 5000-byte path (exit 1 from the OS), a newline in --out
+    # (the "wrote ... to" line split in two), a 1e12 Hz loop (out of memory, exit 1)
+    for out in (tmp_path / ("a" * 300), tmp_path.joinpath(*["b" * 200] * 25)):
+        r = run_pdav("simulate", "--out", str(out), timeout=60)
+        assert r.returncode == 2 and "give a shorter one" in r.stderr and len(r.stderr.splitlines()) == 1
+    r = run_pdav("simulate", "--out", str(tmp_path / "new\nline"), timeout=120)
+    assert r.returncode == 0 and "to " + str(tmp_path) + "/new\\nline" in r.stderr.splitlines()[-1]
+    fast = tmp_path / "fast.toml"
+    fast.write_text(PAPER_TOML + "[implementation]\nsample_rate = 1e12\n")
+    r = run_pdav("simulate", "--scenario", str(fast), "--json", timeout=60)
+    assert r.returncode == 2 and "samples over the 4.5 s manoeuvre" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("call", "words"),
+    [
+        (lambda: pdav.fibonacci_sphere(10**12), "GiB; the limit is"),
+        (lambda: __import__("pdav.analysis.sampled.sampling", fromlist=["x"]).sampling_sweep(
+            pdav.paper_scenario(), "abc"), "list of spins"),
+    ],
+)  # fmt: skip
+def test_more_api_misuse_gets_pdavs_own_errors(call, words):
+    with pytest.raises(PdavError, match=words):
+        call()

@@ -80,7 +80,7 @@ def publish(
     """
     from rich.console import Console
 
-    from pdav.io.output import atomic_write_text, dumps_json, staged_output
+    from pdav.io.output import atomic_write_text, display_path, dumps_json, staged_output
 
     d = result.to_dict() if hasattr(result, "to_dict") else dict(result)
     if out is not None and (write is not None or json_file is not None):
@@ -95,7 +95,7 @@ def publish(
             if json_file is not None:
                 atomic_write_text(stage / json_file, dumps_json(d) + "\n")
         shown = ", ".join(names) if len(names) <= 6 else f"{len(names)} files"
-        Console(stderr=True).print(f"wrote {shown} to {out}", soft_wrap=True)
+        Console(stderr=True).print(f"wrote {shown} to {display_path(out)}", soft_wrap=True, markup=False)
     if json_:
         from pdav.cli._app import emit
 

@@ -12,6 +12,7 @@ from rich.console import Console, JustifyMethod
 from pdav.cli._app import JsonOption, ScenarioOption, app, check_out, get_scenario, progress_bar
 from pdav.cli._output import publish, table
 from pdav.errors import ParameterError
+from pdav.model.params import MAX_SPIN
 
 __all__ = ["basin_command", "parse_spins", "SchedulerOption", "BasinSchedulerOption", "WorkersOption"]
 
@@ -99,6 +100,10 @@ def basin_command(
     from pdav.integrate.cluster import open_client
 
     spin_list = parse_spins(spins)
+    if spin_list is not None and max(abs(w) for w in spin_list) > MAX_SPIN:
+        raise ParameterError(
+            "--spins", spins, f"every spin must be at most {MAX_SPIN:g} rad/s, as a scenario's"
+        )
     total = points * (1 if spin_list is None else len(spin_list))
     settings = FlowSettings(
         horizon=horizon,

@@ -10,6 +10,7 @@ from rich.console import Console
 from pdav.cli._app import JsonOption, app, check_out, progress_bar, warn_hardware
 from pdav.cli._output import publish, table
 from pdav.cli.basin import WorkersOption
+from pdav.model.params import MAX_SEED
 
 __all__ = ["montecarlo_command"]
 
@@ -25,7 +26,9 @@ def montecarlo_command(
     samples: int | None = typer.Option(
         None, "--samples", min=1, help="Samples to draw (default: the file's)."
     ),
-    seed: int | None = typer.Option(None, "--seed", min=0, help="Campaign seed (default: the file's)."),
+    seed: int | None = typer.Option(
+        None, "--seed", min=0, max=MAX_SEED, help="Campaign seed (default: the file's; below 2**63)."
+    ),
     scheduler: str = typer.Option(
         "none",
         "--scheduler",

@@ -87,4 +87,9 @@ def reproduce_command(
             workers=workers,
             weights=w,
         )
-    console.print(f"wrote {res.out / 'report.html'} and {res.out / 'summary.json'}")
+    from pdav.io.output import display_path
+
+    console.print(
+        f"wrote {display_path(res.out / 'report.html')} and {display_path(res.out / 'summary.json')}",
+        markup=False,
+    )

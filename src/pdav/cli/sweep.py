@@ -57,4 +57,8 @@ def sweep_command(
 
     publish(rep, json_=json_, render=render)
     if not json_:
-        console.print(f"wrote {rep.run.path} and {out}/summary.json")
+        from pdav.io.output import display_path
+
+        console.print(
+            f"wrote {display_path(rep.run.path)} and {display_path(out)}/summary.json", markup=False
+        )

@@ -42,6 +42,7 @@ import numpy as np
 from pdav.errors import OutputError, PdavError
 
 __all__ = [
+    "display_path",
     "MARKER",
     "MARKER_HEADER",
     "read_manifest",
@@ -163,9 +164,16 @@ class _Claim:
 _CLAIMS: dict[Path, _Claim] = {}
 
 
-def _p(path: object) -> str:
-    """A path for a message: at most 80 characters."""
+def display_path(path: object) -> str:
+    """``path`` as one line of text: a newline or other control character in a name (legal
+    on POSIX) is shown escaped, so a message stays one line (issue 27, item 13)."""
     text = str(path)
+    return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
+
+
+def _p(path: object) -> str:
+    """A path for a message: one line, at most 80 characters."""
+    text = display_path(path)
     return text if len(text) <= 80 else text[:77] + "..."
 
 
@@ -227,6 +235,7 @@ def check_output_folder(out: str | Path, *, estimate_bytes: int = 0) -> Path:
     out = Path(out)
     here = Path.cwd().resolve()
     full = _key(out)
+    _check_name_lengths(full)  # before any lstat, which would fail with ENAMETOOLONG
     if full == here or full in here.parents or full == Path(full.anchor):
         raise PdavError(f"--out {_p(out)} is the current folder or one above it: give a folder of its own")
     if out.is_symlink():
@@ -263,6 +272,27 @@ def check_output_folder(out: str | Path, *, estimate_bytes: int = 0) -> Path:
             f"--out {_p(out)}: {free / 2**20:.0f} MiB free, the run needs about {need / 2**20:.0f} MiB"
         )
     return out
+
+
+def _check_name_lengths(full: Path) -> None:
+    """Refuse a path the file system cannot hold before any work: a name over ``NAME_MAX``
+    (255 bytes) or a path over ``PATH_MAX`` (4096) had failed as an OSError, exit 1."""
+    anchor = Path(full.anchor)
+    for p in full.parents:  # the deepest existing folder above it, by names that fit
+        if all(len(os.fsencode(x)) <= 255 for x in p.parts) and os.path.isdir(p):
+            anchor = p
+            break
+    try:
+        name_max, path_max = os.pathconf(anchor, "PC_NAME_MAX"), os.pathconf(anchor, "PC_PATH_MAX")
+    except (OSError, ValueError):  # pragma: no cover - not POSIX
+        name_max, path_max = 255, 4096
+    if len(os.fsencode(full)) >= path_max:
+        raise PdavError(f"--out {_p(full)}: the path is longer than {path_max} bytes; give a shorter one")
+    for part in full.parts:
+        if len(os.fsencode(part)) > name_max:
+            raise PdavError(
+                f"--out {_p(full)}: a name in it is longer than {name_max} bytes; give a shorter one"
+            )
 
 
 def _lock(fd: int, out: Path) -> None:

@@ -251,10 +251,19 @@ def scenario_data(path: str | Path | None = None, embedded: str = "paper.toml") 
         p = Path(path)
         name = short_path(p)
         text = read_input_text(p, "scenario file")
+    return parse_toml(text, name), name
+
+
+def parse_toml(text: str, name: str) -> dict[str, Any]:
+    """``text`` as a TOML document; a syntax error or a nesting too deep for the parser (a
+    5000-deep array: ``tomllib`` recurses, issue 27 item 11) is a :class:`ScenarioError`
+    naming ``name``."""
     try:
-        return tomllib.loads(text), name
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{name}: TOML syntax error: {e}") from None
+    except RecursionError:
+        raise ScenarioError(f"{name}: arrays or tables nested too deeply to read") from None
 
 
 #: physical constants of the body that a [plant] section should give: taken from the paper

@@ -46,7 +46,7 @@ import numpy as np
 
 from pdav.errors import ParameterError, ScenarioError
 from pdav.errors import short_repr as _r
-from pdav.model.params import plant_parameters
+from pdav.model.params import MAX_SEED, plant_parameters
 
 __all__ = [
     "Normal",
@@ -376,6 +376,13 @@ class CampaignSettings:
     chunk_samples: int = 16
     worst: int = 5
     model: Literal["nominal", "plant"] = "nominal"
+
+    def __post_init__(self) -> None:
+        # checked here, whatever sets it (the file, --seed, dataclasses.replace), so that a
+        # campaign never runs to its end only to fail writing the seed (issue 27, item 11)
+        s = self.seed
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= s <= MAX_SEED:
+            raise ScenarioError(f"[campaign] seed = {_r(s)}: must be an integer from 0 to 2**63 - 1")
 
 
 def _int(where: str, key: str, v: object, low: int) -> int:

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdav.errors import ParameterError
-from pdav.model.params import _nonnegative, _positive, _vector
+from pdav.model.params import MAX_SEED, _nonnegative, _positive, _vector
 
 if TYPE_CHECKING:
     from pdav.model.params import Scenario
@@ -187,8 +187,8 @@ class Sensors:
             self, "attitude_noise", _nonnegative("sensors attitude_noise", self.attitude_noise)
         )
         seed = self.seed
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ParameterError("sensors seed", seed, "must be a non-negative integer")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+            raise ParameterError("sensors seed", seed, "must be an integer from 0 to 2**63 - 1")
         object.__setattr__(self, "seed", int(seed))
 
     @property

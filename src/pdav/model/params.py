@@ -96,6 +96,8 @@ MAX_ANGLE_DEG = 36_000.0
 MAX_SPIN, MIN_SPIN = 1e7, 1e-9
 #: Longest duration of a segment or hold (s; about four months).
 MAX_DURATION = 1e7
+#: seeds are stored with the results (NetCDF attributes, JSON) as 64-bit signed integers
+MAX_SEED = 2**63 - 1
 #: Most fixed steps of one run, and the fewest over a manoeuvre: fewer than 10 steps do
 #: not resolve it (a 1 s step over a 0.05 s manoeuvre is one step with zero torque).
 MAX_STEPS, MIN_STEPS = 1e10, 10
@@ -624,6 +626,16 @@ def check_hardware_sections(sc: Scenario) -> None:
             f"gives no sample within the {sc.reference.duration:g} s manoeuvre (one every "
             f"{impl.period:.3g} s); raise it above {1.0 / sc.reference.duration:.3g} Hz",
         )
+    if impl is not None:  # a sampled run keeps every sample: refused before allocating
+        samples = sc.reference.duration * impl.sample_rate
+        limit = min(memory_limit_bytes() // BYTES_PER_SAMPLE, MAX_STEPS)
+        if samples > limit:
+            raise ParameterError(
+                "[implementation] sample_rate",
+                impl.sample_rate,
+                f"gives {samples:.3g} samples over the {sc.reference.duration:g} s manoeuvre; the most a "
+                f"run keeps on this machine is {limit:.3g}",
+            )
 
 
 #: the scenario's hardware sections: absent (None) means the ideal continuous loop

@@ -55,6 +55,15 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     """
     if not (isinstance(n, (int, np.integer)) and n >= 1):
         raise ParameterError("points", n, "must be a positive integer")
+    from pdav.model.params import memory_limit_bytes
+
+    need = 7 * 8 * int(n)  # the lattice and its temporaries, float64
+    if need > memory_limit_bytes():  # refused before allocating (issue 27, item 13)
+        raise ParameterError(
+            "points",
+            n,
+            f"needs about {need / 2**30:.3g} GiB; the limit is {memory_limit_bytes() / 2**30:.3g} GiB",
+        )
     i = np.arange(n, dtype=float)
     z = 1.0 - (2.0 * i + 1.0) / n
     r = np.sqrt(np.maximum(0.0, 1.0 - z * z))

@@ -52,7 +52,6 @@ import importlib.util
 import json
 import math
 import time
-import tomllib
 import warnings
 from collections.abc import Callable
 from functools import partial
@@ -390,15 +389,10 @@ def _check_size(spec: SweepSpec) -> None:
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     """Read a SPEC.toml (see the module docstring)."""
-    from pdav.io.scenario import read_input_text
+    from pdav.io.scenario import parse_toml, read_input_text
 
     p = Path(path)
-    text = read_input_text(p, "sweep spec")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{p}: TOML syntax error: {e}") from None
-    return parse_sweep_spec(data, p.parent)
+    return parse_sweep_spec(parse_toml(read_input_text(p, "sweep spec"), str(p)), p.parent)
 
 
 def _grid_values(spec: SweepSpec, index: int) -> tuple[float, ...]:

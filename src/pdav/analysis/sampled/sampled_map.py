@@ -23,7 +23,7 @@ from pdav.model.backends import numpy_backend
 from pdav.model.control import control_torque
 from pdav.model.equilibria import constant_reference
 from pdav.model.implementation import MAX_STEPS_PER_SAMPLE, Actuator, Implementation, lag_steps
-from pdav.model.params import Scenario
+from pdav.model.params import MAX_SPIN, MIN_SPIN, Scenario
 
 __all__ = ["LoopPoint", "loop_point", "exact_jacobian", "exact_jacobian_fd", "controller_gain"]
 
@@ -107,8 +107,10 @@ def loop_point(
     """The :class:`LoopPoint` of ``sc``; each keyword overrides the scenario's value."""
     impl = sc.implementation
     w = float(sc.reference.spin if spin is None else spin)
-    if not math.isfinite(w) or w == 0.0:
-        raise ParameterError("spin", spin, "must be a finite, nonzero rate in rad/s")
+    if not (math.isfinite(w) and MIN_SPIN <= abs(w) <= MAX_SPIN):
+        raise ParameterError(
+            "spin", w, f"must be of magnitude {MIN_SPIN:g} to {MAX_SPIN:g} rad/s, as a scenario's"
+        )
     fs = sample_rate if sample_rate is not None else (impl.sample_rate if impl is not None else None)
     if fs is None:
         raise ParameterError("sample_rate", None, "give one: the scenario has no [implementation] section")

@@ -307,8 +307,17 @@ def sampling_sweep(
 ) -> SamplingSweep:
     """:func:`critical_sample_rate` (exact, ZOH, frozen ZOH) at every spin (rad/s); with
     ``confirm``, each boundary is checked by simulation (:func:`confirm_boundary`)."""
-    w = np.asarray(list(spins), dtype=float)
-    if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or np.any(w == 0.0):
+    try:
+        w = np.asarray(list(spins), dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("spins", spins, "must be a list of spins in rad/s") from None
+    if (
+        isinstance(spins, (str, bytes))
+        or w.ndim != 1
+        or w.size == 0
+        or not np.all(np.isfinite(w))
+        or np.any(w == 0.0)
+    ):
         raise ParameterError("spins", list(spins), "must be a non-empty list of finite, nonzero rates")
     fs0 = sc.implementation.sample_rate if sc.implementation is not None else 1.0
     out = np.zeros((4, w.size))
