@@ -73,14 +73,18 @@ def test_matplotlib_gets_a_private_config_folder(monkeypatch, tmp_path):
     os.rmdir(d)
 
 
-def test_a_command_without_a_writable_home_says_so_once(tmp_path):
+def test_a_command_without_a_writable_home_runs_and_prints_only_pdavs_lines(tmp_path):
     home = tmp_path / "home"
     home.write_text("")  # a file: nothing can be made under it, not even by root
     env = {
         k: v for k, v in os.environ.items() if k not in ("XDG_CACHE_HOME", "XDG_CONFIG_HOME", "MPLCONFIGDIR")
     }
     env["HOME"] = str(home)
-    env.pop("PDAV_JAX_CACHE", None)
+    # JAX's compiled programs from the usual cache (its absence is tested above): the run
+    # then takes seconds, not the 20 s of compiling every Jacobian again
+    import pdav._jax as pj
+
+    env["PDAV_JAX_CACHE"] = pj.cache_dir() or ""
     r = subprocess.run(
         [*PDAV, "sampling", "--json"],
         capture_output=True,
@@ -92,4 +96,3 @@ def test_a_command_without_a_writable_home_says_so_once(tmp_path):
     assert r.returncode == 0, r.stderr
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert all(x.startswith("pdav: warning:") for x in lines), lines  # no matplotlib lines
-    assert sum("no writable cache folder" in x for x in lines) == 1

@@ -260,10 +260,10 @@ class SamplingSweep:
     def confirmed(self) -> bool | None:
         """Whether every boundary that exists was confirmed on both sides (``None``: not run,
         or no spin has a boundary to confirm)."""
-        b = self.has_boundary
-        if self.confirmed_below is None or not b.any():
+        b, below, above = self.has_boundary, self.confirmed_below, self.confirmed_above
+        if below is None or above is None or not b.any():
             return None
-        return bool(np.all(self.confirmed_below[b]) and np.all(self.confirmed_above[b]))
+        return bool(np.all(below[b]) and np.all(above[b]))
 
     def to_dict(self) -> dict:
         return {
