@@ -106,3 +106,28 @@ def test_hardware_sections_are_listed_and_read_back(tmp_path):
     assert rows[("actuator", "torque limit per axis")] == ("(0.3, 0.3, 0.1)", "N m")
     assert rows[("sensors", "noise seed")] == ("3", "")
     assert not any(g in ("implementation", "actuator", "sensors") for g, *_ in parameter_rows(short_paper()))
+
+
+def test_the_header_names_the_file_and_the_table_marks_its_defaults(tmp_path):
+    # issue 25: a scenario that set only the inertia silently got the paper's mass and arm
+    from pdav.io.scenario import scenario_source
+    from pdav.report import Section, reproduce
+
+    f = tmp_path / "mine.toml"
+    f.write_text("[plant]\ninertia = [[4e-5, 0, 0], [0, 9e-5, 0], [0, 0, 6e-5]]\nmass = 0.05\n")
+    src = scenario_source(f)
+    assert (
+        src.defaulted("plant", "arm") and not src.defaulted("plant", "mass") and src.defaulted("gains", "eta")
+    )
+    rows = {(g, n): v for g, n, v, _ in parameter_rows(load_scenario(f), src)}
+    assert rows[("plant", "mass m")] == "0.05"
+    assert rows[("plant", "arm d (pivot to centre of mass along e3)")] == "0.01 (default: not in the file)"
+    # the embedded paper scenario is all its own values: nothing marked
+    assert not any("default" in r[2] for r in parameter_rows(paper_scenario(), scenario_source(None)))
+
+    def tiny(sc, out):
+        return Section("tiny", "tiny", "", {"x": 1})
+
+    res = reproduce(load_scenario(f), tmp_path / "rep", {"tiny": tiny}, use_cache=False, source=src)
+    html = (res.out / "report.html").read_text()
+    assert "scenario file" in html and "mine.toml" in html and "(default: not in the file)" in html

@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 
 from pdav.cli._app import ScenarioOption, app, check_out, get_scenario, progress_bar, warn_hardware
+from pdav.io.scenario import scenario_source
 
 __all__ = ["reproduce_command"]
 
@@ -86,6 +87,7 @@ def reproduce_command(
             use_cache=not no_cache,
             workers=workers,
             weights=w,
+            source=scenario_source(scenario),
         )
     from pdav.io.output import display_path
 

@@ -30,6 +30,8 @@ import dataclasses
 import hashlib
 import json
 import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -59,6 +61,9 @@ __all__ = [
     "scenario_data",
     "scenario_toml",
     "defaulted_physical",
+    "ScenarioSource",
+    "scenario_source",
+    "parse_toml",
     "read_input_text",
     "MAX_INPUT_BYTES",
 ]
@@ -269,6 +274,30 @@ def parse_toml(text: str, name: str) -> dict[str, Any]:
 #: physical constants of the body that a [plant] section should give: taken from the paper
 #: scenario where left out, they change the gravity torque (docs/design.md item 14)
 PHYSICAL_KEYS = ("mass", "arm")
+
+
+@dataclass(frozen=True)
+class ScenarioSource:
+    """Where a scenario came from, for a report's header: ``name`` (the file as given, or
+    the embedded one), and ``given``, the keys each section of the file sets (``None``:
+    every value is the file's own, as for the embedded paper scenario). A value the file
+    leaves out is the paper scenario's default, and the report marks it (issue 25)."""
+
+    name: str
+    given: Mapping[str, frozenset[str]] | None = None
+
+    def defaulted(self, section: str, key: str) -> bool:
+        """Whether ``[section] key`` is not in the file (a default fills it)."""
+        return self.given is not None and key not in self.given.get(section, frozenset())
+
+
+def scenario_source(path: str | Path | None) -> ScenarioSource:
+    """The :class:`ScenarioSource` of a scenario file (``None``: the embedded paper's)."""
+    if path is None:
+        return ScenarioSource("paper.toml (embedded in pdav)")
+    data, name = scenario_data(path)
+    given = {k: frozenset(v) for k, v in data.items() if isinstance(v, dict)}
+    return ScenarioSource(name, given)
 
 
 def defaulted_physical(data: dict[str, Any]) -> tuple[str, ...]:

@@ -38,7 +38,7 @@ from pdav.io.output import (
     dumps_json,
     staged_output,
 )
-from pdav.io.scenario import scenario_digest, scenario_to_dict
+from pdav.io.scenario import ScenarioSource, scenario_digest, scenario_to_dict
 from pdav.model.params import Scenario
 from pdav.report.html import render_report
 from pdav.report.model import Section, section_from_dict
@@ -354,6 +354,7 @@ def reproduce(
     use_cache: bool = True,
     workers: int = 1,
     weights: dict[str, float] | None = None,
+    source: ScenarioSource | None = None,
 ) -> ReproduceResult:
     """Run ``studies`` (default: :func:`pdav.report.studies.studies_for` the scenario) into ``out``.
 
@@ -368,6 +369,9 @@ def reproduce(
     sent to a process (a closure) runs here meanwhile. ``on_start`` then comes when a
     study begins in its worker, ``on_step`` at most every 0.2 s. The cache is read,
     verified and written here, as with ``workers=1``.
+
+    ``source`` (:func:`pdav.io.scenario.scenario_source`): the scenario's file, named in the
+    header, and the values it leaves to defaults, marked in the parameter table.
     """
     from pdav._version import __version__
     from pdav.report.studies import studies_for
@@ -427,7 +431,7 @@ def reproduce(
                 + ": the paper's printed numbers are shown only where they do not depend on that; "
                 "each section says which comparisons it leaves out."
             ),
-            "parameters": parameter_rows(sc),
+            "parameters": parameter_rows(sc, source),
             "commands": (
                 "The 'Shown by' commands print the numbers shown; run them in this report's folder, "
                 f"whose {SCENARIO_FILE} holds this report's scenario"
@@ -435,6 +439,7 @@ def reproduce(
             ),
             "facts": {
                 "scenario": "the paper's (Sec. IV)" if not diff else "differs in: " + ", ".join(diff),
+                "scenario file": "given through the API (no file)" if source is None else source.name,
                 "pdav version": __version__,
                 "scenario digest": scenario_digest(sc)[:16],
                 "studies reused from cache": ", ".join(k for k, v in cached.items() if v) or "none",

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from functools import lru_cache
 from typing import Any
 
+from pdav.io.scenario import ScenarioSource
 from pdav.model.params import Plant, Scenario, plant_parameters
 
 __all__ = [
@@ -130,61 +131,76 @@ def describe_manoeuvre(sc: Scenario) -> str:
     )
 
 
-def parameter_rows(sc: Scenario) -> list[tuple[str, str, str, str]]:
-    """``(group, parameter, value, unit)`` for every parameter of the resolved scenario."""
+def parameter_rows(sc: Scenario, source: ScenarioSource | None = None) -> list[tuple[str, str, str, str]]:
+    """``(group, parameter, value, unit)`` for every parameter of the resolved scenario; with
+    ``source``, a value its file leaves out is marked as the default it is (issue 25: a
+    scenario that set only the inertia silently got the paper's mass and arm)."""
     p, g, ref, integ = sc.plant, sc.gains, sc.reference, sc.integrator
     rows: list[tuple[str, str, str, str]] = []
+
+    def d(section: str, key: str) -> str:
+        return " (default: not in the file)" if source is not None and source.defaulted(section, key) else ""
 
     # a parameter's value in words, by its shape (any other shape: a matrix, row by row)
     formats: dict[tuple[int, ...], Callable[[Any], str]] = {(): _fmt, (3,): _vec}
 
-    def plant_rows(group: str, pl: Plant) -> None:
+    def plant_rows(group: str, section: str, pl: Plant) -> None:
         # one row per declared parameter (pdav.model.params.Plant): a new one appears here
         for name, spec in plant_parameters().items():
             v = getattr(pl, name)
             text = formats.get(spec.shape, lambda m: "; ".join(_vec(r) for r in m))(v)
-            rows.append((group, spec.label, text, spec.unit))
+            rows.append((group, spec.label, text + d(section, name), spec.unit))
             if name == "inertia":
-                rows.append((group, "inertia taken about", pl.inertia_about.replace("_", " "), ""))
+                about = pl.inertia_about.replace("_", " ") + d(section, "inertia_about")
+                rows.append((group, "inertia taken about", about, ""))
                 if pl.inertia_about != "pivot":  # what eq:eom and every consumer use
                     pivot = "; ".join(_vec(r) for r in pl.J)
                     rows.append((group, "pivot inertia J_P = J + m d^2 diag(1, 1, 0)", pivot, spec.unit))
 
-    plant_rows("plant", p)
+    plant_rows("plant", "plant", p)
     if sc.controller_model is None:
         rows.append(("controller model", "the plant the controller believes in", "the plant itself", ""))
     else:
-        plant_rows("controller model", sc.controller_model)
+        plant_rows("controller model", "controller_model", sc.controller_model)
     rows += [
-        ("gains (eq:gains)", "Lambda", _fmt(g.Lambda), "1/s^2"),
-        ("gains (eq:gains)", "eta", _fmt(g.eta), "1/s"),
-        ("gains (eq:gains)", "gamma", _fmt(g.gamma), "1/s"),
-        ("reference", "kind", ref.kind, ""),
-        ("reference", "spin omega_d", _fmt(ref.spin), "rad/s"),
-        ("reference", "final hold", _fmt(ref.hold), "s"),
+        ("gains (eq:gains)", "Lambda", _fmt(g.Lambda) + d("gains", "Lambda"), "1/s^2"),
+        ("gains (eq:gains)", "eta", _fmt(g.eta) + d("gains", "eta"), "1/s"),
+        ("gains (eq:gains)", "gamma", _fmt(g.gamma) + d("gains", "gamma"), "1/s"),
+        ("reference", "kind", ref.kind + d("reference", "kind"), ""),
+        ("reference", "spin omega_d", _fmt(ref.spin) + d("reference", "spin"), "rad/s"),
+        ("reference", "final hold", _fmt(ref.hold) + d("reference", "hold"), "s"),
     ]
     for k, s in enumerate(ref.segments, 1):
         rows.append(
             (
                 "reference",
                 f"segment {k}: axis, angle, duration",
-                f"{_vec(s.axis)}, {_fmt(s.angle_deg)} deg, {_fmt(s.duration)} s",
+                f"{_vec(s.axis)}, {_fmt(s.angle_deg)} deg, {_fmt(s.duration)} s" + d("reference", "segments"),
                 "1, deg, s",
             )
         )
     rows += [
-        ("integrator", "method", integ.method, ""),
-        ("integrator", "step h", _fmt(integ.step), "s"),
-        ("integrator", "sample rate", _fmt(integ.sample_rate), "Hz"),
+        ("integrator", "method", integ.method + d("integrator", "method"), ""),
+        ("integrator", "step h", _fmt(integ.step) + d("integrator", "step"), "s"),
+        ("integrator", "sample rate", _fmt(integ.sample_rate) + d("integrator", "sample_rate"), "Hz"),
     ]
     if integ.method == "adaptive":
-        rows += [("integrator", "rtol", _fmt(integ.rtol), "1"), ("integrator", "atol", _fmt(integ.atol), "1")]
+        rows += [
+            ("integrator", "rtol", _fmt(integ.rtol) + d("integrator", "rtol"), "1"),
+            ("integrator", "atol", _fmt(integ.atol) + d("integrator", "atol"), "1"),
+        ]
     rows += [
-        ("initial state", "rotation vector of R(0)", _vec(sc.initial.rotation_vector), "rad"),
+        (
+            "initial state",
+            "rotation vector of R(0)",
+            _vec(sc.initial.rotation_vector) + d("initial", "rotation_vector"),
+            "rad",
+        ),
         (
             "initial state",
             "body rate omega(0)",
-            _vec(_initial_omega(sc)) + ("" if sc.initial.omega is not None else " (spin e3)"),
+            _vec(_initial_omega(sc))
+            + (d("initial", "omega") if sc.initial.omega is not None else " (spin e3)"),
             "rad/s",
         ),
     ]
