@@ -264,8 +264,6 @@ def test_bad_specification_and_settings_give_one_clear_line():
         _campaign(good, "max_torque = 1", samples=0)
     with pytest.raises(ScenarioError, match="at most 1e"):  # refused before any allocation
         _campaign(good, "max_torque = 1").with_settings(samples=10**12)
-    with pytest.raises(ScenarioError, match="a scenario, not a campaign"):
-        parse_campaign({"plant": {"mass": 0.1}}, None, "plain.toml")
     # a scenario file with a bad [dispersions] is refused by every reader of scenarios
     with pytest.raises(ScenarioError, match=r"\[dispersions\]"):
         parse_scenario({"dispersions": {"plant.mass": {"distribution": "normal"}}})
@@ -413,3 +411,48 @@ def test_json_alone_writes_nothing(tmp_path):
     d = json.loads(p.stdout)
     assert d["samples"] == 2 and 0.0 <= d["probability_meeting_spec"] <= 1.0
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_plain_scenario_is_dispersed_relative_to_itself_and_held_to_its_own_run():
+    # issue 25: a scenario without [dispersions] was refused; the shipped campaign's absolute
+    # numbers (a 2 mm arm, 3e-4 % of pointing error) fit only the paper's vehicle
+    from pdav.analysis.robustness.default_campaign import MARGIN
+
+    data = {
+        "plant": {"mass": 0.05, "arm": 0.01},
+        "reference": {"hold": 0.05, "segments": [{"axis": [1, 0, 0], "angle_deg": 20, "duration": 0.1}]},
+        "implementation": {"sample_rate": 5000.0, "delay": 2e-5},
+        "actuator": {"torque_limit": [0.5, 0.5, 0.5]},
+        "campaign": {"samples": 6, "seed": 3},
+    }
+    with pytest.warns(UserWarning, match="pdav's default spreads relative to this vehicle"):
+        camp = parse_campaign(data, None, "plain.toml")
+    names = {d.parameter for d in camp.dispersions}
+    assert {"plant.inertia_moments", "plant.arm", "implementation.delay", "actuator.torque_limit"} <= names
+    assert "sensors.gyro_bias" not in names  # the scenario has no [sensors]
+    # the delay spreads to twice the scenario's, the arm by 20 % of itself (0.2 x 1 cm)
+    delay = next(d for d in camp.dispersions if d.parameter == "implementation.delay").distribution
+    assert (delay.low, delay.high) == (0.0, 4e-5)
+    # the specification: MARGIN times the nominal vehicle's own errors, by an independent run
+    nominal = evaluate_scenarios(
+        [camp.base],
+        duration=camp.duration,
+        steps_per_sample=camp.steps_per_sample,
+        specification=camp.specification,
+    )
+    spec = camp.specification
+    assert spec.max_pointing_error_deg == pytest.approx(
+        MARGIN * float(nominal.pointing_error_deg[0]), rel=1e-12
+    )
+    assert spec.max_spin_error == pytest.approx(MARGIN * float(nominal.spin_error[0]), rel=1e-12)
+    res = run_montecarlo(camp, None)
+    assert res.samples == 6 and res.passed.shape == (6,)
+    # the nominal vehicle itself passes its own specification, with the margin to spare
+    assert np.all(camp_ratio(nominal, spec) <= 1.0 / MARGIN + 1e-12)
+
+
+def camp_ratio(m, spec) -> np.ndarray:
+    """Each criterion's metric over its limit (below 1: met)."""
+    return np.array(
+        [m.pointing_error_deg[0] / spec.max_pointing_error_deg, m.spin_error[0] / spec.max_spin_error]
+    )

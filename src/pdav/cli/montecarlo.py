@@ -20,8 +20,9 @@ def montecarlo_command(
     scenario: Path | None = typer.Option(
         None,
         "--scenario",
-        help="Scenario or campaign TOML with dispersions and specification tables "
-        "(default: the campaign shipped with pdav, on the paper scenario).",
+        help="Campaign TOML with dispersions and specification tables, or a plain scenario "
+        "(drawn with pdav's default spreads relative to it; default: the campaign shipped with "
+        "pdav, on the paper scenario).",
     ),
     samples: int | None = typer.Option(
         None, "--samples", min=1, help="Samples to draw (default: the file's)."

@@ -218,15 +218,32 @@ def parse_campaign(data: dict[str, Any], base_dir: Path | None = None, name: str
         else:
             scen = {k: v for k, v in data.items() if k not in CAMPAIGN_SECTIONS}
         base = parse_scenario(scen)
-        if "dispersions" not in data and "specification" not in data:
-            raise ScenarioError(
-                "has no [dispersions] or [specification]: a scenario, not a campaign; add them "
-                "(docs/montecarlo.md) or run pdav montecarlo without --scenario"
+        plain = "dispersions" not in data and "specification" not in data
+        if plain:  # a plain scenario: pdav's spreads relative to it, held to its own run
+            import warnings
+
+            from pdav.analysis.robustness.default_campaign import (
+                MARGIN,
+                plain_dispersions,
+                plain_specification,
             )
-        dispersions = parse_dispersions(data.get("dispersions", {}))
-        if "specification" not in data:
-            raise ScenarioError("no [specification]: give the limits a run must meet (docs/montecarlo.md)")
-        spec = parse_specification(data["specification"])
+
+            dispersions = parse_dispersions(plain_dispersions(base))
+            T = base.reference.duration if settings.duration is None else settings.duration
+            spec = plain_specification(base, settings, T)
+            warnings.warn(
+                "the scenario has no [dispersions] or [specification]: drawn with pdav's default "
+                f"spreads relative to this vehicle, each draw held to {MARGIN:g} times the nominal run's "
+                "errors (docs/montecarlo.md)",
+                stacklevel=2,
+            )
+        else:
+            dispersions = parse_dispersions(data.get("dispersions", {}))
+            if "specification" not in data:
+                raise ScenarioError(
+                    "no [specification]: give the limits a run must meet (docs/montecarlo.md)"
+                )
+            spec = parse_specification(data["specification"])
         _check_dispersions(base, dispersions)
         if not dispersions and not (base.sensors is not None and base.sensors.noisy):
             raise ScenarioError(
@@ -234,7 +251,8 @@ def parse_campaign(data: dict[str, Any], base_dir: Path | None = None, name: str
             )
     except ScenarioError as e:
         raise ScenarioError(f"{name}: {e}") from None
-    camp = Campaign(base=base, dispersions=dispersions, specification=spec, settings=settings, source=name)
+    source = f"{name} (pdav's default dispersions)" if plain else name
+    camp = Campaign(base=base, dispersions=dispersions, specification=spec, settings=settings, source=source)
     try:
         _check_duration(camp)
         draw_sample(camp, 0)  # a distribution that only gives unphysical vehicles fails now
