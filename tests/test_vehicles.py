@@ -1,9 +1,8 @@
-"""Vehicles far from the paper's (issue 25): a small fast motor and a slow heavy head.
-
-The drone: a 12 g motor bell at 2500 rad/s with the paper's gains and a 20 kHz output
-rate; the radar: an 8 kg head at 60 rad/s with slow gains. What a new user met with them:
-`pdav sampling` refused the drone (its confirmation sized a 1000 s hold at the scenario's
-output rate), and `pdav margins` reported unconfirmed margins without a word.
+"""Vehicles far from the paper's (issue 25): the radar, an 8 kg head at 60 rad/s with slow
+gains. What a new user met with it: `pdav margins` reported unconfirmed margins without a
+word. (The fast motor whose 20 kHz output once sized a 1000 s confirmation run out of
+memory, and a slow head, go through every command and the report in
+tests/test_vehicle_motor.py and tests/test_vehicle_head.py.)
 """
 
 from __future__ import annotations
@@ -11,23 +10,6 @@ from __future__ import annotations
 import json
 
 from _cli import run_pdav
-
-DRONE = """
-[plant]
-inertia = [[2.0e-6, 0.0, 0.0], [0.0, 2.2e-6, 0.0], [0.0, 0.0, 3.5e-6]]
-inertia_about = "centre_of_mass"
-mass = 0.012
-arm = 0.008
-[reference]
-spin = 2500.0
-hold = 0.1
-segments = [{axis = [1, 0, 0], angle_deg = 30, duration = 0.2}]
-[integrator]
-step = 2.5e-6
-sample_rate = 20000.0
-[implementation]
-sample_rate = 8000.0
-"""
 
 RADAR = """
 [plant]
@@ -47,16 +29,6 @@ segments = [{axis = [1, 0, 0], angle_deg = 20, duration = 1.0}]
 step = 1e-4
 sample_rate = 1000.0
 """
-
-
-def test_sampling_runs_on_a_fast_motor_with_a_fast_output_rate(tmp_path):
-    f = tmp_path / "drone.toml"
-    f.write_text(DRONE)
-    r = run_pdav("sampling", "--scenario", str(f), "--json")
-    assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
-    assert d["stable"] and d["confirmed_below"] and d["confirmed_above"]
-    assert 1000.0 < d["critical_sample_rate_hz"] < 8000.0
 
 
 def test_margins_say_what_simulation_did_not_confirm(tmp_path):

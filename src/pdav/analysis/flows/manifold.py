@@ -432,7 +432,8 @@ def analyse(
     other = None
     extra = {}
     if which == "antipodal":
-        other = run(which, "true" if method == "paper" else "paper", n_points)
+        # the same scenario and horizon: start from the backward step the first study found
+        other = run(which, "true" if method == "paper" else "paper", n_points, start_h=abs(st.backward.h))
         if shoot > 0.0:
             true = st if method == "true" else other
             hh = abs(true.backward.h)

@@ -119,9 +119,12 @@ class UnresolvedFlowError(IntegrationError):
 
 
 #: a flow refused as unresolved at the default step is rerun with a step that turns it about
-#: this much per step (the LGVI's error in q at 0.05 rad per step is ~5e-3, docs/manifold.md),
-#: at most this many times
-RETRY_ANGLE, RETRIES = 0.05, 3
+#: this much per step, at most this many times. The LGVI is second order: measured on the
+#: paper's backward flows its error in q is 5e-3 at 0.04 rad per step and 8e-2 at 0.16
+#: (docs/manifold.md), so about 3e-2 at 0.1, for flows the figures show qualitatively (they
+#: wrap around the sphere); half the steps of 0.05, where a custom vehicle's report spent
+#: most of its time
+RETRY_ANGLE, RETRIES = 0.1, 3
 
 
 def resolved_flow(model: Scenario, R0: np.ndarray, w0: np.ndarray, duration: float, h: float, **kw) -> Flow:
@@ -266,6 +269,7 @@ def study(
     varsigma: float | None = None,
     sigma: complex = PAPER_SIGMA,
     max_samples: int = 2000,
+    start_h: float | None = None,
 ) -> Study:
     """Backward flow ``phi^{-t_max}`` of the sampled points, the forward check from its
     end points and the forward flow from the points themselves (both over ``t_forward``).
@@ -275,7 +279,9 @@ def study(
     0.05 s`` (long enough to settle at the desired equilibrium, whose slowest true exponent
     is ``-gamma``); each for the paper's gains, and for others scaled by the rate the window
     is about (:data:`WINDOW_RATES`, :mod:`pdav.model.time_scales`: a slow sensor head's
-    Fig. 3 window is 2.81 s). ``h`` defaults to the scenario step for RKMK4 and a quarter of it for
+    Fig. 3 window is 2.81 s). ``start_h``: with the default step, the step the backward
+    flow tries first where a study of the same scenario found the default too coarse.
+    ``h`` defaults to the scenario step for RKMK4 and a quarter of it for
     the LGVI (:data:`LGVI_STEP_DIVISOR`); a given ``h`` must be a positive step (s): the
     direction of each flow comes from its horizon, never from the sign of the step.
     """
@@ -321,8 +327,13 @@ def study(
         if t / h > MAX_STEPS:
             raise ParameterError(name, t, f"gives {t / h:.3g} steps of {h:g} s; the limit is {MAX_STEPS:.0e}")
     # a step the user gave is used as it is (and refused if unresolved); the default adapts
-    run = partial(flow if given_h else resolved_flow, sc, h=h, integrator=integrator, max_samples=max_samples)
-    back = run(pts.R, pts.w, -t_max)
-    fwd_b = run(back.R[:, -1], back.w[:, -1], t_forward)
-    fwd_s = run(pts.R, pts.w, t_forward)
+    run = partial(flow if given_h else resolved_flow, sc, integrator=integrator, max_samples=max_samples)
+
+    def shorter(x: float | None) -> float:  # a step found shorter than the default, else it
+        return x if not given_h and x is not None and x < 0.99 * h else h
+
+    back = run(pts.R, pts.w, -t_max, h=shorter(start_h))
+    # the forward check starts where the backward flow ended, turning as fast: at its step
+    fwd_b = run(back.R[:, -1], back.w[:, -1], t_forward, h=shorter(abs(back.h)))
+    fwd_s = run(pts.R, pts.w, t_forward, h=h)
     return Study(manifold_scenario(sc), pts, float(t_max), float(t_forward), back, fwd_b, fwd_s)

@@ -78,13 +78,20 @@ def measurement_window(eqs: list[Equilibrium]) -> SweepWindow:
 
     Starts after ``8 / gap`` (the next-slower mode has decayed by e^-8 relative), lasts
     ``3 / |rate|`` of the dominant mode; the step keeps ``|lambda| h <= 0.01`` for every
-    exponent and spin.
+    exponent and spin. Exponents closer than 1e-3 of the largest are one mode: with
+    ``Lambda/eta = gamma`` the two decay rates coincide up to rounding, and a "gap" of 1e-7
+    1/s had made a window of 8e7 s, which aborted the process allocating it.
     """
     t0, length, fastest = 0.0, 0.0, 0.0
     for eq in eqs:
         lam = true_linearization(eq).eigenvalues
-        adm = np.asarray(lam.real)
-        adm = np.unique(np.round(adm[np.abs(adm) > 1e-9 * np.max(np.abs(lam))], 6))
+        scale = float(np.max(np.abs(lam)))
+        real = np.unique(np.round(np.asarray(lam.real)[np.abs(lam.real) > 1e-9 * scale], 6))
+        adm = [float(real[0])]
+        for a in real[1:]:
+            if a - adm[-1] > 1e-3 * scale:
+                adm.append(float(a))
+        adm = np.asarray(adm)
         top = adm.max()
         rest = adm[adm < top]
         gap = top - rest.max() if rest.size else abs(top)
