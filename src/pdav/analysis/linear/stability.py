@@ -87,11 +87,11 @@ def measurement_window(eqs: list[Equilibrium]) -> SweepWindow:
         lam = true_linearization(eq).eigenvalues
         scale = float(np.max(np.abs(lam)))
         real = np.unique(np.round(np.asarray(lam.real)[np.abs(lam.real) > 1e-9 * scale], 6))
-        adm = [float(real[0])]
+        modes = [float(real[0])]
         for a in real[1:]:
-            if a - adm[-1] > 1e-3 * scale:
-                adm.append(float(a))
-        adm = np.asarray(adm)
+            if a - modes[-1] > 1e-3 * scale:
+                modes.append(float(a))
+        adm = np.asarray(modes)
         top = adm.max()
         rest = adm[adm < top]
         gap = top - rest.max() if rest.size else abs(top)
