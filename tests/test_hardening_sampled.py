@@ -20,7 +20,8 @@ import pytest
 from _cli import run_pdav
 from matplotlib.figure import Figure
 
-from pdav.analysis.robustness.design import max_search_rate, min_feasible_sample_rate
+from pdav.analysis.robustness.design import max_search_rate
+from pdav.analysis.robustness.gain_design import design_problem
 from pdav.analysis.sampled.critical import critical_sample_rate
 from pdav.analysis.sampled.implementing import implementing_pdav
 from pdav.analysis.sampled.sampled_map import exact_jacobian, loop_point
@@ -74,9 +75,13 @@ def test_no_boundary_where_no_rate_the_delay_allows_is_stable():
     assert _radius(sc, 4000.0) == pytest.approx(1.195, abs=1e-3)
     assert _radius(sc, max_modelled_rate(1e-3)) > 1.0
     assert math.isnan(critical_sample_rate(loop_point(sc)))
-    # the gain design's rate search stops there too, and says none
-    assert max_search_rate(sc, 4000.0) == pytest.approx(8000.0, rel=1e-8)
-    assert min_feasible_sample_rate(sc, DesignSpec(), 4000.0, False) is None
+    # the gain design's rate search stops there too: its problem at that rate is built with
+    # the real delay (the search used to double on to 16 kHz, where the delay was refused)
+    top = max_search_rate(sc, 4000.0)
+    assert top == pytest.approx(8000.0, rel=1e-8)
+    assert design_problem(sc, top, DesignSpec()).sample_rate == pytest.approx(top)
+    with pytest.raises(ParameterError, match="sample periods"):
+        design_problem(sc, 2.0 * top, DesignSpec())
 
 
 def test_an_unstable_loop_skips_what_only_a_stable_one_shows():

@@ -467,6 +467,11 @@ def remove_staging_folders() -> None:
     output folders it created and left empty (for signal handlers)."""
     for stage in list(_ACTIVE_STAGES):
         shutil.rmtree(stage, ignore_errors=True)
+    _ACTIVE_STAGES.clear()
+    # a stage made in the instant before the signal, not yet registered: this process holds
+    # each claimed folder's lock, so a staging folder of its pattern there is its own
+    for key in list(_CLAIMS):
+        _remove_stale_stages(key)
     for tmp in list(_ACTIVE_TEMPS):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
