@@ -21,6 +21,8 @@ settings.load_profile("pdav")
 #: to the workers in collection order, so these go first: a long file picked up last would
 #: leave the other core idle while it runs.
 LONGEST_FIRST = (
+    "test_vehicle_head.py",
+    "test_vehicle_motor.py",
     "test_report_browser.py",
     "test_sampling.py",
     "test_montecarlo.py",
