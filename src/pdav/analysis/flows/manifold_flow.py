@@ -316,7 +316,7 @@ def study(
     if not (math.isfinite(t_max) and t_max > 0.0):
         raise ParameterError("t_max", t_max, "must be a positive time in s")
     if t_forward is None:
-        t_forward = t_max + FORWARD_EXTRA * time_scale(sc.gains, WINDOW_RATES["forward"])  # type: ignore[arg-type]
+        t_forward = t_max + FORWARD_EXTRA * time_scale(sc.gains, WINDOW_RATES["forward"])
     if not (math.isfinite(t_forward) and t_forward > 0.0):
         raise ParameterError("t_forward", t_forward, "must be a positive time in s")
     integrator = integrator_name(integrator, INTEGRATORS)

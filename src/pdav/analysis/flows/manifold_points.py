@@ -20,7 +20,7 @@ from pdav.analysis.linear.linearize import frozen_eigen
 from pdav.errors import ParameterError
 from pdav.model.equilibria import Equilibrium, equilibrium
 from pdav.model.params import Reference, Scenario
-from pdav.model.time_scales import time_scale
+from pdav.model.time_scales import Rate, time_scale
 
 __all__ = [
     "PAPER_EPSILON",
@@ -63,7 +63,7 @@ FORWARD_EXTRA = 0.05
 #: grow through more time constants than the paper's (a sensor head with Lambda/eta close
 #: to gamma overflows in a window scaled by Lambda/eta alone); forward, the flows settle at
 #: the slowest one
-WINDOW_RATES = {"antipodal": "gamma", "desired": "every", "forward": "slowest"}
+WINDOW_RATES: dict[str, Rate] = {"antipodal": "gamma", "desired": "every", "forward": "slowest"}
 #: A flow "leaves" the saddle when eq:dmet to it rises above this again (the issue's choice).
 LEAVE_DISTANCE = 1e-3
 #: The LGVI is 2nd order: by default :func:`study` runs it at the scenario step / 4
@@ -84,7 +84,7 @@ def snapshot_times(sc: Scenario, which: str) -> tuple[float, ...]:
     window's rate, so the last one is :func:`pdav.analysis.flows.manifold.study`'s default
     horizon; the paper's own for its gains."""
     times = FIG3_TIMES if which == "antipodal" else FIG5_TIMES
-    k = time_scale(sc.gains, WINDOW_RATES[which])  # type: ignore[arg-type]
+    k = time_scale(sc.gains, WINDOW_RATES[which])
     return tuple(t * k for t in times)
 
 
