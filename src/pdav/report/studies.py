@@ -505,8 +505,8 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
         )
     atomic_write_text(out / "linearize.json", dumps_json({w: r.to_dict() for w, r in reps.items()}))
     sweep = stability_sweep_report(
-        sc, spins.tolist(), refine=False, progress=lambda k, n: _tick(progress, 2 + k, n_steps)
-    )
+        sc, spins.tolist(), refine=True, progress=lambda k, n: _tick(progress, 2 + k, n_steps)
+    )  # refined by Brent's method between grid spins: a few frozen eigenproblems, 0.2 s
     ds = sweep.dataset
     sweep_figure(ds, out / "stability_sweep.png")
     write_netcdf(ds, out / "stability_sweep.nc")
@@ -535,7 +535,7 @@ def linearize_study(sc: Scenario, out: Path, progress: Progress | None = None) -
             f"{_relative(spin, threshold)}; near that threshold the frozen Re lambda_1 is small); the "
             "nonlinear flow decays at -gamma at every spin.",
             (
-                "frozen critical spin on the grid "
+                "frozen critical spin (Brent's method between the grid spins) "
                 + ", ".join(f"{c:.4f}" for c in sweep.critical_spins)
                 + " rad/s"
                 if sweep.critical_spins
