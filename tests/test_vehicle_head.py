@@ -77,3 +77,20 @@ def test_equal_decay_rates_are_one_mode_in_the_stability_window():
     for which in ("desired", "antipodal"):
         w = measurement_window([equilibrium(sc, which)])
         assert 0.0 < w.t_start < w.t_end < 1.0  # a few time constants 1/40 s, not 8e7 s
+
+
+def test_a_frozen_crossing_on_a_grid_spin_is_refined():
+    # this head's spin is its frozen threshold, sqrt(gamma Lambda/eta) = sqrt(40 * 40) = 40
+    # rad/s, a spin of the report's grid: the refinement's bracket ended on the zero and
+    # brentq refused it ("f(a) and f(b) must have different signs"), failing the report
+    import dataclasses
+
+    import numpy as np
+
+    from pdav.analysis.summaries import stability_sweep_report
+    from pdav.io.scenario import paper_scenario
+    from pdav.model.params import Gains
+
+    sc = dataclasses.replace(paper_scenario(), gains=Gains(Lambda=1600.0, eta=40.0, gamma=40.0))
+    (crit,) = stability_sweep_report(sc, np.linspace(8.0, 80.0, 10).tolist()).critical_spins
+    assert crit == pytest.approx(40.0, rel=1e-9)

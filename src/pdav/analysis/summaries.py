@@ -84,7 +84,17 @@ def stability_sweep_report(
             crit.append(float(c))
             continue
         k = int(np.searchsorted(w, c))
-        crit.append(refine_critical_spin(sc, float(w[max(k - 1, 0)]), float(w[min(k, w.size - 1)])))
+        # the grid spins around the crossing; where it falls on a grid spin (the frozen max
+        # real part there is 0 up to rounding: a spin equal to sqrt(gamma Lambda/eta)) the
+        # neighbours on both sides bracket it; else the interpolated crossing stands
+        for lo, hi in ((k - 1, k), (k - 1, k + 1)):
+            try:
+                crit.append(refine_critical_spin(sc, float(w[max(lo, 0)]), float(w[min(hi, w.size - 1)])))
+                break
+            except ValueError:  # no sign change in this bracket
+                continue
+        else:
+            crit.append(float(c))
     false = [float(x) for x in w[ds["frozen_false_instability"].sel(equilibrium="desired").values]]
     return StabilitySweepReport(ds, tuple(crit), tuple(false), tuple(sweep_table(ds)))
 
