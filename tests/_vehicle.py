@@ -12,6 +12,7 @@ import io
 import json
 import os
 import re
+import signal
 from pathlib import Path
 
 from pdav.cli import main
@@ -32,11 +33,17 @@ def pdav(*args: str) -> tuple[int, str, str]:
     """``pdav ARGS`` in this process: ``(exit code, stdout, stderr)``."""
     out, err = io.StringIO(), io.StringIO()
     code = 0
+    # main() installs pdav's SIGINT/SIGTERM handlers (they exit the process): put the test
+    # worker's own back afterwards
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
             main(list(args))
         except SystemExit as e:
             code = e.code if isinstance(e.code, int) else 1
+        finally:
+            for s, h in saved.items():
+                signal.signal(s, h)
     return code, out.getvalue(), err.getvalue()
 
 
