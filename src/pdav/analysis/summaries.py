@@ -70,7 +70,7 @@ def stability_sweep_report(
     """:func:`pdav.analysis.linear.stability.stability_sweep` with the frozen critical spins,
     refined by bisection between grid points when ``refine``."""
     from pdav.analysis.linear.stability import (
-        critical_spins,
+        critical_brackets,
         refine_critical_spin,
         stability_sweep,
         sweep_table,
@@ -78,23 +78,11 @@ def stability_sweep_report(
 
     ds = stability_sweep(sc, np.asarray(spins, dtype=float), with_floquet=with_floquet, progress=progress)
     w = ds["omega_d"].values
-    crit = []
-    for c in critical_spins(ds):
-        if not refine:
-            crit.append(float(c))
-            continue
-        k = int(np.searchsorted(w, c))
-        # the grid spins around the crossing; where it falls on a grid spin (the frozen max
-        # real part there is 0 up to rounding: a spin equal to sqrt(gamma Lambda/eta)) the
-        # neighbours on both sides bracket it; else the interpolated crossing stands
-        for lo, hi in ((k - 1, k), (k - 1, k + 1)):
-            try:
-                crit.append(refine_critical_spin(sc, float(w[max(lo, 0)]), float(w[min(hi, w.size - 1)])))
-                break
-            except ValueError:  # no sign change in this bracket
-                continue
-        else:
-            crit.append(float(c))
+    # the bracket holds a strict change of sign of the same function brentq evaluates; a
+    # grid spin that is itself the zero (a spin equal to sqrt(gamma Lambda/eta)) stands
+    crit = [
+        refine_critical_spin(sc, lo, hi) if refine and lo < hi else c for lo, hi, c in critical_brackets(ds)
+    ]
     false = [float(x) for x in w[ds["frozen_false_instability"].sel(equilibrium="desired").values]]
     return StabilitySweepReport(ds, tuple(crit), tuple(false), tuple(sweep_table(ds)))
 

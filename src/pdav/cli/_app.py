@@ -25,7 +25,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from pdav.io.scenario import load_scenario
+from pdav.io.scenario import ScenarioSource, read_scenario
 from pdav.model.params import Scenario
 
 ForceOption = typer.Option(
@@ -113,23 +113,25 @@ def get_scenario(path: Path | None) -> Scenario:
     """The scenario file (default: the paper's), with its hardware warnings raised loudly
     (a gyro range below the spin: :func:`pdav.model.implementation.implementation_warnings`);
     the CLI prints each as one line when the command ends."""
-    sc = load_scenario(path)
+    return get_scenario_and_source(path)[0]
+
+
+def get_scenario_and_source(path: Path | None) -> tuple[Scenario, ScenarioSource]:
+    """:func:`get_scenario` and where the scenario's values came from, the file read once."""
+    sc, source = read_scenario(path)
     warn_hardware(sc)
-    if path is not None:
+    missing = source.defaulted_physical()
+    if missing:
         import warnings
 
-        from pdav.io.scenario import defaulted_physical, scenario_data
-
-        missing = defaulted_physical(scenario_data(path)[0])
-        if missing:
-            unit = {"mass": "kg", "arm": "m"}
-            given = ", ".join(f"{k} = {getattr(sc.plant, k):g} {unit[k]}" for k in missing)
-            warnings.warn(
-                f"[plant] gives no {' or '.join(missing)}: the paper scenario's {given} "
-                f"{'is' if len(missing) == 1 else 'are'} used, and the gravity torque depends on them",
-                stacklevel=2,
-            )
-    return sc
+        unit = {"mass": "kg", "arm": "m"}
+        given = ", ".join(f"{k} = {getattr(sc.plant, k):g} {unit[k]}" for k in missing)
+        warnings.warn(
+            f"[plant] gives no {' or '.join(missing)}: the paper scenario's {given} "
+            f"{'is' if len(missing) == 1 else 'are'} used, and the gravity torque depends on them",
+            stacklevel=3,
+        )
+    return sc, source
 
 
 def warn_hardware(sc: Scenario) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from pdav.cli._app import ScenarioOption, app, check_out, get_scenario, progress_bar, warn_hardware
+from pdav.cli._app import ScenarioOption, app, check_out, get_scenario_and_source, progress_bar, warn_hardware
 from pdav.io.scenario import scenario_source
 
 __all__ = ["reproduce_command"]
@@ -36,8 +36,9 @@ def reproduce_command(
         warn_hardware(sc)
         studies = studies_for(sc)
         studies["montecarlo"] = campaign_study(camp, str(scenario))
+        source = scenario_source(scenario)
     else:
-        sc = get_scenario(scenario)
+        sc, source = get_scenario_and_source(scenario)
         studies = studies_for(sc)
     console = Console(stderr=True)
     # one bar for the whole reproduction, in percent of the expected work: each study
@@ -87,7 +88,7 @@ def reproduce_command(
             use_cache=not no_cache,
             workers=workers,
             weights=w,
-            source=scenario_source(scenario),
+            source=source,
         )
     from pdav.io.output import display_path
 

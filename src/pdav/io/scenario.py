@@ -60,7 +60,7 @@ __all__ = [
     "scenario_digest",
     "scenario_data",
     "scenario_toml",
-    "defaulted_physical",
+    "read_scenario",
     "ScenarioSource",
     "scenario_source",
     "parse_toml",
@@ -197,15 +197,24 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Read a scenario file; ``None`` gives the embedded paper scenario."""
+    return read_scenario(path)[0]
+
+
+def read_scenario(path: str | Path | None = None) -> tuple[Scenario, ScenarioSource]:
+    """The scenario of a file and where its values came from (:class:`ScenarioSource`),
+    the file read once; ``None``: the embedded paper scenario."""
     if path is not None and not isinstance(path, (str, Path)):
         raise ScenarioError(
             f"load_scenario takes a file path (str or Path) or None, not {type(path).__name__}"
         )
     data, name = scenario_data(path)
     try:
-        return parse_scenario(data)
+        sc = parse_scenario(data)
     except ScenarioError as e:
         raise ScenarioError(f"{name}: {e}") from None
+    if path is None:
+        return sc, ScenarioSource("paper.toml (embedded in pdav)")
+    return sc, ScenarioSource(name, {k: frozenset(v) for k, v in data.items() if isinstance(v, dict)})
 
 
 #: the largest input file pdav reads (bytes): a scenario or a sweep spec is a few kB
@@ -290,23 +299,17 @@ class ScenarioSource:
         """Whether ``[section] key`` is not in the file (a default fills it)."""
         return self.given is not None and key not in self.given.get(section, frozenset())
 
+    def defaulted_physical(self) -> tuple[str, ...]:
+        """The :data:`PHYSICAL_KEYS` the file's own ``[plant]`` leaves to the paper's defaults
+        (none when it has no ``[plant]``: then the body is the paper's whole)."""
+        if self.given is None or "plant" not in self.given:
+            return ()
+        return tuple(k for k in PHYSICAL_KEYS if self.defaulted("plant", k))
+
 
 def scenario_source(path: str | Path | None) -> ScenarioSource:
     """The :class:`ScenarioSource` of a scenario file (``None``: the embedded paper's)."""
-    if path is None:
-        return ScenarioSource("paper.toml (embedded in pdav)")
-    data, name = scenario_data(path)
-    given = {k: frozenset(v) for k, v in data.items() if isinstance(v, dict)}
-    return ScenarioSource(name, given)
-
-
-def defaulted_physical(data: dict[str, Any]) -> tuple[str, ...]:
-    """The :data:`PHYSICAL_KEYS` a scenario's own ``[plant]`` leaves to the paper's defaults
-    (none when it has no ``[plant]``: then the body is the paper's whole)."""
-    plant = data.get("plant")
-    if not isinstance(plant, dict):
-        return ()
-    return tuple(k for k in PHYSICAL_KEYS if k not in plant)
+    return read_scenario(path)[1]
 
 
 def paper_scenario() -> Scenario:

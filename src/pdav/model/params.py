@@ -617,25 +617,27 @@ def check_hardware_sections(sc: Scenario) -> None:
             raise ParameterError(
                 f"[{name}]", "given", "needs an [implementation] section with sample_rate (the sampled loop)"
             )
+    if impl is None:
+        return
+    T = sc.reference.duration
     # a reference of no duration is the constant one of the flows and linearizations (no
     # sampled run of it is made): the rule is for manoeuvres
-    if impl is not None and 0.0 < sc.reference.duration < impl.period:
+    if 0.0 < T < impl.period:
         raise ParameterError(
             "[implementation] sample_rate",
             impl.sample_rate,
-            f"gives no sample within the {sc.reference.duration:g} s manoeuvre (one every "
-            f"{impl.period:.3g} s); raise it above {1.0 / sc.reference.duration:.3g} Hz",
+            f"gives no sample within the {T:g} s manoeuvre (one every "
+            f"{impl.period:.3g} s); raise it above {1.0 / T:.3g} Hz",
         )
-    if impl is not None:  # a sampled run keeps every sample: refused before allocating
-        samples = sc.reference.duration * impl.sample_rate
-        limit = min(memory_limit_bytes() // BYTES_PER_SAMPLE, MAX_STEPS)
-        if samples > limit:
-            raise ParameterError(
-                "[implementation] sample_rate",
-                impl.sample_rate,
-                f"gives {samples:.3g} samples over the {sc.reference.duration:g} s manoeuvre; the most a "
-                f"run keeps on this machine is {limit:.3g}",
-            )
+    samples = T * impl.sample_rate  # a sampled run keeps every sample: refused before allocating
+    limit = min(memory_limit_bytes() // BYTES_PER_SAMPLE, MAX_STEPS)
+    if samples > limit:
+        raise ParameterError(
+            "[implementation] sample_rate",
+            impl.sample_rate,
+            f"gives {samples:.3g} samples over the {T:g} s manoeuvre; the most a run keeps on this "
+            f"machine is {limit:.3g}",
+        )
 
 
 #: the scenario's hardware sections: absent (None) means the ideal continuous loop

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pdav.io.output import atomic_write_text, dumps_json, write_netcdf
+from pdav.model.implementation import MAX_DELAY_PERIODS
 from pdav.model.params import Scenario
 from pdav.report.model import Finding, Row, Section
 from pdav.report.scenario_text import Commands, eq
@@ -30,7 +31,7 @@ def _us(s: float) -> str:
 #: where the critical-rate scan looks (pdav.analysis.sampled.critical.critical_sample_rate)
 _SCAN_WORDS = (
     "scanned down from 50 times the fastest closed-loop rate, and no higher than the rate at which "
-    "the delay is 8 sample periods (the delay is held in seconds, never shortened)"
+    f"the delay is {MAX_DELAY_PERIODS} sample periods (the delay is held in seconds, never shortened)"
 )
 
 
@@ -95,11 +96,10 @@ def _float_rows(sc: Scenario, cmd, run=None) -> list[Row]:
 def _basin_and_noise(tb, ne, peak: float | None, least: float | None, cmd) -> tuple[list[Row], str, Finding]:
     """The rows of the torque-limited basin and of the gyro noise, the basin's command, and
     its finding."""
-    rows: list[Row] = []
     x, f = tb.limit_scale, tb.fraction_converged
     full = x[f >= tb.fraction_free]
     k_peak = None if peak is None else int(np.argmin(np.abs(np.log(x / peak))))
-    rows += [
+    rows = [
         Row(
             f"basin: peak demand from {tb.points.shape[0]} initial attitudes (largest axis)",
             "",

@@ -37,6 +37,7 @@ __all__ = [
     "stability_sweep",
     "sweep_table",
     "critical_spins",
+    "critical_brackets",
     "refine_critical_spin",
     "SweepWindow",
     "frozen_threshold",
@@ -249,15 +250,25 @@ def stability_sweep(
     return ds
 
 
-def critical_spins(ds: xr.Dataset, which: str = "desired") -> list[float]:
-    """Spins (rad/s) where the frozen max real part changes sign (linear interpolation)."""
+def critical_brackets(ds: xr.Dataset, which: str = "desired") -> list[tuple[float, float, float]]:
+    """``(lo, hi, spin)`` (rad/s) for each change of sign of the frozen max real part: the
+    grid spins around it (a strict change between them, or ``lo = hi`` where the grid spin
+    itself is the zero) and its linear interpolation."""
     w = ds["omega_d"].values
     f = ds["frozen_max_re"].sel(equilibrium=which).values
     out = []
     for k in range(w.size - 1):
-        if f[k] == 0.0 or f[k] * f[k + 1] < 0.0:
-            out.append(float(w[k] - f[k] * (w[k + 1] - w[k]) / (f[k + 1] - f[k])))
+        if f[k] == 0.0:
+            out.append((float(w[k]), float(w[k]), float(w[k])))
+        elif f[k] * f[k + 1] < 0.0:
+            c = float(w[k] - f[k] * (w[k + 1] - w[k]) / (f[k + 1] - f[k]))
+            out.append((float(w[k]), float(w[k + 1]), c))
     return out
+
+
+def critical_spins(ds: xr.Dataset, which: str = "desired") -> list[float]:
+    """Spins (rad/s) where the frozen max real part changes sign (linear interpolation)."""
+    return [c for _, _, c in critical_brackets(ds, which)]
 
 
 def refine_critical_spin(scenario: Scenario, lo: float, hi: float, which: str = "desired") -> float:

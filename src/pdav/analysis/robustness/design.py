@@ -233,8 +233,8 @@ def design(
     feasible = sigma > 0.0
     fmin = min_feasible_sample_rate(sc, spec, prob.sample_rate, feasible, progress=tick)
     # sigma against the sample rate, for both sets of gains
-    top = min(prob.sample_rate * 4, max_search_rate(sc, prob.sample_rate))
-    rates = np.geomspace(prob.sample_rate / 4, top, 9)
+    search_top = max_search_rate(sc, prob.sample_rate)
+    rates = np.geomspace(prob.sample_rate / 4, min(prob.sample_rate * 4, search_top), 9)
     sd, ss = np.empty(len(rates)), np.empty(len(rates))
     for i, f in enumerate(rates):
         pr = design_problem(sc, float(f), spec)
@@ -252,7 +252,7 @@ def design(
         scenario_decay_rate=s_sigma if s_sigma > 0 else None,
         scenario_worst_case=s_worst,
         min_feasible_sample_rate_hz=fmin,
-        max_searched_rate_hz=max_search_rate(sc, prob.sample_rate),
+        max_searched_rate_hz=search_top,
         sample_rate_hz=prob.sample_rate,
         delay_s=impl.delay,
         bandwidth_hz=None if sc.actuator is None else sc.actuator.bandwidth_hz,
