@@ -25,6 +25,7 @@ SOURCES = (
     ("KernelBackend", "pdav.integrate.kernel_source"),
     ("LgviBackend", "pdav.integrate.lgvi_source"),
     ("BatchBackend", "pdav.integrate.batch_source"),
+    ("LanesBackend", "pdav.integrate.lanes_source"),
     ("SampledBackend", "pdav.integrate.sampled_source"),
 )
 

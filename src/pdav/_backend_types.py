@@ -9,7 +9,15 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-__all__ = ["ModelBackend", "So3Backend", "KernelBackend", "LgviBackend", "BatchBackend", "SampledBackend"]
+__all__ = [
+    "ModelBackend",
+    "So3Backend",
+    "KernelBackend",
+    "LgviBackend",
+    "BatchBackend",
+    "LanesBackend",
+    "SampledBackend",
+]
 
 
 class ModelBackend(Protocol):
@@ -156,8 +164,10 @@ class So3Backend(Protocol):
 class KernelBackend(Protocol):
     """A backend built from :mod:`pdav.integrate.kernel_source`."""
 
+    def rkmk4_increment(self, t: Any, R: Any, w: Any, h: Any, args: Any) -> Any: ...
     def rkmk4_step(self, t: Any, R: Any, w: Any, h: Any, args: Any) -> Any: ...
     def rkmk4_flow_step(self, t: Any, R: Any, w: Any, h: Any, args: Any) -> Any: ...
+    def rkmk4_lane_step(self, t: Any, R: Any, w: Any, h: Any, args: Any) -> Any: ...
     def aux_of(self, t: Any, R: Any, w: Any, args: Any) -> Any: ...
     def run_chunk(
         self,
@@ -173,9 +183,13 @@ class KernelBackend(Protocol):
     def flow_load(self, ired: Any, fred: Any, b: Any) -> Any: ...
     def flow_reduce(self, red: Any, i: Any, w: Any, aux: Any, res: Any, tol: Any) -> Any: ...
     def flow_save(self, ired: Any, fred: Any, b: Any, red: Any) -> Any: ...
+    def flow_lane_load(self, X: Any, i: Any) -> Any: ...
+    def flow_lane_save(self, X: Any, i: Any, red: Any) -> Any: ...
     def saddle_load(self, ired: Any, fred: Any, b: Any) -> Any: ...
     def saddle_reduce(self, red: Any, i: Any, w: Any, aux: Any, res: Any, thr: Any) -> Any: ...
     def saddle_save(self, ired: Any, fred: Any, b: Any, red: Any) -> Any: ...
+    def saddle_lane_load(self, X: Any, i: Any) -> Any: ...
+    def saddle_lane_save(self, X: Any, i: Any, red: Any) -> Any: ...
     def store_none(self, S: Any, b: Any, k: Any, R: Any, w: Any, aux: Any) -> Any: ...
     def store_state(self, S: Any, b: Any, k: Any, R: Any, w: Any, aux: Any) -> Any: ...
 
@@ -224,6 +238,38 @@ class BatchBackend(Protocol):
         par: Any,
         ired: Any,
         fred: Any,
+        S: Any,
+        save_every: Any,
+        aux_end: Any,
+    ) -> Any: ...
+
+
+class LanesBackend(Protocol):
+    """A backend built from :mod:`pdav.integrate.lanes_source`."""
+
+    def lane_state(self, X: Any, b: Any) -> Any: ...
+    def lanes_chunk(
+        self,
+        X: Any,
+        n_traj: Any,
+        t0: Any,
+        i0: Any,
+        n_steps: Any,
+        h: Any,
+        args: Any,
+        par: Any,
+        S: Any,
+        save_every: Any,
+    ) -> Any: ...
+    def lanes_final(
+        self,
+        X: Any,
+        n_traj: Any,
+        t0: Any,
+        i_end: Any,
+        h: Any,
+        args: Any,
+        par: Any,
         S: Any,
         save_every: Any,
         aux_end: Any,

@@ -107,6 +107,10 @@ class FlowSettings:
             registers; ``rkmk4`` and ``lgvi``), ``"jax"`` (vmapped ``lax.scan``: autodiff,
             GPUs) or ``"auto"`` (Numba for the methods it has, JAX otherwise). Same numbers
             to rounding.
+        lanes: the Numba engine's RKMK4 runs many trajectories side by side in SIMD lanes
+            (:mod:`pdav.integrate.lanes_source`; ``False``: one after another, the loop of
+            :mod:`pdav.integrate.batch_source`, as before issue 26). Same numbers to
+            rounding; the LGVI always runs one after another.
     """
 
     horizon: float = 0.1
@@ -118,6 +122,7 @@ class FlowSettings:
     unroll: int = 1
     t0: float = 0.0
     engine: str = "auto"
+    lanes: bool = True
 
     def __post_init__(self) -> None:
         for name in ("horizon", "step", "tol", "saddle_radius"):
@@ -136,6 +141,8 @@ class FlowSettings:
             )
         if self.n_steps < 1:
             raise ParameterError("horizon", self.horizon, f"must be at least one step ({self.step} s)")
+        if not isinstance(self.lanes, bool):
+            raise ParameterError("lanes", self.lanes, "must be True or False")
         if self.engine not in ENGINES:
             raise ParameterError("engine", self.engine, f"must be one of {list(ENGINES)}")
         if self.engine == "numba" and self.method not in NUMBA_METHODS:
@@ -406,6 +413,7 @@ def _chunk_task(
             pack_scenario(model) if isinstance(model, Scenario) else pack(model),
             integrator=s.method,
             stop=stop,
+            lanes=s.lanes,
         )
         return [np.asarray(x) for x in out]
     import pdav._jax  # noqa: F401  (float64 before any JAX use)

@@ -28,23 +28,26 @@ import functools
 import math
 import sys
 import types
+from collections.abc import Callable
 from typing import cast
 
 import numba as nb
 import numpy as np
 
-from pdav._backend_types import BatchBackend, KernelBackend, LgviBackend, ModelBackend
+from pdav._backend_types import BatchBackend, KernelBackend, LanesBackend, LgviBackend, ModelBackend
 from pdav._rebind import build_backend, source_digest
-from pdav.integrate import batch_source, kernel_source, lgvi_source
+from pdav.integrate import batch_source, kernel_source, lanes_source, lgvi_source
 from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
-from pdav.model.backends import NUMBA_INLINE, numba_backend, numba_options, numba_primitives
+from pdav.model.backends import NUMBA_INLINE, compiled_selects, numba_backend, numba_options, numba_primitives
 
 __all__ = [
     "pack",
     "run_chunk",
     "tracking_kernels",
     "batch_kernels",
+    "lane_primitives",
+    "lane_kernels",
     "lgvi_kernels",
     "flow_run",
     "threaded_flow_run",
@@ -88,8 +91,9 @@ def _max6(a, x):
 #: reductions run once per step; see pdav.model.backends.NUMBA_INLINE for why).
 _INLINE = frozenset(
     {
-        "rkmk4_step", "rkmk4_flow_step", "flow_load", "flow_reduce", "flow_save",
-        "saddle_load", "saddle_reduce", "saddle_save",
+        "rkmk4_increment", "rkmk4_step", "rkmk4_flow_step", "rkmk4_lane_step",
+        "flow_load", "flow_reduce", "flow_save", "flow_lane_load", "flow_lane_save",
+        "saddle_load", "saddle_reduce", "saddle_save", "saddle_lane_load", "saddle_lane_save",
         "solve3", "unit", "rotation_map", "rotation_jacobian_column", "rotation_jacobian",
         "solve_rotation", "torque_jacobian_column", "torque_jacobian", "lgvi_flow_step",
         "times_expm",
@@ -105,7 +109,8 @@ def _compile(f):
 def _digest() -> str:
     # every text that reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
-        *backends.model_modules(), kernel_source, lgvi_source, batch_source, sys.modules[__name__],
+        *backends.model_modules(), kernel_source, lgvi_source, batch_source, lanes_source,
+        sys.modules[__name__],
     )  # fmt: skip
 
 
@@ -235,33 +240,96 @@ def _identity_same_flow_field(t, R, w, args):
 
 
 @functools.cache
-def _identity_build(flags: frozenset, prefix: str, same_model: bool = False) -> KernelBackend:
-    """:mod:`pdav.integrate.kernel_source` over :func:`_identity_flow_field` (or, with
-    ``same_model``, :func:`_identity_same_flow_field`), the model source and the steps
-    compiled with fastmath ``flags`` (the reductions without)."""
-    opts = numba_options(fastmath=set(flags))
+def lane_primitives() -> dict:
+    """The primitives of the lanes' model (:mod:`pdav.integrate.lanes_source`): ``select``,
+    ``fmin`` and ``fmax`` inlined (a call stops LLVM's loop vectorizer), and ``branch``
+    taking its first side, the common case the source puts there (Rodrigues' polynomial, the
+    only ``branch`` of the source): the lanes' loop checks the step's largest squared angle
+    and redoes the steps beyond the polynomial's interval by the exact step."""
+    jit_inline = nb.njit(**numba_options(inline="always"))
+
+    @jit_inline
+    def branch(c, f, g, x):
+        return f(x)
+
+    return {**numba_primitives(), **compiled_selects(jit_inline), "branch": branch}
+
+
+def _compilers(flags: frozenset) -> Callable[[Callable], Callable]:
+    """How a build compiles each source function: with fastmath ``flags`` (the reductions
+    and stores, :data:`_STRICT`, without). The lanes need no more inlining than the other
+    builds: LLVM inlines the small functions itself before it vectorizes (a call left in
+    the loop would stop it), and inlining everything at Numba's level took 4x as long to
+    compile for the same code."""
+    opts = numba_options(fastmath=set(flags)) if flags else numba_options()
     jit, jit_inline = nb.njit(**opts), nb.njit(**opts, inline="always")
 
-    def compile_fast(f):
+    def compile_fn(f):
         if f.__name__ in _STRICT:
             return _compile(f)
         return jit_inline(f) if f.__name__ in _INLINE | NUMBA_INLINE else jit(f)
 
-    tag = "".join(sorted(x[:2] for x in flags))
-    named = f"nbf{tag}_{_digest()}_"
-    model = cast(ModelBackend, build_backend(equations, numba_primitives(), compile_fast, prefix=named))
+    return compile_fn
+
+
+@functools.cache
+def _model_build(flags: frozenset, lanes: bool) -> ModelBackend:
+    """The model source compiled with fastmath ``flags``, for the lanes or not."""
+    if not flags and not lanes:
+        return _NB
+    prims = lane_primitives() if lanes else numba_primitives()
+    tag = "".join(sorted(x[:2] for x in flags)) + ("L" if lanes else "")
+    return cast(
+        ModelBackend, build_backend(equations, prims, _compilers(flags), prefix=f"nbf{tag}_{_digest()}_")
+    )
+
+
+def _rebound(src, name: str, compile_fn, **names):
+    """The module function ``src`` (or a compiled one's Python function) with ``names``
+    rebound in its globals, compiled."""
+    src = getattr(src, "py_func", src)
+    g = dict(globals(), **names)
+    f = types.FunctionType(src.__code__, g, src.__name__, src.__defaults__, src.__closure__)
+    f.__qualname__ = name
+    return compile_fn(f)
+
+
+def _lane_field(held: bool, model: ModelBackend, prefix: str):
+    """:func:`_flow_field` (or :func:`_held_flow_field`) over the lanes' ``model``."""
+    inline = nb.njit(**numba_options(inline="always"))
+    flow_at = _rebound(
+        _flow_at, f"{prefix}_flow_at", inline,
+        _closed_loop_at=model.closed_loop_at, _flow_distances=model.flow_distances,
+    )  # fmt: skip
+    src = _held_flow_field if held else _flow_field
+    return _rebound(src, f"{prefix}{src.__name__}", inline, _flow_at=flow_at, _reference=model.reference)
+
+
+@functools.cache
+def _identity_build(
+    flags: frozenset, prefix: str, same_model: bool = False, lanes: bool = False
+) -> KernelBackend:
+    """:mod:`pdav.integrate.kernel_source` over :func:`_identity_flow_field` (or, with
+    ``same_model``, :func:`_identity_same_flow_field`), the model source and the steps
+    compiled with fastmath ``flags`` (the reductions without); ``lanes``: over the lanes'
+    model, everything inlined."""
+    compile_fn = _compilers(flags)
+    jit_inline = nb.njit(**numba_options(fastmath=set(flags)), inline="always")
+    model = _model_build(flags, lanes)
+    tag = "".join(sorted(x[:2] for x in flags)) + ("L" if lanes else "")
     field = None
     for src in (_identity_flow_field, _identity_same_flow_field)[: 1 + same_model]:
-        g = dict(globals(), closed_loop_at=model.closed_loop_at, flow_distances=model.flow_distances)
-        g["identity_field"] = field  # the same-model field calls the first
-        f = types.FunctionType(src.__code__, g, src.__name__, src.__defaults__, src.__closure__)
-        f.__qualname__ = f"{prefix}{tag}_{_digest()}{src.__name__}"
-        field = jit_inline(f)
+        field = _rebound(
+            src, f"{prefix}{tag}_{_digest()}{src.__name__}", jit_inline,
+            closed_loop_at=model.closed_loop_at, flow_distances=model.flow_distances, identity_field=field,
+        )  # fmt: skip
+    return _kernel_build(model, field, compile_fn, f"{prefix}{tag}_{_digest()}_")
+
+
+def _kernel_build(model: ModelBackend, field, compile_fn, prefix: str) -> KernelBackend:
     prims = {n: getattr(model, n) for n in equations.__all__ if n in vars(kernel_source)}
-    prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=6)
-    return cast(
-        KernelBackend, build_backend(kernel_source, prims, compile_fast, prefix=f"{prefix}{tag}_{_digest()}_")
-    )
+    prims.update(field=field, diag_zero=_zero6, diag_max=_max6, N_DIAG=6, LANE_STRIDE=lanes_source.BLOCK)
+    return cast(KernelBackend, build_backend(kernel_source, prims, compile_fn, prefix=prefix))
 
 
 #: The reductions of the batched loop: name -> (initial int row, initial float row, what
@@ -272,6 +340,15 @@ REDUCTIONS = {
     "saddle": ((-1, -1, -1, -1), (math.inf, 0.0, 0.0)),
 }
 INTEGRATORS = ("rkmk4", "lgvi")
+
+
+def _rkmk4_kernels(held: bool, reduction: str, identity: bool, same_model: bool) -> KernelBackend:
+    """The RKMK4 kernels of :func:`batch_kernels`' build (its step, ``aux_of``, reductions)."""
+    tag = f"{('is' if same_model else 'i') if identity else 'h' if held else ''}rkmk4_{reduction}_"
+    if identity:  # the flags in the name too: Numba's cache key is the name, not the options
+        tag += "".join(sorted(x[:2] for x in IDENTITY_FASTMATH[reduction])) + "_"
+        return _identity_build(IDENTITY_FASTMATH[reduction], "b" + tag, same_model)
+    return _build(_held_flow_field if held else _flow_field, 6, "b" + tag)
 
 
 @functools.cache
@@ -291,12 +368,8 @@ def batch_kernels(
     if integrator not in INTEGRATORS or reduction not in REDUCTIONS or (identity and integrator != "rkmk4"):
         raise ValueError(f"no batched build for {integrator!r}, {reduction!r}, identity={identity}")
     tag = f"{('is' if same_model else 'i') if identity else 'h' if held else ''}{integrator}_{reduction}_"
-    if identity:  # the flags in the name too: Numba's cache key is the name, not the options
-        tag += "".join(sorted(x[:2] for x in IDENTITY_FASTMATH[reduction])) + "_"
-        ks = _identity_build(IDENTITY_FASTMATH[reduction], "b" + tag, same_model)
-        step = ks.rkmk4_flow_step
-    elif integrator == "rkmk4":
-        ks = _build(_held_flow_field if held else _flow_field, 6, "b" + tag)
+    if integrator == "rkmk4":
+        ks = _rkmk4_kernels(held, reduction, identity, same_model)
         step = ks.rkmk4_flow_step
     else:
         torque = _held_flow_torque if held else _flow_torque
@@ -313,6 +386,46 @@ def batch_kernels(
         "prange": range,  # threads run chunks side by side: no nested parallelism
     }
     return cast(BatchBackend, build_backend(batch_source, prims, _compile, prefix=f"B{tag}{_digest()}_"))
+
+
+#: Rows of a reduction in the lanes' array, in the order of its tuple, and where each goes
+#: in the integer and float rows :func:`flow_run` returns: ``(kind, column)``.
+LANE_ROWS = {
+    "flow": (("i", 0), ("i", 1), ("f", 0), ("i", 2), ("f", 1)),
+    "saddle": (("f", 0), ("i", 0), ("i", 1), ("i", 2), ("i", 3), ("f", 1), ("f", 2)),
+}
+
+
+@functools.cache
+def lane_kernels(
+    held: bool = False, reduction: str = "flow", identity: bool = False, same_model: bool = False
+) -> LanesBackend:
+    """The batched RKMK4 loop in SIMD lanes (:mod:`pdav.integrate.lanes_source`) for one
+    reference and reduction (the arguments of :func:`batch_kernels`), with that build's
+    exact step for the lanes it redoes. Builds compile on first use and are cached on disk."""
+    if reduction not in REDUCTIONS:
+        raise ValueError(f"no lanes build for {reduction!r}")
+    exact = _rkmk4_kernels(held, reduction, identity, same_model)
+    tag = f"{('is' if same_model else 'i') if identity else 'h' if held else ''}_{reduction}_"
+    flags = IDENTITY_FASTMATH[reduction] if identity else frozenset()
+    if identity:
+        tag += "".join(sorted(x[:2] for x in flags)) + "_"
+        ks = _identity_build(flags, "L" + tag, same_model, lanes=True)
+    else:
+        model = _model_build(flags, True)
+        field = _lane_field(held, model, f"L{tag}{_digest()}")
+        ks = _kernel_build(model, field, _compilers(flags), f"L{tag}{_digest()}_")
+    prims = {
+        "step": ks.rkmk4_lane_step,
+        "exact_step": exact.rkmk4_flow_step,
+        "aux_of": exact.aux_of,
+        "lane_load": getattr(ks, f"{reduction}_lane_load"),
+        "reduce": getattr(ks, f"{reduction}_reduce"),
+        "lane_save": getattr(ks, f"{reduction}_lane_save"),
+        "store": ks.store_state if reduction == "saddle" else ks.store_none,
+        "N_AUX": 3,
+    }
+    return cast(LanesBackend, build_backend(lanes_source, prims, _compile, prefix=f"LB{tag}{_digest()}_"))
 
 
 @functools.cache
@@ -384,6 +497,7 @@ def flow_run(
     reduction: str = "flow",
     save_every: int = 0,
     stop=None,
+    lanes: bool = True,
 ) -> tuple[np.ndarray, ...]:
     """Batched flows of the closed loop through the one batched loop (one core; callers
     thread chunks).
@@ -396,9 +510,13 @@ def flow_run(
     with ``aux = (d_desired, d_saddle, Psi)``. The kernel releases the GIL; the horizon is
     advanced in slices of about :data:`SLICE_STEPS` trajectory-steps, and ``stop()`` (if
     given) is asked between slices: when it returns true a :class:`KeyboardInterrupt` is
-    raised.
+    raised. ``lanes``: RKMK4 runs in SIMD lanes (:func:`lane_kernels`; the default), else one
+    trajectory after another (:func:`batch_kernels`, the LGVI's loop); the same numbers to
+    rounding.
     """
     build, args = _args(packed, t0, integrator)
+    if lanes and integrator == "rkmk4":
+        return _lanes_run(R0, w0, t0, h, par, n_steps, build, args, reduction, save_every, stop)
     k = batch_kernels(integrator, reduction=reduction, **build)
     b = R0.shape[0]
     R = np.ascontiguousarray(np.asarray(R0, dtype=np.float64).reshape(b, 9)).copy()
@@ -406,13 +524,7 @@ def flow_run(
     i_init, f_init = REDUCTIONS[reduction]
     ired = np.tile(np.asarray(i_init, dtype=np.int64), (b, 1))
     fred = np.tile(np.asarray(f_init, dtype=np.float64), (b, 1))
-    if save_every > 0:
-        if n_steps % save_every:
-            raise ValueError("n_steps must be a multiple of save_every")
-        S = np.full((b, n_steps // save_every + 1, 15), np.nan)
-    else:
-        S = np.empty((0, 0, 0))
-    aux_end = np.empty((b, 3))
+    S, aux_end = _outputs(b, n_steps, save_every)
     slice_steps = LGVI_SLICE_STEPS if integrator == "lgvi" else SLICE_STEPS
     per_call = max(1, slice_steps // max(b, 1))
     t0, h, par, save_every = float(t0), float(h), float(par), int(save_every)
@@ -427,6 +539,64 @@ def flow_run(
     return R.reshape(b, 3, 3), w, ired, fred, S, aux_end
 
 
+def _outputs(b: int, n_steps: int, save_every: int) -> tuple[np.ndarray, np.ndarray]:
+    """The samples' array ``(b, n_steps // save_every + 1, 15)`` (empty without samples)
+    and ``aux_end`` ``(b, 3)`` of :func:`flow_run`."""
+    if save_every <= 0:
+        return np.empty((0, 0, 0)), np.empty((b, 3))
+    if n_steps % save_every:
+        raise ValueError("n_steps must be a multiple of save_every")
+    return np.full((b, n_steps // save_every + 1, 15), np.nan), np.empty((b, 3))
+
+
+def _lane_args(build: dict, args: tuple) -> tuple:
+    """The kernels' args with the plant, model and gains arrays as tuples: the lanes' loop
+    then reads no parameter array that LLVM would have to check against its stores before
+    it vectorizes (the reference table of a moving reference stays an array: a tuple's
+    length would be part of the build)."""
+    n = len(args) if build["held"] else 3
+    return tuple(
+        tuple(map(float, a)) if i < n and isinstance(a, np.ndarray) else a for i, a in enumerate(args)
+    )
+
+
+def _lanes_run(R0, w0, t0, h, par, n_steps, build, args, reduction, save_every, stop):
+    """:func:`flow_run` on the lanes (:func:`lane_kernels`): the same inputs and outputs."""
+    k = lane_kernels(reduction=reduction, **build)
+    b = R0.shape[0]
+    rows = LANE_ROWS[reduction]
+    n_rows, lanes = lanes_source.RED + len(rows), lanes_source.BLOCK
+    n_blocks = -(-b // lanes)
+    # (block, row, lane); the last block padded with its last trajectory (finite, unused)
+    state = np.empty((n_blocks * lanes, n_rows))
+    state[:b, :9] = np.asarray(R0, dtype=np.float64).reshape(b, 9)
+    state[:b, 9:12] = np.asarray(w0, dtype=np.float64)
+    state[b:, :12] = state[b - 1, :12]
+    state[:, lanes_source.FLAG] = 0.0
+    init = dict(zip("if", REDUCTIONS[reduction], strict=True))
+    for r, (kind, col) in enumerate(rows):
+        state[:, lanes_source.RED + r] = init[kind][col]
+    X = np.ascontiguousarray(state.reshape(n_blocks, lanes, n_rows).transpose(0, 2, 1)).reshape(-1)
+    S, aux_end = _outputs(b, n_steps, save_every)
+    per_call = max(1, SLICE_STEPS // max(b, 1))
+    t0, h, par, save_every = float(t0), float(h), float(par), int(save_every)
+    args = _lane_args(build, args)
+    i = 0
+    while i < n_steps:
+        n = min(per_call, n_steps - i)
+        k.lanes_chunk(X, b, t0, int(i), int(n), h, args, par, S, save_every)
+        i += n
+        if stop is not None and stop():
+            raise KeyboardInterrupt
+    k.lanes_final(X, b, t0, int(n_steps), h, args, par, S, save_every, aux_end)
+    out = X.reshape(n_blocks, n_rows, lanes).transpose(0, 2, 1).reshape(n_blocks * lanes, n_rows)[:b]
+    ired = np.empty((b, sum(kind == "i" for kind, _ in rows)), dtype=np.int64)
+    fred = np.empty((b, len(rows) - ired.shape[1]))
+    for r, (kind, col) in enumerate(rows):
+        (ired if kind == "i" else fred)[:, col] = out[:, lanes_source.RED + r]
+    return out[:, :9].reshape(b, 3, 3).copy(), out[:, 9:12].copy(), ired, fred, S, aux_end
+
+
 def batch_run(
     R0: np.ndarray,
     w0: np.ndarray,
@@ -438,6 +608,7 @@ def batch_run(
     *,
     integrator: str = "rkmk4",
     stop=None,
+    lanes: bool = True,
 ):
     """Batched flows reduced for basin maps and sweeps (:func:`flow_run`, reduction ``flow``).
 
@@ -445,7 +616,7 @@ def batch_run(
     integers (``-1`` for never), as the JAX engine does.
     """
     R, w, ired, fred, _, aux_end = flow_run(
-        R0, w0, t0, h, tol, n_steps, packed, integrator=integrator, stop=stop
+        R0, w0, t0, h, tol, n_steps, packed, integrator=integrator, stop=stop, lanes=lanes
     )
     return R, w, ired[:, 0], ired[:, 1], fred[:, 0], ired[:, 2], fred[:, 1], aux_end[:, 0]
 

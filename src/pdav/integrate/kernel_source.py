@@ -26,24 +26,33 @@ from math import isfinite, sqrt
 
 import numpy as np
 
-from pdav.model.equations import axpy, dexpinv, dot, expm, mm, scale, times_expm
+from pdav.model.equations import axpy, dexpinv, dot, expm, fmax, mm, scale, times_expm
 
 __all__ = [
+    "rkmk4_increment",
     "rkmk4_step",
     "rkmk4_flow_step",
+    "rkmk4_lane_step",
     "aux_of",
     "run_chunk",
     "flow_load",
     "flow_reduce",
     "flow_save",
+    "flow_lane_load",
+    "flow_lane_save",
     "saddle_load",
     "saddle_reduce",
     "saddle_save",
+    "saddle_lane_load",
+    "saddle_lane_save",
     "store_none",
     "store_state",
 ]
 
 N_DIAG = 1
+#: Lanes per block of :mod:`pdav.integrate.lanes_source` (rebound per build: a constant, so
+#: that the lanes' rows are a known distance apart).
+LANE_STRIDE = 1
 
 
 def field(t, R, w, args):  # rebound per build
@@ -58,8 +67,11 @@ def diag_max(acc, aux):  # rebound per build: running maxima of |diagnostics| (i
     raise NotImplementedError
 
 
-def rkmk4_step(t, R, w, h, args):
-    """One RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``: ``(R1, w1, aux at the start)``."""
+def rkmk4_increment(t, R, w, h, args):
+    """The stages of one RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``: ``(du, w1, aux
+    at the start, t2)``, ``R1 = R exp(S(du))``; ``t2`` is the largest squared angle handed
+    to Rodrigues' formula (the stages' ``u2``, ``u3``, ``u4`` and ``du``), which the lanes'
+    step needs (:func:`rkmk4_lane_step`) and the others drop unevaluated."""
     k1w, aux = field(t, R, w, args)
     k1u = w
     u2 = scale(0.5 * h, k1u)
@@ -77,6 +89,13 @@ def rkmk4_step(t, R, w, h, args):
     s6 = h / 6.0
     du = scale(s6, axpy(2.0, k2u, axpy(2.0, k3u, axpy(1.0, k1u, k4u))))
     w1 = axpy(s6, axpy(2.0, k2w, axpy(2.0, k3w, axpy(1.0, k1w, k4w))), w)
+    t2 = fmax(fmax(dot(u2, u2), dot(u3, u3)), fmax(dot(u4, u4), dot(du, du)))
+    return du, w1, aux, t2
+
+
+def rkmk4_step(t, R, w, h, args):
+    """One RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``: ``(R1, w1, aux at the start)``."""
+    du, w1, aux, _ = rkmk4_increment(t, R, w, h, args)
     return times_expm(R, du), w1, aux
 
 
@@ -84,6 +103,15 @@ def rkmk4_flow_step(t, R, w, h, args):
     """:func:`rkmk4_step` for the batched loop: ``(R1, w1, aux, residual)``, no residual (0)."""
     R1, w1, aux = rkmk4_step(t, R, w, h, args)
     return R1, w1, aux, 0.0
+
+
+def rkmk4_lane_step(t, R, w, h, args):
+    """:func:`rkmk4_flow_step` for the lanes (:mod:`pdav.integrate.lanes_source`), with the
+    step's largest squared Rodrigues angle: ``(R1, w1, aux, residual, t2)``. Built over the
+    lanes' model, whose Rodrigues coefficients always come from the polynomial; the loop
+    redoes a step with ``t2`` beyond the polynomial's interval by the exact step."""
+    du, w1, aux, t2 = rkmk4_increment(t, R, w, h, args)
+    return times_expm(R, du), w1, aux, 0.0, t2
 
 
 def aux_of(t, R, w, args):
@@ -153,6 +181,18 @@ def flow_save(ired, fred, b, red):
     fred[b, 1] = red[4]
 
 
+def flow_lane_load(X, i):
+    """:func:`flow_load` from the lanes' array: ``X[i + k LANE_STRIDE]``, ``k = 0 .. 4`` (the
+    step indices held as float64, exact below 2^53; :mod:`pdav.integrate.lanes_source`)."""
+    d = LANE_STRIDE
+    return X[i], X[i + d], X[i + 2 * d], X[i + 3 * d], X[i + 4 * d]
+
+
+def flow_lane_save(X, i, red):
+    d = LANE_STRIDE
+    X[i], X[i + d], X[i + 2 * d], X[i + 3 * d], X[i + 4 * d] = red
+
+
 def saddle_reduce(red, i, w, aux, res, thr):
     """The approach to the antipodal saddle at state ``i``: closest eq:dmet distance
     ``aux[1]`` and its step, the step the flow entered the ball ``d <= thr`` that holds the
@@ -192,6 +232,17 @@ def saddle_save(ired, fred, b, red):
     ired[b, 3] = red[4]
     fred[b, 1] = red[5]
     fred[b, 2] = red[6]
+
+
+def saddle_lane_load(X, i):
+    """:func:`saddle_load` from the lanes' array: ``X[i + k LANE_STRIDE]``, ``k = 0 .. 6``."""
+    d = LANE_STRIDE
+    return X[i], X[i + d], X[i + 2 * d], X[i + 3 * d], X[i + 4 * d], X[i + 5 * d], X[i + 6 * d]
+
+
+def saddle_lane_save(X, i, red):
+    d = LANE_STRIDE
+    X[i], X[i + d], X[i + 2 * d], X[i + 3 * d], X[i + 4 * d], X[i + 5 * d], X[i + 6 * d] = red
 
 
 def store_none(S, b, k, R, w, aux):

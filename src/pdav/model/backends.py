@@ -35,6 +35,7 @@ __all__ = [
     "jax_backend",
     "numpy_backend",
     "numba_primitives",
+    "compiled_selects",
     "model_modules",
     "NUMBA_OPTIONS",
     "numba_can_cache",
@@ -93,24 +94,12 @@ def model_modules() -> tuple[types.ModuleType, ...]:
     return (so3_scalar, equations, layout, params, _rebind, sys.modules[__name__])
 
 
-@functools.cache
-def numba_primitives() -> dict[str, Any]:
-    """``math`` functions and compiled ``select``/``branch``/``fmin``/``fmax`` for Numba builds."""
-    import math
-
-    import numba as nb
-
-    jit = nb.njit(**numba_options())
+def compiled_selects(jit: Any) -> dict[str, Any]:
+    """``select``, ``fmin`` and ``fmax`` compiled by ``jit`` (a ``numba.njit`` decorator)."""
 
     @jit
     def select(c, a, b):
         return a if c else b
-
-    @nb.njit(**numba_options(inline="always"))
-    def branch(c, f, g, x):  # a branch: only the side taken is evaluated
-        if c:
-            return f(x)
-        return g(x)
 
     @jit
     def fmin(a, b):
@@ -120,9 +109,25 @@ def numba_primitives() -> dict[str, Any]:
     def fmax(a, b):
         return a if a > b else b
 
+    return {"select": select, "fmin": fmin, "fmax": fmax}
+
+
+@functools.cache
+def numba_primitives() -> dict[str, Any]:
+    """``math`` functions and compiled ``select``/``branch``/``fmin``/``fmax`` for Numba builds."""
+    import math
+
+    import numba as nb
+
+    @nb.njit(**numba_options(inline="always"))
+    def branch(c, f, g, x):  # a branch: only the side taken is evaluated
+        if c:
+            return f(x)
+        return g(x)
+
     return {
         "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "exp": math.exp,
-        "select": select, "branch": branch, "fmin": fmin, "fmax": fmax,
+        "branch": branch, **compiled_selects(nb.njit(**numba_options())),
     }  # fmt: skip
 
 
