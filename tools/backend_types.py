@@ -42,7 +42,9 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-__all__ = [{names}]
+__all__ = [
+{names}
+]
 '''
 
 
@@ -76,7 +78,7 @@ def _method(name: str, fn) -> str:
 
 def render() -> str:
     """The text of ``_backend_types.py`` for the sources as they are now."""
-    out = [HEADER.format(names=", ".join(f'"{p}"' for p, _ in SOURCES))]
+    out = [HEADER.format(names="\n".join(f'    "{p}",' for p, _ in SOURCES))]  # as ruff formats it
     for proto, modname in SOURCES:
         mod = importlib.import_module(modname)
         out.append(f"\nclass {proto}(Protocol):")
