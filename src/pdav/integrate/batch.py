@@ -498,6 +498,12 @@ def batch_flow(
     # thread (Ctrl-C, or one raised by ``progress``) ends them after their current slice
     halt = threading.Event()
     tasks = [task if client is not None else partial(task, stop=halt.is_set) for _, _, task in chunks]
+    if client is None and settings.resolved_engine == "numba" and len(tasks) > 1:
+        from pdav.integrate.compiled import load_kernels, pack
+        from pdav.model.arrays import pack_scenario
+
+        packed = pack_scenario(model) if isinstance(model, Scenario) else pack(model)
+        load_kernels(packed, settings.t0, settings.method, lanes=settings.lanes)
     results = run_tasks(client, tasks, threads=threads, stop=halt)
     try:
         for k, raw in results:

@@ -50,6 +50,7 @@ __all__ = [
     "lane_kernels",
     "lgvi_kernels",
     "flow_run",
+    "load_kernels",
     "threaded_flow_run",
     "batch_run",
     "diagnostics",
@@ -684,6 +685,23 @@ def pack(la) -> tuple[np.ndarray, ...]:
     return pack_loop(la)
 
 
+def load_kernels(
+    packed,
+    t0: float,
+    integrator: str = "rkmk4",
+    reduction: str = "flow",
+    save: bool = False,
+    lanes: bool = True,
+) -> None:
+    """Build the kernels :func:`flow_run` takes for ``packed`` and load them (from Numba's
+    disk cache, or compile them) in this thread, by one step of one trajectory. Threads
+    that start together would each wait to load them: on the paper's basin map of 2000
+    points this made the first map in a process 2.6 s against 1.5 s."""
+    every = 1 if save else 0
+    flow_run(np.eye(3)[None], np.zeros((1, 3)), t0, 1e-9, 1.0, 1, packed,
+             integrator=integrator, reduction=reduction, save_every=every, lanes=lanes)  # fmt: skip
+
+
 def threaded_flow_run(R0: np.ndarray, w0: np.ndarray, *args, threads: int | None = None, **kw):
     """:func:`flow_run` with the rows split into ``threads`` chunks run side by side (the
     kernels release the GIL; default one per core), outputs concatenated in row order.
@@ -699,6 +717,9 @@ def threaded_flow_run(R0: np.ndarray, w0: np.ndarray, *args, threads: int | None
     threads = max(1, min(threads or os.cpu_count() or 1, n))
     if threads == 1:
         return flow_run(R0, w0, *args, **kw)
+    t0, packed = args[0], args[4]
+    opts = {k: kw[k] for k in ("integrator", "reduction", "lanes") if k in kw}
+    load_kernels(packed, t0, save=kw.get("save_every", 0) > 0, **opts)
     stop = threading.Event()
     parts = np.array_split(np.arange(n), threads)
     with ThreadPoolExecutor(max_workers=threads) as pool:

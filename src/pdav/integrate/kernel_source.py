@@ -69,9 +69,8 @@ def diag_max(acc, aux):  # rebound per build: running maxima of |diagnostics| (i
 
 def rkmk4_increment(t, R, w, h, args):
     """The stages of one RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``: ``(du, w1, aux
-    at the start, t2)``, ``R1 = R exp(S(du))``; ``t2`` is the largest squared angle handed
-    to Rodrigues' formula (the stages' ``u2``, ``u3``, ``u4`` and ``du``), which the lanes'
-    step needs (:func:`rkmk4_lane_step`) and the others drop unevaluated."""
+    at the start, (u2, u3, u4))``, ``R1 = R exp(S(du))``; ``u2 .. u4`` are the stages'
+    rotation vectors, which the lanes' step checks (:func:`rkmk4_lane_step`)."""
     k1w, aux = field(t, R, w, args)
     k1u = w
     u2 = scale(0.5 * h, k1u)
@@ -89,8 +88,7 @@ def rkmk4_increment(t, R, w, h, args):
     s6 = h / 6.0
     du = scale(s6, axpy(2.0, k2u, axpy(2.0, k3u, axpy(1.0, k1u, k4u))))
     w1 = axpy(s6, axpy(2.0, k2w, axpy(2.0, k3w, axpy(1.0, k1w, k4w))), w)
-    t2 = fmax(fmax(dot(u2, u2), dot(u3, u3)), fmax(dot(u4, u4), dot(du, du)))
-    return du, w1, aux, t2
+    return du, w1, aux, (u2, u3, u4)
 
 
 def rkmk4_step(t, R, w, h, args):
@@ -109,8 +107,10 @@ def rkmk4_lane_step(t, R, w, h, args):
     """:func:`rkmk4_flow_step` for the lanes (:mod:`pdav.integrate.lanes_source`), with the
     step's largest squared Rodrigues angle: ``(R1, w1, aux, residual, t2)``. Built over the
     lanes' model, whose Rodrigues coefficients always come from the polynomial; the loop
-    redoes a step with ``t2`` beyond the polynomial's interval by the exact step."""
-    du, w1, aux, t2 = rkmk4_increment(t, R, w, h, args)
+    redoes a step with ``t2`` beyond the polynomial's interval by the exact step. ``t2``
+    costs 3 comparisons: its squares are Rodrigues' own (the compiler forms them once)."""
+    du, w1, aux, (u2, u3, u4) = rkmk4_increment(t, R, w, h, args)
+    t2 = fmax(fmax(dot(u2, u2), dot(u3, u3)), fmax(dot(u4, u4), dot(du, du)))
     return times_expm(R, du), w1, aux, 0.0, t2
 
 
