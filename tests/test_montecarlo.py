@@ -103,6 +103,10 @@ def test_same_seed_same_numbers_whatever_the_chunking_and_scheduler(tmp_path):
 
     ref = run_montecarlo(_campaign(MIXED, MIXED_SPEC, chunk=6, extra=NOISY))
     assert ref.samples == 6 and np.ptp(ref.metrics.pointing_error_percent) > 0  # samples differ
+    # the work it reports: 0.05 s at 4 kHz is 200 periods of 5 RKMK4 steps, for each sample
+    assert not ref.metrics.diverged.any() and ref.steps == 6 * 200 * 5
+    d = ref.to_dict()
+    assert d["steps"] == 6000 and d["steps_per_second"] == pytest.approx(6000 / ref.wall_time)
     for chunk in (1, 4):
         _same(ref, run_montecarlo(_campaign(MIXED, MIXED_SPEC, chunk=chunk, extra=NOISY)))
     camp = _campaign(MIXED, MIXED_SPEC, chunk=2, extra=NOISY)
@@ -113,10 +117,11 @@ def test_same_seed_same_numbers_whatever_the_chunking_and_scheduler(tmp_path):
     first = run_montecarlo(camp, tmp_path / "out")
     again = run_montecarlo(camp, tmp_path / "out")
     assert (first.computed_chunks, again.computed_chunks, again.reused_chunks) == (3, 0, 3)
+    assert (first.steps, again.steps) == (6000, 0)  # a reused chunk took no steps in this run
     _same(ref, again)
     # a larger campaign reuses the chunks of the smaller one: its first samples are the same
     more = run_montecarlo(camp.with_settings(samples=8), tmp_path / "out")
-    assert (more.reused_chunks, more.computed_chunks) == (3, 1)
+    assert (more.reused_chunks, more.computed_chunks, more.steps) == (3, 1, 2 * 1000)
     np.testing.assert_array_equal(more.utilisation[:6], ref.utilisation)
     # and a smaller one takes its first samples from the larger one's chunks, recomputing none
     fewer = run_montecarlo(camp.with_settings(samples=5), tmp_path / "out")

@@ -36,6 +36,7 @@ class SampledBatch:
         ``|torque|`` per axis over each period ``[t_k, t_{k+1}]``.
         orthogonality: (B,) ``max |R^T R - I|_F`` at the end of each run.
         steps_per_sample: RKMK4 steps per period. wall_time: s, compilation excluded.
+        steps: (B,) RKMK4 steps each run took (fewer where it stopped being finite).
     """
 
     t: np.ndarray
@@ -49,6 +50,7 @@ class SampledBatch:
     orthogonality: np.ndarray
     steps_per_sample: int
     wall_time: float
+    steps: np.ndarray
 
     @property
     def diverged(self) -> np.ndarray:
@@ -124,7 +126,7 @@ def simulate_sampled_batch(
     n = int(math.ceil(T_total * fs - 1e-9))
     rows = [pack_run(sc, n, m) for sc in scenarios]
     tic = time.perf_counter()
-    R, w, psi, e_w, u, tau, tpk, _, _ = run_packed(rows, n, workers=workers, progress=progress)
+    R, w, psi, e_w, u, tau, tpk, _, done = run_packed(rows, n, workers=workers, progress=progress)
     wall = time.perf_counter() - tic
     b = len(rows)
     orth = orthogonality_error(R[:, -1].reshape(b, 3, 3))
@@ -140,4 +142,5 @@ def simulate_sampled_batch(
         orthogonality=orth,
         steps_per_sample=m,
         wall_time=wall,
+        steps=np.asarray(done, dtype=np.int64) * m,
     )

@@ -105,6 +105,7 @@ class MonteCarloResult:
     computed_chunks: int
     reused_chunks: int
     wall_time: float
+    steps: int
 
     @property
     def samples(self) -> int:
@@ -220,6 +221,8 @@ class MonteCarloResult:
             "computed_chunks": self.computed_chunks,
             "reused_chunks": self.reused_chunks,
             "wall_time_s": self.wall_time,
+            "steps": self.steps,
+            "steps_per_second": self.steps / self.wall_time if self.wall_time > 0 else math.nan,
             "digest": camp.digest(),
         }
 
@@ -244,6 +247,10 @@ class MonteCarloResult:
             ("diverged", str(int(np.sum(self.metrics.diverged)))),
             ("redrawn (unphysical) draws", str(int(self.rejections.sum()))),
             ("chunks computed / reused", f"{self.computed_chunks} / {self.reused_chunks}"),
+            (
+                "integration steps (per second)",
+                f"{self.steps:.4g} ({self.steps / max(self.wall_time, 1e-9):.3g})",
+            ),
         ]
 
     def to_xarray(self) -> xr.Dataset:
@@ -322,8 +329,11 @@ def run_montecarlo(
     if progress is not None:
         progress(done, N)
 
+    steps = 0  # integration steps of the samples computed here (not of reused chunks)
+
     def store(k: int, rows: dict) -> None:
-        nonlocal done
+        nonlocal done, steps
+        steps += int(np.sum(rows.get("steps", 0)))
         if out is not None:
             path = Path(out) / "chunks" / f"chunk_{k:05d}.nc"
             write_netcdf(sample_chunk_dataset(rows, groups[k], digest), path)
@@ -354,6 +364,9 @@ def run_montecarlo(
         settling_time=cat("settling_time"),
         diverged=cat("diverged").astype(bool),
         orthogonality=cat("orthogonality"),
+        steps=np.concatenate(
+            [np.asarray(results[k].get("steps", np.zeros(len(groups[k]), np.int64))) for k in order]
+        ),
     )
     ratios, util = criteria(metrics, camp.specification)
     return MonteCarloResult(
@@ -369,4 +382,5 @@ def run_montecarlo(
         computed_chunks=len(pending),
         reused_chunks=reused,
         wall_time=time.perf_counter() - tic,
+        steps=steps,
     )

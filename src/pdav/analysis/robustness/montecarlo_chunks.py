@@ -51,6 +51,7 @@ def run_sample_chunk(
     out = {name: np.asarray(getattr(m, name), dtype=float) for name in _METRIC_VARS}
     out["torque"] = np.asarray(m.torque, dtype=float)
     out["diverged"] = np.asarray(m.diverged, dtype=np.int64)
+    out["steps"] = np.asarray(m.steps, dtype=np.int64)  # this run's work: not kept in the chunk files
     out["rejections"] = np.asarray([d.rejections for d in drawn], dtype=np.int64)
     out["values"] = np.stack([d.values for d in drawn]) if camp.columns else np.zeros((len(drawn), 0))
     return out

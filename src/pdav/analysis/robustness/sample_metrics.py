@@ -44,6 +44,7 @@ class SampleMetrics:
             threshold (s; 0 if never above, NaN if still above at the end or no threshold).
         diverged: state not finite or ``Psi >= 1`` (90 deg off).
         orthogonality: ``|R^T R - I|_F`` at the end (the SO(3) drift of the integrator).
+        steps: (B,) integration steps each run took (0 for a run that failed at once).
     """
 
     pointing_error_percent: np.ndarray
@@ -53,6 +54,7 @@ class SampleMetrics:
     settling_time: np.ndarray
     diverged: np.ndarray
     orthogonality: np.ndarray
+    steps: np.ndarray
 
 
 def _settling(t: np.ndarray, psi_pct: np.ndarray, threshold: float | None) -> np.ndarray:
@@ -79,7 +81,7 @@ def _worst(x: np.ndarray, axis: int) -> np.ndarray:
 
 
 def _metrics(
-    t, psi, e_w3, tau_peak, orth, spec: Specification, *, diverged=None, psi_settle=None
+    t, psi, e_w3, tau_peak, orth, spec: Specification, steps, *, diverged=None, psi_settle=None
 ) -> SampleMetrics:
     """``psi_settle``: the Psi the settling time is read from (default ``psi``)."""
     psi_max = _worst(psi, 1)
@@ -98,6 +100,7 @@ def _metrics(
         ),
         diverged=div,
         orthogonality=np.asarray(orth, dtype=float),
+        steps=np.asarray(steps, dtype=np.int64),
     )
 
 
@@ -131,17 +134,19 @@ def evaluate_scenarios(
         )
         tau = _worst(b.torque_peak, 1) if b.torque.shape[1] else np.zeros((len(scenarios), 3))
         return _metrics(
-            b.t, b.Psi, b.e_omega[:, :, 2], tau, b.orthogonality, specification, diverged=b.diverged
+            b.t, b.Psi, b.e_omega[:, :, 2], tau, b.orthogonality, specification, b.steps, diverged=b.diverged
         )
     from pdav.integrate.simulate import simulate
 
     # per run (None: it failed): t, Psi and |e_omega3| per step, torque maxima, orthogonality, Psi
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray] | None] = []
+    steps = np.zeros(len(scenarios), dtype=np.int64)
     for k, sc in enumerate(scenarios):
         try:
             r = simulate(sc, duration=duration, loop="continuous")
             m = r.step_max  # per-step maxima: Psi, |e_omega3|, |u1..3|, |u|
             rows.append((r.t, m[:, 0], m[:, 1], m[:, 2:5].max(axis=0), r.orthogonality_error, r.Psi))
+            steps[k] = r.steps
         except IntegrationError:
             rows.append(None)
         if progress is not None:
@@ -155,7 +160,7 @@ def evaluate_scenarios(
     psi_steps, ew3, tau = col(1, (n,)), col(2, (n,)), col(3, (3,))
     tau = np.where(np.isfinite(tau), tau, np.inf)
     # the settling time from Psi at the samples, the maxima from every step between them
-    return _metrics(t, psi_steps, ew3, tau, col(4, ()), specification, psi_settle=col(5, (n,)))
+    return _metrics(t, psi_steps, ew3, tau, col(4, ()), specification, steps, psi_settle=col(5, (n,)))
 
 
 def criteria(m: SampleMetrics, spec: Specification) -> tuple[dict[str, np.ndarray], np.ndarray]:
