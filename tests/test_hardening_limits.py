@@ -130,12 +130,13 @@ def _cpu_seconds(pid: int) -> float:
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="needs Linux /proc")
 def test_ctrl_c_ends_a_basin_run_within_2_s(tmp_path):
-    """The fuzzing pass's case: 512 points x 1e5 steps in one compiled call (about 50 s);
-    SIGINT once it computes (8 CPU seconds: imports and compilation take about 5)."""
+    """The fuzzing pass's case, made longer for the SIMD lanes (issue 26: 512 points x 1e5
+    steps took 4 s): 2048 points x 4e5 steps, about 60 s; SIGINT once it computes (8 CPU
+    seconds: imports and compilation take about 5)."""
     out = tmp_path / "out"
     p = subprocess.Popen(
-        [sys.executable, "-c", "from pdav.cli import main; main()", "basin", "--points", "512",
-         "--horizon", "0.5", "--scheduler", "none", "--out", str(out)],
+        [sys.executable, "-c", "from pdav.cli import main; main()", "basin", "--points", "2048",
+         "--horizon", "2.0", "--scheduler", "none", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
