@@ -313,7 +313,7 @@ def _identity_build(
     """:mod:`pdav.integrate.kernel_source` over :func:`_identity_flow_field` (or, with
     ``same_model``, :func:`_identity_same_flow_field`), the model source and the steps
     compiled with fastmath ``flags`` (the reductions without); ``lanes``: over the lanes'
-    model, everything inlined."""
+    primitives (:func:`lane_primitives`)."""
     compile_fn = _compilers(flags)
     jit_inline = nb.njit(**numba_options(fastmath=set(flags)), inline="always")
     model = _model_build(flags, lanes)
