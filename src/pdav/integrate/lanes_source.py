@@ -11,8 +11,8 @@ The lane body is branch-free: it is built over the lanes' model
 (:func:`pdav.integrate.compiled.lane_primitives`), where Rodrigues' coefficients always
 come from their polynomial (no call to ``sin``, which does not vectorize) and ``select``,
 ``fmin`` and ``fmax`` are inlined selects; the reductions' ``if`` statements become selects.
-The polynomial holds for squared angles below ``POLY_T2`` (a quarter turn's half per step,
-far beyond what an integration step turns): the step reports its largest squared angle
+The polynomial holds for squared angles below ``POLY_T2`` (pi/4 rad per step, far beyond
+what a resolved integration step turns): the step reports its largest squared angle
 ``t2``, a lane beyond it keeps its state, and after the block's step the exact step
 (:mod:`pdav.integrate.batch_source`'s, which branches to ``sin``) redoes it alone, so every
 result is the one-trajectory loop's to rounding.
@@ -26,8 +26,10 @@ Placeholders rebound per build (:mod:`pdav.integrate.compiled`, the mechanism of
 - ``aux_of(t, R, w, args)``; ``lane_load(X, i)``, ``reduce(red, i, w, aux, res, par)``,
   ``lane_save(X, i, red)``: a reduction of :mod:`pdav.integrate.kernel_source` kept at
   ``X[i]``, ``X[i + BLOCK]``, ... (its step indices as float64, exact below 2^53);
-  ``store(S, b, k, R, w, aux)``: a sample store;
-- ``BLOCK``: trajectories per block (their rows stay in the L1 cache across the steps).
+  ``store(S, b, k, R, w, aux)``: a sample store.
+
+:data:`BLOCK` trajectories make a block (64: their rows, 9 kB, stay in the L1 cache across
+the steps; the reductions read their rows :data:`BLOCK` apart, ``kernel_source.LANE_STRIDE``).
 
 Layout of ``X`` (flat, float64; :func:`lanes_chunk`): blocks of rows of :data:`BLOCK`
 lanes; rows 0-8 ``R`` (row-major), 9-11 ``omega``, 12 a per-lane flag, from :data:`RED`
