@@ -111,6 +111,22 @@ def _run(argv: list[str] | None) -> int:
         return 1
 
 
+def _kill_workers() -> None:
+    """Kill this process's worker processes (the report's studies, a local cluster's) and
+    reap them, for the signal handler: alive, a worker kept writing its study's files into
+    the staging folder while the handler removed it, and the folder was left behind (seen
+    in the suite's SIGTERM test; the workers die with this process only after it exits)."""
+    import multiprocessing
+
+    children = multiprocessing.active_children()
+    for child in children:
+        with contextlib.suppress(Exception):
+            child.kill()
+    for child in children:
+        with contextlib.suppress(Exception):
+            child.join(timeout=2.0)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app; report errors in one line (exit 2: bad input, 1: a write
     or system failure, 130: interrupted).
@@ -126,6 +142,7 @@ def main(argv: list[str] | None = None) -> None:
     def terminate(signum, frame):
         # An exception raised here would surface inside a running Numba kernel as a
         # SystemError, so the handler cleans up and leaves at once instead.
+        _kill_workers()
         remove_staging_folders()
         _say(None, "interrupted")
         os._exit(130)

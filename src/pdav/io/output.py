@@ -462,19 +462,31 @@ def release_outputs(success: bool) -> None:
         _release(key, success)
 
 
-def remove_staging_folders() -> None:
+def remove_staging_folders(passes: int = 3, pause_s: float = 0.05) -> None:
     """Delete every staging folder and temporary file this process has open, and the
-    output folders it created and left empty (for signal handlers)."""
-    for stage in list(_ACTIVE_STAGES):
-        shutil.rmtree(stage, ignore_errors=True)
+    output folders it created and left empty (for signal handlers).
+
+    The handler runs in the main thread while the command's thread goes on between its
+    bytecodes: a write of that thread could come after a folder was removed and make it
+    again (``mkdir(parents=True)``), and a cold suite run once left a staging folder so.
+    The removal is therefore repeated ``passes`` times, ``pause_s`` apart, before the
+    folders are released: a write that lands in between is removed by the next pass."""
+    import time
+
+    stages = list(_ACTIVE_STAGES)
     _ACTIVE_STAGES.clear()
-    # a stage made in the instant before the signal, not yet registered: this process holds
-    # each claimed folder's lock, so a staging folder of its pattern there is its own
-    for key in list(_CLAIMS):
-        _remove_stale_stages(key)
-    for tmp in list(_ACTIVE_TEMPS):
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+    for k in range(passes):
+        for stage in stages:
+            shutil.rmtree(stage, ignore_errors=True)
+        # a stage made in the instant before the signal, not yet registered: this process
+        # holds each claimed folder's lock, so a staging folder of its pattern there is its own
+        for key in list(_CLAIMS):
+            _remove_stale_stages(key)
+        for tmp in list(_ACTIVE_TEMPS):
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if k + 1 < passes:
+            time.sleep(pause_s)
     release_outputs(success=False)
 
 
