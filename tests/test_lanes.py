@@ -2,8 +2,8 @@
 trajectory after another (pdav.integrate.batch_source): the same numbers.
 
 Where a build has no FMA contraction (every build but the basin maps' identity build), the
-lanes perform the same IEEE operations in the same order as the one-trajectory loop, four
-trajectories per instruction: the results must be equal bit for bit, the reductions'
+lanes perform the same IEEE operations in the same order as the one-trajectory loop, several
+trajectories per instruction (4 with AVX2): the results must be equal bit for bit, the reductions'
 step indices included. Rodrigues' coefficients come from the polynomial in the lanes; a
 step that turns further than its interval (pi/4) is redone by the exact step, so a batch
 that mixes such steps with ordinary ones is equal bit for bit too.
