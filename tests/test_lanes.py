@@ -18,7 +18,7 @@ import pytest
 
 import pdav
 from pdav.analysis.flows.basin import fibonacci_sphere
-from pdav.integrate import batch, compiled, lanes_source
+from pdav.integrate import batch, compiled
 from pdav.model.arrays import pack_scenario
 from pdav.model.params import Reference
 from pdav.so3_scalar import POLY_T2
@@ -77,14 +77,11 @@ def _redone(packed, R0, w0, h, n_steps) -> int:
     """Lane-steps the lanes' kernel redid by the exact step, from the kernel itself."""
     build, args = compiled._args(packed, 0.0)
     k = compiled.lane_kernels(reduction="flow", **build)
-    rows, n = lanes_source.RED + len(compiled.LANE_ROWS["flow"]), len(R0)
-    blocks = -(-n // lanes_source.BLOCK)
-    state = np.zeros((blocks * lanes_source.BLOCK, rows))
-    state[:n, :9], state[:n, 9:12] = R0.reshape(n, 9), w0
-    state[n:, :12] = state[n - 1, :12]
-    X = np.ascontiguousarray(state.reshape(blocks, lanes_source.BLOCK, rows).transpose(0, 2, 1)).reshape(-1)
+    X = compiled.lane_array(R0, w0, "flow")
     no_samples = np.empty((0, 0, 0))
-    return k.lanes_chunk(X, n, 0.0, 0, n_steps, h, compiled._lane_args(build, args), 1e-2, no_samples, 0)
+    return k.lanes_chunk(
+        X, len(R0), 0.0, 0, n_steps, h, compiled._lane_args(build, args), 1e-2, no_samples, 0
+    )
 
 
 def test_steps_beyond_the_polynomial_redone_exactly():

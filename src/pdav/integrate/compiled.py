@@ -48,6 +48,7 @@ __all__ = [
     "batch_kernels",
     "lane_primitives",
     "lane_kernels",
+    "lane_array",
     "lgvi_kernels",
     "flow_run",
     "load_kernels",
@@ -529,13 +530,12 @@ def flow_run(
     slice_steps = LGVI_SLICE_STEPS if integrator == "lgvi" else SLICE_STEPS
     per_call = max(1, slice_steps // max(b, 1))
     t0, h, par, save_every = float(t0), float(h), float(par), int(save_every)
-    i = 0
-    while i < n_steps:
-        n = min(per_call, n_steps - i)
-        k.batch_chunk(R, w, t0, int(i), int(n), h, args, par, ired, fred, S, save_every)
-        i += n
-        if stop is not None and stop():
-            raise KeyboardInterrupt
+    _sliced(
+        lambda i, n: k.batch_chunk(R, w, t0, i, n, h, args, par, ired, fred, S, save_every),
+        n_steps,
+        per_call,
+        stop,
+    )
     k.batch_final(R, w, t0, int(n_steps), h, args, par, ired, fred, S, save_every, aux_end)
     return R.reshape(b, 3, 3), w, ired, fred, S, aux_end
 
@@ -565,11 +565,33 @@ def _lanes_run(R0, w0, t0, h, par, n_steps, build, args, reduction, save_every, 
     """:func:`flow_run` on the lanes (:func:`lane_kernels`): the same inputs and outputs."""
     k = lane_kernels(reduction=reduction, **build)
     b = R0.shape[0]
+    X = lane_array(R0, w0, reduction)
+    S, aux_end = _outputs(b, n_steps, save_every)
+    per_call = max(1, SLICE_STEPS // max(b, 1))
+    t0, h, par, save_every = float(t0), float(h), float(par), int(save_every)
+    args = _lane_args(build, args)
+    _sliced(lambda i, n: k.lanes_chunk(X, b, t0, i, n, h, args, par, S, save_every), n_steps, per_call, stop)
+    k.lanes_final(X, b, t0, int(n_steps), h, args, par, S, save_every, aux_end)
+    rows = LANE_ROWS[reduction]
+    n_rows, lanes = lanes_source.RED + len(rows), lanes_source.BLOCK
+    out = X.reshape(-1, n_rows, lanes).transpose(0, 2, 1).reshape(-1, n_rows)[:b]
+    ired = np.empty((b, sum(kind == "i" for kind, _ in rows)), dtype=np.int64)
+    fred = np.empty((b, len(rows) - ired.shape[1]))
+    for r, (kind, col) in enumerate(rows):
+        (ired if kind == "i" else fred)[:, col] = out[:, lanes_source.RED + r]
+    return out[:, :9].reshape(b, 3, 3).copy(), out[:, 9:12].copy(), ired, fred, S, aux_end
+
+
+def lane_array(R0: np.ndarray, w0: np.ndarray, reduction: str) -> np.ndarray:
+    """The lanes' flat array (:mod:`pdav.integrate.lanes_source`) holding the states ``R0``
+    (B, 3, 3), ``w0`` (B, 3) and the reduction's initial rows, blocks of
+    :data:`~pdav.integrate.lanes_source.BLOCK` lanes, the last padded with its last
+    trajectory (finite, unused)."""
+    b = R0.shape[0]
     rows = LANE_ROWS[reduction]
     n_rows, lanes = lanes_source.RED + len(rows), lanes_source.BLOCK
     n_blocks = -(-b // lanes)
-    # (block, row, lane); the last block padded with its last trajectory (finite, unused)
-    state = np.empty((n_blocks * lanes, n_rows))
+    state = np.empty((n_blocks * lanes, n_rows))  # (block, lane, row), transposed below
     state[:b, :9] = np.asarray(R0, dtype=np.float64).reshape(b, 9)
     state[:b, 9:12] = np.asarray(w0, dtype=np.float64)
     state[b:, :12] = state[b - 1, :12]
@@ -577,25 +599,19 @@ def _lanes_run(R0, w0, t0, h, par, n_steps, build, args, reduction, save_every, 
     init = dict(zip("if", REDUCTIONS[reduction], strict=True))
     for r, (kind, col) in enumerate(rows):
         state[:, lanes_source.RED + r] = init[kind][col]
-    X = np.ascontiguousarray(state.reshape(n_blocks, lanes, n_rows).transpose(0, 2, 1)).reshape(-1)
-    S, aux_end = _outputs(b, n_steps, save_every)
-    per_call = max(1, SLICE_STEPS // max(b, 1))
-    t0, h, par, save_every = float(t0), float(h), float(par), int(save_every)
-    args = _lane_args(build, args)
+    return np.ascontiguousarray(state.reshape(n_blocks, lanes, n_rows).transpose(0, 2, 1)).reshape(-1)
+
+
+def _sliced(call, n_steps: int, per_call: int, stop) -> None:
+    """``call(i, n)`` over steps ``0 .. n_steps`` in slices of ``per_call`` steps, asking
+    ``stop()`` between slices (true: :class:`KeyboardInterrupt`)."""
     i = 0
     while i < n_steps:
         n = min(per_call, n_steps - i)
-        k.lanes_chunk(X, b, t0, int(i), int(n), h, args, par, S, save_every)
+        call(int(i), int(n))
         i += n
         if stop is not None and stop():
             raise KeyboardInterrupt
-    k.lanes_final(X, b, t0, int(n_steps), h, args, par, S, save_every, aux_end)
-    out = X.reshape(n_blocks, n_rows, lanes).transpose(0, 2, 1).reshape(n_blocks * lanes, n_rows)[:b]
-    ired = np.empty((b, sum(kind == "i" for kind, _ in rows)), dtype=np.int64)
-    fred = np.empty((b, len(rows) - ired.shape[1]))
-    for r, (kind, col) in enumerate(rows):
-        (ired if kind == "i" else fred)[:, col] = out[:, lanes_source.RED + r]
-    return out[:, :9].reshape(b, 3, 3).copy(), out[:, 9:12].copy(), ired, fred, S, aux_end
 
 
 def batch_run(
