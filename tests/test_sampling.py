@@ -169,6 +169,35 @@ def test_critical_rate_agrees_with_python_control_zoh(paper, gains, spin):
     assert spectral_radius(zoh_jacobian(dataclasses.replace(pt, sample_rate=1.01 * exact))) < 1.0
 
 
+def test_the_boundary_is_bisected_on_the_fast_radius_and_confirmed_by_the_exact_one():
+    """``critical._boundary`` with a fast radius: where the two agree on every midpoint's
+    side, exactly the value of the bisection on the exact radius alone, for at most 4 exact
+    evaluations (the scan's bracket and the bisection's last); where the fast one's boundary
+    lies 0.3 % off (outside ``rtol``), its last bracket fails the check and the exact
+    bisection gives its own value."""
+    from pdav.analysis.sampled.critical import _boundary
+
+    calls: list[float] = []
+
+    def exact(x: float) -> float:  # unstable at 3 and below
+        calls.append(x)
+        return 3.0 / x
+
+    def down(x: float) -> float:
+        return 0.85 * x
+
+    alone = _boundary(exact, 10.0, down, 1e-3, 1e-5)
+    n_alone = len(calls)
+    # the scan 10, 8.5, ... 2.72 (9 calls), then the bisection (14)
+    assert alone == pytest.approx(3.0, rel=1e-5) and n_alone == 9 + 14
+    calls.clear()
+    assert _boundary(exact, 10.0, down, 1e-3, 1e-5, fast=lambda x: 3.0 / x * (1.0 + 1e-12)) == alone
+    assert len(calls) == 4
+    calls.clear()
+    assert _boundary(exact, 10.0, down, 1e-3, 1e-5, fast=lambda x: 3.01 / x) == alone
+    assert len(calls) == 4 + 14  # the failed check, then the exact bisection
+
+
 # --------------------------------------------------------------------------- simulation
 
 

@@ -43,6 +43,18 @@ def _scan(radius: Callable[[float], float], start: float, step: Callable[[float]
     return good, None
 
 
+def _bisect(radius: Callable[[float], float], good: float, bad: float, rtol: float) -> tuple[float, float]:
+    """Halve ``[good, bad]`` (geometrically when both are positive) to ``rtol``, keeping
+    ``radius(good) < 1 <= radius(bad)``."""
+    while abs(bad - good) > rtol * abs(good):
+        mid = math.sqrt(good * bad) if good > 0.0 and bad > 0.0 else 0.5 * (good + bad)
+        if radius(mid) >= 1.0:
+            bad = mid
+        else:
+            good = mid
+    return good, bad
+
+
 def _boundary(
     radius: Callable[[float], float],
     start: float,
@@ -54,25 +66,31 @@ def _boundary(
     """Scan from ``start`` while stable (radius < 1), then bisect between the last stable
     and the first unstable value to ``rtol`` (geometrically when both are positive).
 
-    ``fast``: a cheaper radius for the scan (the ZOH of the linear model, which agrees with
-    the exact map to 1e-9); the bracket it gives is confirmed with ``radius`` (else the scan
-    is redone with ``radius``) and the bisection uses ``radius`` alone. ``None`` if every
-    value up to ``limit`` is stable, NaN if ``start`` is not.
+    ``fast``: a cheaper radius (the ZOH of the linear model, which agrees with the exact map
+    to 1e-9) for the scan and the bisection. Each bracket it gives is confirmed with
+    ``radius`` at both ends: the scan's (else the scan is redone with ``radius``) and the
+    bisection's last (else the bisection is redone with ``radius`` from the scan's). So the
+    value returned always lies in a bracket of relative width ``rtol`` whose ends ``radius``
+    itself calls stable and unstable, and where the two radii agree on the side of every
+    midpoint it is the value the bisection with ``radius`` alone gives, for 4 evaluations
+    of ``radius`` instead of about ``2 + log2(0.15 / rtol)`` (16 at ``rtol = 1e-5``).
+    ``None`` if every value up to ``limit`` is stable, NaN if ``start`` is not.
     """
     good, bad = _scan(fast or radius, start, step, limit)
     if fast is not None and good is not None:
         if radius(good) >= 1.0 or (bad is not None and radius(bad) < 1.0):
             good, bad = _scan(radius, start, step, limit)
+            fast = None
     if good is None:
         return math.nan
     if bad is None:
         return None
-    while abs(bad - good) > rtol * abs(good):
-        mid = math.sqrt(good * bad) if good > 0.0 and bad > 0.0 else 0.5 * (good + bad)
-        if radius(mid) >= 1.0:
-            bad = mid
-        else:
-            good = mid
+    if fast is not None:
+        g, b = _bisect(fast, good, bad, rtol)
+        # an end the scan gave is already confirmed by radius
+        if (g == good or radius(g) < 1.0) and (b == bad or radius(b) >= 1.0):
+            good, bad = g, b
+    good, bad = _bisect(radius, good, bad, rtol)  # nothing left to halve once confirmed
     return math.sqrt(good * bad) if good > 0.0 and bad > 0.0 else 0.5 * (good + bad)
 
 
