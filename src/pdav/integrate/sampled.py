@@ -113,19 +113,40 @@ def held_flow(
     ``steps`` RKMK4 steps of ``duration / steps``; the vector field is eq:eom_1 alone
     (:func:`pdav.model.plant.omega_dot`) with the torque ``clip(z(s), +-limit)``.
     """
-    h = duration / steps
+    R, w = _holds(plant, R, w, (z0,), (c,), (duration,), (steps,), act, lay)  # noqa: N806
+    return R, w, actuator_state(z0, c, duration, act, lay)
 
-    def field(s, R, w):  # noqa: N803
-        tau = jax_backend().clip(actuator_state(z0, c, s, act, lay), act.limit)
-        return omega_dot(plant, R, w, tau), None  # eq:eom_1
+
+def _holds(plant, R, w, z0s, cs, durations, steps, act, lay: HoldLayout):  # noqa: N803
+    """``(R, w)`` after the holds ``(z0s[j], cs[j])`` for ``durations[j]`` s in ``steps[j]``
+    RKMK4 steps each, one after the other, in ONE ``lax.scan``: a step selects its hold's
+    command, actuator start, step size and time from its index. Two scans would give XLA two
+    copies of the loop body to compile (the one-sample map's Jacobian took 6 s to compile
+    with two, issue 21 item 7); the arithmetic of each step is the same either way."""
+    starts = np.cumsum((0,) + tuple(steps))  # step index where each hold begins (static)
+    hs = [d / m for d, m in zip(durations, steps, strict=True)]
+
+    def pick(i, values):  # values[j] for the hold that step i is in
+        out = values[-1]
+        for j in range(len(values) - 2, -1, -1):
+            out = jnp.where(i < starts[j + 1], values[j], out)
+        return out
 
     def body(carry, _):
         i, R, w = carry  # noqa: N806
-        R1, w1, _ = rkmk4_step(field, i * h, R, w, h)  # noqa: N806
-        return (i + 1, R1, w1), None
+        h = pick(i, hs)
+        s0 = pick(i, [(i - float(a)) * hj for a, hj in zip(starts[:-1], hs, strict=True)])
+        z0, c = pick(i, z0s), pick(i, cs)
 
-    (_, R, w), _ = jax.lax.scan(body, (jnp.asarray(0.0), R, w), None, length=steps)  # noqa: N806
-    return R, w, actuator_state(z0, c, duration, act, lay)
+        def field(s, R, w):  # noqa: N803
+            tau = jax_backend().clip(actuator_state(z0, c, s, act, lay), act.limit)
+            return omega_dot(plant, R, w, tau), None  # eq:eom_1
+
+        R1, w1, _ = rkmk4_step(field, s0, R, w, h)  # noqa: N806
+        return (i + 1.0, R1, w1), None
+
+    (_, R, w), _ = jax.lax.scan(body, (jnp.asarray(0.0), R, w), None, length=int(starts[-1]))  # noqa: N806
+    return R, w
 
 
 def period_map(
@@ -147,9 +168,10 @@ def period_map(
     ``t_{k+1}``.
     """
     cmds = jnp.concatenate([buf, u[None, :]], axis=0)
-    if lay.split:
-        R, w, z = held_flow(plant, R, w, z, cmds[0], f, lay.m1, act, lay)  # noqa: N806
-        R, w, z = held_flow(plant, R, w, z, cmds[1], T - f, lay.m2, act, lay)  # noqa: N806
+    if lay.split:  # cmds[0] on [0, f), cmds[1] on [f, T)
+        z_f = actuator_state(z, cmds[0], f, act, lay)
+        R, w = _holds(plant, R, w, (z, z_f), (cmds[0], cmds[1]), (f, T - f), (lay.m1, lay.m2), act, lay)  # noqa: N806
+        z = actuator_state(z_f, cmds[1], T - f, act, lay)
     else:
         R, w, z = held_flow(plant, R, w, z, cmds[0], T, lay.m2, act, lay)  # noqa: N806
     return R, w, z, cmds[1:]

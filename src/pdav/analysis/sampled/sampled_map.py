@@ -187,7 +187,14 @@ def _equilibrium_state(pt: LoopPoint, lay: HoldLayout) -> np.ndarray:
 
 @partial(jax.jit, static_argnames=("lay",))
 def _jac(x0, consts, T, f, lay: HoldLayout):
-    return jax.jacfwd(_chart_map)(x0, consts, T, f, lay), _chart_map(x0, consts, T, f, lay) - x0
+    def both(x):
+        y = _chart_map(x, consts, T, f, lay)
+        return y, y
+
+    # the value as jacfwd's aux: computed in the same loop as the tangents (a second call
+    # of the map would be a second copy of its loop for XLA to compile)
+    M, y = jax.jacfwd(both, has_aux=True)(x0)
+    return M, y - x0
 
 
 _map = jax.jit(_chart_map, static_argnames=("lay",))
