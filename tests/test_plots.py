@@ -203,6 +203,37 @@ def test_focus_panels_differ_and_one_is_the_detail_near_minus_q_d():
     assert np.allclose(xy, 0.0, atol=1e-12) and depth == pytest.approx(1.0)
 
 
+def test_sphere_paths_merge_only_what_no_pixel_shows():
+    """``sphere._kept``: a path sampled 2e5 times keeps about one sample per ``eps`` of its
+    projected length, every dropped sample lies within ``eps`` of the kept polyline (a
+    quarter pixel at the panels' scale), and the samples either side of a change of side
+    are kept, so the near/far split is the unmerged one."""
+    from pdav.plots.sphere import _kept, project
+
+    s = np.linspace(0.0, 6.0 * np.pi, 200_001)  # three turns of a tilted, wobbling circle
+    p = np.stack([np.cos(s), np.sin(s), 0.3 * np.sin(7.0 * s)], -1)
+    p /= np.linalg.norm(p, axis=-1, keepdims=True)
+    xy, depth = project(p, 20.0, 30.0)
+    eps = 1e-3
+    idx = _kept(xy, depth, eps)
+    arc = np.hypot(*np.diff(xy, axis=0).T).sum()
+    flips = np.flatnonzero((depth[1:] >= 0.0) != (depth[:-1] >= 0.0))
+    assert arc / eps <= len(idx) <= arc / eps + 2 * len(flips) + 2
+    assert idx[0] == 0 and idx[-1] == len(s) - 1
+    assert set(flips) <= set(idx) and set(flips + 1) <= set(idx)
+    # distance of every sample from the kept segment it falls in
+    seg = np.searchsorted(idx, np.arange(len(s)), side="right") - 1
+    seg = np.minimum(seg, len(idx) - 2)
+    a, b = xy[idx[seg]], xy[idx[seg + 1]]
+    ab = b - a
+    u = np.clip(np.einsum("ij,ij->i", xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+    off = np.linalg.norm(xy - (a + u[:, None] * ab), axis=-1)
+    assert off.max() < eps
+    # a path that is not finite somewhere is drawn as it is
+    xy[5] = np.nan
+    assert len(_kept(xy, depth, eps)) == len(s)
+
+
 def _fake_study(equilibrium):
     t, q, spin = _spiral_paths(n=200)
     tf = np.linspace(0.0, 0.07, 200)

@@ -133,19 +133,51 @@ def _segment_collection(seg: np.ndarray, **kwargs) -> LineCollection:
     return lc
 
 
-def _draw_paths(ax, q: np.ndarray, spin: np.ndarray, elev: float, azim: float, norm, cmap) -> None:
+#: Samples closer together than this fraction of a panel's half-width (along the projected
+#: path) are merged into one segment: 1/1000 of the half-width is a quarter of a pixel of
+#: :func:`sphere_png`'s panels at 120 dpi, so the picture does not change, and the sphere
+#: figures draw a few thousand segments a path instead of one per sample (the manifold
+#: study's figures took 11 of its 16 s drawing ~4e5 segments).
+MERGE_BELOW = 1e-3
+
+
+def _kept(xy: np.ndarray, depth: np.ndarray, eps: float) -> np.ndarray:
+    """Indices of the samples of one projected path to draw: the first and last, one each
+    time the path's projected arc length passes a multiple of ``eps``, and both samples on
+    either side of a change of side (so the near/far split is where it was). Every sample
+    where the path is not finite is kept (such a path is drawn as it is)."""
+    n = len(depth)
+    if n <= 2 or not (np.isfinite(xy).all() and np.isfinite(depth).all()):
+        return np.arange(n)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    cell = np.floor(arc / eps)
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, -1]] = True
+    keep[1:] |= cell[1:] != cell[:-1]
+    flip = (depth[1:] >= 0.0) != (depth[:-1] >= 0.0)
+    keep[:-1] |= flip
+    keep[1:] |= flip
+    return np.flatnonzero(keep)
+
+
+def _draw_paths(
+    ax, q: np.ndarray, spin: np.ndarray, elev: float, azim: float, norm, cmap, half_width: float = 1.08
+) -> None:
     """Paths ``q`` (N, n, 3) coloured by ``spin`` (N, n); far-side parts faded and dashed.
 
     One collection for the far-side parts of every path and one for the near-side parts,
     each path's segments in order after the previous path's (the order separate
     collections per path were drawn in: far sides below near sides by zorder, then by path).
+    ``half_width``: of the panel's view, in projected units (sets :data:`MERGE_BELOW`'s scale).
     """
     cm = plt.get_cmap(cmap)
     back, back_c, near, near_c, starts = [], [], [], [], []
     for k in range(q.shape[0]):
         xy, depth = project(q[k], elev, azim)
+        idx = _kept(xy, depth, MERGE_BELOW * half_width)
+        xy, depth, sp = xy[idx], depth[idx], spin[k, idx]
         seg = _segments(xy)
-        colour = cm(norm(0.5 * (spin[k, :-1] + spin[k, 1:])))
+        colour = cm(norm(0.5 * (sp[:-1] + sp[1:])))
         front = (depth[:-1] >= 0.0) & (depth[1:] >= 0.0)
         back.append(seg[~front])
         back_c.append(colour[~front])
@@ -229,7 +261,7 @@ def sphere_panels(
     for ax, (ts, (el, az), half) in zip(axes.flat, panels, strict=False):
         n = _n_upto(t, ts)
         _draw_sphere(ax, el, az)
-        _draw_paths(ax, q[:, :n], spin[:, :n], el, az, norm, CMAP)
+        _draw_paths(ax, q[:, :n], spin[:, :n], el, az, norm, CMAP, 1.08 if half is None else half)
         _marks(ax, el, az)
         if half is None:
             ax.set_title(f"t = {t[n - 1]:.4f} s (elev {el:g}, azim {az:g} deg)", fontsize=9)
