@@ -23,7 +23,6 @@ settings.load_profile("pdav")
 LONGEST_FIRST = (
     "test_vehicle_head.py",
     "test_vehicle_motor.py",
-    "test_report_browser.py",
     "test_sampling.py",
     "test_montecarlo.py",
     "test_backends.py",

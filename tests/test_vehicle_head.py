@@ -8,10 +8,14 @@ nothing for it: "after a median nan ms", "t = nan s", "0 of 24 converge"."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 import xarray as xr
+from _report_page import MAX_HTML_BYTES, check_in_chromium, page_text
 from _vehicle import check_vehicle, run_vehicle
+
+from pdav.io.scenario import load_scenario, scenario_to_dict
 
 HEAD = """
 [plant]
@@ -46,6 +50,52 @@ def head(tmp_path_factory):
 
 def test_the_head_goes_through_every_command_and_the_report(head):
     check_vehicle(head)
+
+
+# ------------------------------------------------------------------ the report's page
+# (the head's report stands for any scenario of one's own: what its page says and holds)
+
+
+def test_the_summary_and_the_scenario_file_echo_the_scenario(head):
+    rep = head["report"]
+    sc = load_scenario(rep.parent / "vehicle.toml")
+    summary = json.loads((rep / "summary.json").read_text())
+    for key in ("simulate", "linearize", "frequency", "manifold", "implementing", "design"):
+        assert key in summary
+    assert summary["scenario"] == json.loads(json.dumps(scenario_to_dict(sc)))
+    # the scenario file the "Shown by" commands read gives back the same scenario
+    assert load_scenario(rep / "scenario.toml") == sc
+    # the run after the first reused every study (the rerun rewrote summary.json)
+    assert summary["cached"] == dict.fromkeys(summary["cached"], True) and len(summary["cached"]) == 6
+
+
+def test_the_text_speaks_of_this_scenario_not_the_papers(head):
+    text = page_text(head["report"])
+    # the scenario's own values are stated ...
+    assert "spin omega_d = 40 rad/s" in text and "20 deg about E1 (0.5 s)" in text
+    assert "Scenario parameters" in text and "(0.08, 0, 0); (0, 0.09, 0); (0, 0, 0.12) kg m^2" in text
+    # ... and never the paper's manoeuvre, spin or bounds as this scenario's
+    for paper_claim in ("1000 rad/s", "2 s each", "90 deg about", "below 8e-5 %", "within the paper"):
+        assert paper_claim not in text, paper_claim
+    # every command that shows a result reads this scenario
+    commands = r"pdav (?:simulate|linearize|frequency|manifold|stability-sweep|sampling|basin)[^;]*"
+    found = re.findall(commands, text)
+    assert found and all("--scenario scenario.toml" in cmd for cmd in found)
+    # the paper's columns are left out, with the reason
+    assert "The paper's printed values are not shown" in text
+    assert "DESIGN item" not in text
+
+
+def test_every_png_is_in_the_page_and_the_page_is_small(head):
+    rep = head["report"]
+    page = (rep / "report.html").read_text()
+    pngs = sorted(p.name for p in rep.glob("*.png"))
+    assert sorted(re.findall(r"<img alt='([^']+)'", page)) == pngs
+    assert (rep / "report.html").stat().st_size <= MAX_HTML_BYTES
+
+
+def test_the_report_renders_in_chromium_offline(head):
+    check_in_chromium(head["report"])
 
 
 def test_the_heads_windows_are_its_own(head):
