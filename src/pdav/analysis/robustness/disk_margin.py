@@ -43,7 +43,11 @@ def mu_upper(m: np.ndarray, start: np.ndarray | None = None) -> tuple[float, np.
         # the paper scenario's 1 cm arm)
         d = np.exp(np.concatenate([[0.0], np.clip(p, -LOG_SCALE_LIMIT, LOG_SCALE_LIMIT)]))
         scaled = d[:, None] * m / d[None, :]
-        return float(np.linalg.norm(scaled, 2)) if np.all(np.isfinite(scaled)) else np.inf
+        if not np.isfinite(scaled).all():
+            return np.inf
+        # the 2-norm as norm(., 2) computes it (the largest singular value from the same
+        # LAPACK call, so the same number) without its axis handling: ~60 000 calls a margin
+        return float(np.linalg.svd(scaled, compute_uv=False)[0])
 
     bounds = [(-LOG_SCALE_LIMIT, LOG_SCALE_LIMIT)] * (n - 1)
     start_at = np.clip(x0, -LOG_SCALE_LIMIT, LOG_SCALE_LIMIT)
