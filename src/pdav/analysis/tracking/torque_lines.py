@@ -55,8 +55,6 @@ from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from pdav import so3
@@ -65,7 +63,7 @@ from pdav.errors import ParameterError
 from pdav.integrate.simulate import SimulationResult
 from pdav.model.mismatch import Mismatch, apply_mismatch, inplane_asymmetry, model_plant
 from pdav.model.params import Plant, Scenario
-from pdav.model.reference import reference_arrays, reference_state
+from pdav.model.reference import reference_arrays
 
 __all__ = [
     "Mismatch",
@@ -94,18 +92,25 @@ class IdealMotion(NamedTuple):
     omega_dot: np.ndarray  # (n, 3) rad/s^2
 
 
-@jax.jit
-def _ref_states(ra, t):
-    return jax.vmap(lambda tt: reference_state(ra, tt))(t)
-
-
 def ideal_motion(sc: Scenario, t: np.ndarray) -> IdealMotion:
-    """``R_c, omega_c, omega_c_dot`` of the dynamically consistent reference at times ``t`` (s)."""
-    ra = reference_arrays(dataclasses.replace(sc.reference, kind="consistent"))
-    rs = _ref_states(ra, jnp.asarray(np.asarray(t, dtype=float)))
-    return IdealMotion(
-        np.asarray(t, float), np.asarray(rs.R_d), np.asarray(rs.omega_d), np.asarray(rs.omega_d_dot)
-    )
+    """``R_c, omega_c, omega_c_dot`` of the dynamically consistent reference at times ``t`` (s).
+
+    :func:`pdav.model.equations.reference` over NumPy (the one model source, element-wise
+    over ``t``), in place of a jitted ``vmap`` of the JAX backend that compiled anew for every
+    length of ``t`` (1-2 s each); the two agree to rounding (2e-14 in ``R``, 1e-12 rad/s^2 in
+    ``omega_dot`` over the paper's 10 s)."""
+    from pdav.model.arrays import pack_reference
+    from pdav.model.backends import numpy_backend
+
+    t = np.asarray(t, dtype=float)
+    consistent = dataclasses.replace(sc.reference, kind="consistent")
+    table, r_start = pack_reference(reference_arrays(consistent, np))
+    r_d, _, _, om_d, om_d_dot = numpy_backend().reference(t, table, r_start)
+
+    def stacked(parts) -> np.ndarray:
+        return np.stack([np.broadcast_to(np.asarray(c, dtype=float), t.shape) for c in parts], axis=-1)
+
+    return IdealMotion(t, stacked(r_d).reshape(*t.shape, 3, 3), stacked(om_d), stacked(om_d_dot))
 
 
 _E3 = np.array([0.0, 0.0, 1.0])
