@@ -110,9 +110,10 @@ def _segment_collection(seg: np.ndarray, **kwargs) -> LineCollection:
     """A :class:`LineCollection` of the segments ``seg`` (M, 2, 2), built without
     :class:`~matplotlib.path.Path`'s per-segment checks.
 
-    The sphere figures draw about 4e5 two-point segments (one per sample, so that each has
-    its own colour); the checked constructor costs about 8 us a segment, a third of the
-    manifold figures' time. The paths made here equal the checked constructor's (same
+    The sphere figures draw tens of thousands of two-point segments (one per drawn sample,
+    so that each has its own colour; 4e5 before :func:`_kept` merged what no pixel shows);
+    the checked constructor costs about 8 us a segment, a third of the manifold figures'
+    time then. The paths made here equal the checked constructor's (same
     vertices, no codes, the same simplification settings, copied from one checked path),
     so the picture is the same. Both the constructor and ``_paths`` are matplotlib's
     internals (stable since 2.x); where the constructor is missing, the checked one is used.
