@@ -25,7 +25,7 @@ __all__ = ["sample_flow", "STEPPERS"]
 STEPPERS: dict[str, Callable] = {"rkmk4": rkmk4_step, "lgvi": lgvi_step}
 
 
-@partial(jax.jit, static_argnames=("field", "n_samples", "steps_per_sample", "method", "unroll"))
+@partial(jax.jit, static_argnames=("field", "n_samples", "method"))
 def sample_flow(
     field: Callable,
     args: object,
@@ -36,7 +36,6 @@ def sample_flow(
     n_samples: int,
     steps_per_sample: int,
     method: str = "rkmk4",
-    unroll: int = 1,
 ):
     """Integrate ``R_dot = R S(w)``, ``w_dot = field(args, t, R, w)[0]`` with a fixed step.
 
@@ -44,21 +43,27 @@ def sample_flow(
     ``k = 1..n_samples``, ``m = steps_per_sample`` (the initial state is not included),
     and ``aux_max`` of shape ``(n_samples, ...)``: the max of ``|aux|`` over the steps
     that end at each sample. ``h < 0`` integrates backward.
+
+    ``steps_per_sample`` is traced (a ``fori_loop`` whose trip count is an argument), not a
+    static argument: one compilation serves every step count, so the monodromy of a new
+    scenario (:func:`pdav.analysis.linear.floquet.monodromy`, 6-9 s to compile) reuses the
+    program of the last one from JAX's disk cache. ``n_samples`` shapes the output, so it
+    stays static.
     """
     stepper = STEPPERS[method]
     f = partial(field, args)
     _, aux0 = f(t0, R0, w0)
 
-    def inner(carry, _):
+    def inner(_, carry):
         i, R, w, amax = carry
         t = t0 + i * h
         R1, w1, aux = stepper(f, t, R, w, h)
-        return (i + 1, R1, w1, jnp.maximum(amax, jnp.abs(aux))), None
+        return i + 1, R1, w1, jnp.maximum(amax, jnp.abs(aux))
 
     def outer(carry, _):
         i, R, w, _ = carry
         start = (i, R, w, jnp.zeros_like(aux0))
-        (i, R, w, amax), _ = jax.lax.scan(inner, start, None, length=steps_per_sample, unroll=unroll)
+        i, R, w, amax = jax.lax.fori_loop(0, steps_per_sample, inner, start)
         return (i, R, w, amax), (t0 + i * h, R, w, amax)
 
     init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, jnp.zeros_like(aux0))

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import partial
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 from pdav._jax import jit_traced_cache
@@ -289,7 +288,7 @@ def default_steps(eq: Equilibrium, h_lambda: float = 0.01, minimum: int = 256) -
     return 64 * math.ceil(n / 64)
 
 
-@partial(jax.jit, static_argnames=("steps",))
+@jax.jit  # steps traced: one program for every scenario's step count (sample_flow)
 def _flow_map(x0: Array, eq: Equilibrium, period: Array, steps: int) -> Array:
     """One period of the nonlinear closed loop in body coordinates: ``x(0) -> x(T)``.
 
