@@ -129,13 +129,14 @@ def _flow(eq, plant, model, u_eq, p, x0, h, n_samples, steps_per_sample):
     f = _field(eq, plant, model, u_eq, p)
     R0, w0 = perturb(eq, x0, "body")
 
-    def inner(carry, _):
+    def inner(_, carry):
         i, R, w, z = carry  # noqa: N806
         R1, (w1, z1), _ = rkmk4_step(f, i * h, R, (w, z), h, rate=lambda y: y[0])  # noqa: N806
-        return (i + 1, R1, w1, z1), None
+        return i + 1, R1, w1, z1
 
     def outer(carry, _):
-        carry, _ = jax.lax.scan(inner, carry, None, length=steps_per_sample)
+        # a traced trip count, as in pdav.integrate.sample_flow: one compilation for every step
+        carry = jax.lax.fori_loop(0, steps_per_sample, inner, carry)
         i, R, w, _ = carry  # noqa: N806
         return carry, coordinates(eq, R, w, "body", i * h)
 
@@ -144,7 +145,7 @@ def _flow(eq, plant, model, u_eq, p, x0, h, n_samples, steps_per_sample):
     return x
 
 
-@partial(jax.jit, static_argnames=("n_samples", "steps_per_sample"))
+@partial(jax.jit, static_argnames=("n_samples",))
 def _flows(eq, plant, model, u_eq, ps, x0, h, n_samples, steps_per_sample):
     """:func:`_flow` vmapped over a batch of perturbations (leading axis of ``ps``)."""
 
