@@ -6,15 +6,20 @@ library (the flags of ``docs/embedded.md``: ``-std=c99 -O2 -ffp-contract=off``),
 with :mod:`ctypes` and removes the folder. The library is never cached on disk: it is
 rebuilt from the scenario each time (about 0.3 s), so nothing stale can be loaded.
 
-:func:`c_control_torque` wraps a loaded controller as a Numba function with the signature
-of :func:`pdav.model.equations.control_torque`, so the sampled loop's kernel
-(:mod:`pdav.integrate.sampled_kernels`) calls the C code at every sample in place of the
-model source (Numba calls :mod:`ctypes` functions in compiled code).
+:func:`c_control_torque` is a Numba function with the signature of
+:func:`pdav.model.equations.control_torque` that calls a loaded controller, so the sampled
+loop's kernel (:mod:`pdav.integrate.sampled_kernels`) runs the C code at every sample in
+place of the model source. The export has its model and gains built in, so the loop's
+``model`` row carries the controller's entry point instead (:func:`entry_row`): the address
+is data, not code, and the kernel that calls it is compiled once and kept in Numba's disk
+cache like the others (embedding a :mod:`ctypes` function cost 5-14 s of compilation in
+every process).
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import shlex
 import shutil
@@ -38,6 +43,7 @@ __all__ = [
     "CompiledController",
     "compile_controller",
     "c_control_torque",
+    "entry_row",
     "STRICT_FLAGS",
 ]
 
@@ -139,33 +145,78 @@ def compile_controller(
     return CompiledController(lib, control, control_f32, ref, code.source)
 
 
-def c_control_torque(ctrl: CompiledController, single: bool) -> Callable[..., Any]:
+def entry_row(ctrl: CompiledController, single: bool) -> np.ndarray:
+    """The loop's ``model`` row for :func:`c_control_torque`: the address of ``pdav_control``
+    (``single``: ``pdav_control_f32``), its 64 bits held in one float64 (a bit copy, read
+    back with ``view``). Valid while ``ctrl`` is alive."""
+    fn = ctrl.control_f32 if single else ctrl.control
+    address = ctypes.cast(fn, ctypes.c_void_p).value
+    if not address:
+        raise CompilerError("the compiled controller has no entry point pdav_control")
+    return np.array([address], dtype=np.int64).view(np.float64)
+
+
+def _control_source(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot):  # noqa: N803
+    """The compiled law at ``model``'s entry point; ``_DT`` and ``_call`` are bound per build."""
+    a = np.empty(33, dtype=_DT)  # noqa: F821  (the seven inputs packed end to end)
+    for i in range(9):
+        a[i] = R[i]
+        a[12 + i] = r_d[i]
+    for i in range(3):
+        a[9 + i] = w[i]
+        a[21 + i] = q_d[i]
+        a[24 + i] = q_d_dot[i]
+        a[27 + i] = om_d[i]
+        a[30 + i] = om_d_dot[i]
+    u = np.empty(3, dtype=_DT)  # noqa: F821
+    p = a.ctypes.data
+    size = a.itemsize
+    _call(model.view(np.int64)[0], p, p + 9 * size, p + 12 * size, p + 21 * size, p + 24 * size,  # noqa: F821
+          p + 27 * size, p + 30 * size, u.ctypes.data)  # fmt: skip
+    return (float(u[0]), float(u[1]), float(u[2])), 0.0
+
+
+@functools.cache
+def _call_entry() -> Callable[..., Any]:
+    """A Numba intrinsic: call ``void f(void *, ..., void *)`` (eight pointers) at an address
+    given at run time. Written by hand (llvmlite) because Numba's own ways to call C either
+    freeze the address into the compiled code (ctypes, cffi), which its disk cache cannot
+    keep, or type the function object from Python only."""
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def call(typingctx, entry, p0, p1, p2, p3, p4, p5, p6, p7):
+        sig = types.void(types.intp, *([types.intp] * 8))
+
+        def codegen(context, builder, signature, args):
+            i8p = ir.IntType(8).as_pointer()
+            fnty = ir.FunctionType(ir.VoidType(), [i8p] * 8)
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(f, [builder.inttoptr(x, i8p) for x in args[1:]])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return call
+
+
+@functools.cache
+def c_control_torque(single: bool) -> Callable[..., Any]:
     """A Numba function ``(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot) -> (u, 0.0)``
-    that calls the compiled law (``single``: ``pdav_control_f32``, its inputs rounded to float
-    and its output widened back), for :func:`pdav.integrate.sampled_kernels.sampled_kernels`.
-    ``model`` and ``gains`` are ignored: the export has them built in."""
+    that calls the compiled law whose entry :func:`entry_row` put in ``model`` (``single``:
+    ``pdav_control_f32``, its inputs rounded to float and its output widened back), for
+    :func:`pdav.integrate.sampled_kernels.sampled_kernels_with`. ``gains`` is ignored: the
+    export has them built in."""
+    import types as pytypes
+
     import numba as nb
 
-    fn = ctrl.control_f32 if single else ctrl.control
-    dt = np.float32 if single else np.float64
+    from pdav.model.backends import numba_options
 
-    @nb.njit(nogil=True, inline="always")
-    def control_torque(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot):
-        a = np.empty(33, dtype=dt)  # the seven inputs packed end to end
-        for i in range(9):
-            a[i] = R[i]
-            a[12 + i] = r_d[i]
-        for i in range(3):
-            a[9 + i] = w[i]
-            a[21 + i] = q_d[i]
-            a[24 + i] = q_d_dot[i]
-            a[27 + i] = om_d[i]
-            a[30 + i] = om_d_dot[i]
-        u = np.empty(3, dtype=dt)
-        p = a.ctypes.data
-        size = a.itemsize
-        fn(p, p + 9 * size, p + 12 * size, p + 21 * size, p + 24 * size, p + 27 * size, p + 30 * size,
-           u.ctypes.data)  # fmt: skip
-        return (float(u[0]), float(u[1]), float(u[2])), 0.0
-
-    return control_torque
+    name = "c_control_f32" if single else "c_control_f64"
+    g = dict(globals(), _DT=np.float32 if single else np.float64, _call=_call_entry())
+    f = pytypes.FunctionType(_control_source.__code__, g, name)
+    f.__qualname__ = name  # Numba's cache key: one entry per precision
+    return nb.njit(**numba_options(nogil=True, inline="always"))(f)

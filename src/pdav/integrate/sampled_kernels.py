@@ -84,13 +84,16 @@ def sampled_kernels() -> SampledBackend:
     return _loop_build(None, _jit, f"smp_{_digest()}_")
 
 
-def sampled_kernels_with(control: Callable) -> SampledBackend:
-    """The sample loop with ``control`` in place of the model's eq:u: a Numba function with
-    the signature of :func:`pdav.model.equations.control_torque` (the compiled C export of
-    :func:`pdav.integrate.c_controller.c_control_torque`). Compiled anew, not cached on disk:
-    the function it calls lives at an address of this process only."""
-    jit = nb.njit(**numba_options(cache=False))
-    return _loop_build(control, jit, "smp_sil_")
+@functools.cache
+def sampled_kernels_with(single: bool) -> SampledBackend:
+    """The sample loop with the C export's law in place of the model's eq:u
+    (:func:`pdav.integrate.c_controller.c_control_torque`; ``single``: its float build). Its
+    rows' ``model`` is the controller's entry (:func:`pdav.integrate.c_controller.entry_row`):
+    the address is data, so the build is cached on disk like :func:`sampled_kernels`."""
+    from pdav.integrate import c_controller
+
+    tag = f"smp_sil{'32' if single else '64'}_{_digest()}{source_digest(c_controller)}_"
+    return _loop_build(c_controller.c_control_torque(single), _jit, tag)
 
 
 class PackedRun(types.SimpleNamespace):

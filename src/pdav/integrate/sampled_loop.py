@@ -167,14 +167,19 @@ def simulate_sampled(
 
         kernels, ctrl = None, None  # ctrl: the loaded C library, alive as long as the kernels calling it
         if controller != "pdav":
-            from pdav.integrate.c_controller import c_control_torque, compile_controller
+            from pdav.integrate.c_controller import compile_controller, entry_row
             from pdav.integrate.sampled_kernels import sampled_kernels_with
 
             ctrl = compile_controller(sc)
-            kernels = sampled_kernels_with(c_control_torque(ctrl, single=controller == "c32"))
+            kernels = sampled_kernels_with(controller == "c32")
         row = pack_run(sc, n, m)
-        if kernels is not None:  # compiled here, on a first row, so that the wall time excludes it
-            run_packed([pack_run(sc, 1, m)], 1, workers=1, kernels=kernels)
+        if kernels is not None:  # the law the C export has built in, at its entry point
+            assert ctrl is not None
+            row.model = entry_row(ctrl, controller == "c32")
+            first = pack_run(sc, 1, m)
+            first.model = row.model
+            # loaded (or compiled) here, on a first row, so that the wall time excludes it
+            run_packed([first], 1, workers=1, kernels=kernels)
         tic = time.perf_counter()
         R, w, psi, e_w, u, tau, tpk, w_m, _ = (x[0] for x in run_packed([row], n, workers=1, kernels=kernels))
         wall = time.perf_counter() - tic
