@@ -179,9 +179,10 @@ def _control_source(model, gains, R, w, r_d, q_d, q_d_dot, om_d, om_d_dot):  # n
 @functools.cache
 def _call_entry() -> Callable[..., Any]:
     """A Numba intrinsic: call ``void f(void *, ..., void *)`` (eight pointers) at an address
-    given at run time. Written by hand (llvmlite) because Numba's own ways to call C either
-    freeze the address into the compiled code (ctypes, cffi), which its disk cache cannot
-    keep, or type the function object from Python only."""
+    given at run time. Written by hand (llvmlite) because Numba's own ways to call C freeze
+    the address into the compiled code (ctypes, cffi functions as globals), which its disk
+    cache cannot keep, and a function object passed as an argument (its
+    ``WrapperAddressProtocol``) did not type here (Numba 0.68: "non-precise type pyobject")."""
     from llvmlite import ir
     from numba import types
     from numba.extending import intrinsic
