@@ -15,7 +15,7 @@ import types
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["build_backend", "source_digest", "jax_primitives", "numpy_primitives"]
+__all__ = ["build_backend", "rebound", "source_digest", "jax_primitives", "numpy_primitives"]
 
 
 def build_backend(
@@ -65,6 +65,17 @@ def build_backend(
         g.__module__ = f.__module__
         namespace[name] = compile_fn(g) if compile_fn is not None else g
     return types.SimpleNamespace(**{n: namespace[n] for n in source.__all__})
+
+
+def rebound(src: Callable, name: str, compile_fn: Callable[[Callable], Any], **names: Any) -> Any:
+    """One function ``src`` (or a compiled one's Python function) with ``names`` rebound in
+    its own module's globals, named ``name`` (a compiled cache's key), then ``compile_fn``
+    of it: :func:`build_backend` for a single function."""
+    src = getattr(src, "py_func", src)
+    g = dict(src.__globals__, **names)
+    f = types.FunctionType(src.__code__, g, src.__name__, src.__defaults__, src.__closure__)
+    f.__qualname__ = name
+    return compile_fn(f)
 
 
 def source_digest(*modules: types.ModuleType) -> str:

@@ -210,14 +210,12 @@ def c_control_torque(single: bool) -> Callable[..., Any]:
     ``pdav_control_f32``, its inputs rounded to float and its output widened back), for
     :func:`pdav.integrate.sampled_kernels.sampled_kernels_with`. ``gains`` is ignored: the
     export has them built in."""
-    import types as pytypes
-
     import numba as nb
 
+    from pdav._rebind import rebound
     from pdav.model.backends import numba_options
 
-    name = "c_control_f32" if single else "c_control_f64"
-    g = dict(globals(), _DT=np.float32 if single else np.float64, _call=_call_entry())
-    f = pytypes.FunctionType(_control_source.__code__, g, name)
-    f.__qualname__ = name  # Numba's cache key: one entry per precision
-    return nb.njit(**numba_options(nogil=True, inline="always"))(f)
+    jit = nb.njit(**numba_options(nogil=True, inline="always"))
+    dt = np.float32 if single else np.float64
+    # the name is Numba's cache key: one entry per precision
+    return rebound(_control_source, f"c_control_{dt.__name__}", jit, _DT=dt, _call=_call_entry())

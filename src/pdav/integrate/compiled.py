@@ -27,7 +27,6 @@ from __future__ import annotations
 import functools
 import math
 import sys
-import types
 from collections.abc import Callable
 from typing import cast
 
@@ -35,7 +34,7 @@ import numba as nb
 import numpy as np
 
 from pdav._backend_types import BatchBackend, KernelBackend, LanesBackend, LgviBackend, ModelBackend
-from pdav._rebind import build_backend, source_digest
+from pdav._rebind import build_backend, rebound, source_digest
 from pdav.integrate import batch_source, kernel_source, lanes_source, lgvi_source
 from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
@@ -286,25 +285,15 @@ def _model_build(flags: frozenset, lanes: bool) -> ModelBackend:
     )
 
 
-def _rebound(src, name: str, compile_fn, **names):
-    """The module function ``src`` (or a compiled one's Python function) with ``names``
-    rebound in its globals, compiled."""
-    src = getattr(src, "py_func", src)
-    g = dict(globals(), **names)
-    f = types.FunctionType(src.__code__, g, src.__name__, src.__defaults__, src.__closure__)
-    f.__qualname__ = name
-    return compile_fn(f)
-
-
 def _lane_field(held: bool, model: ModelBackend, prefix: str):
     """:func:`_flow_field` (or :func:`_held_flow_field`) over the lanes' ``model``."""
     inline = nb.njit(**numba_options(inline="always"))
-    flow_at = _rebound(
+    flow_at = rebound(
         _flow_at, f"{prefix}_flow_at", inline,
         _closed_loop_at=model.closed_loop_at, _flow_distances=model.flow_distances,
     )  # fmt: skip
     src = _held_flow_field if held else _flow_field
-    return _rebound(src, f"{prefix}{src.__name__}", inline, _flow_at=flow_at, _reference=model.reference)
+    return rebound(src, f"{prefix}{src.__name__}", inline, _flow_at=flow_at, _reference=model.reference)
 
 
 @functools.cache
@@ -321,7 +310,7 @@ def _identity_build(
     tag = "".join(sorted(x[:2] for x in flags)) + ("L" if lanes else "")
     field = None
     for src in (_identity_flow_field, _identity_same_flow_field)[: 1 + same_model]:
-        field = _rebound(
+        field = rebound(
             src, f"{prefix}{tag}_{_digest()}{src.__name__}", jit_inline,
             closed_loop_at=model.closed_loop_at, flow_distances=model.flow_distances, identity_field=field,
         )  # fmt: skip
