@@ -78,15 +78,32 @@ def cpu() -> dict:
     }
 
 
-def vectorized() -> tuple[int, int]:
-    """Packed FP64 arithmetic instructions of ``lanes_chunk`` (all, on zmm), compiled afresh."""
+def vectorized(script: str = _ASM) -> tuple[int, int]:
+    """Packed FP64 arithmetic instructions (all, on zmm) that ``script`` prints for a
+    kernel compiled afresh (default: ``lanes_chunk``), in a child process with an empty cache."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         out = subprocess.run(
-            [sys.executable, "-c", _ASM], env=env, capture_output=True, text=True, check=True
+            [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
         )
     packed, zmm = out.stdout.split()[-2:]
     return int(packed), int(zmm)
+
+
+def check_vectorized(name: str, script: str = _ASM, least: int = 500) -> int:
+    """Print the count of :func:`vectorized`; exit 1 below ``least``."""
+    packed_ops, zmm = vectorized(script)
+    print(f"{name}: {packed_ops} packed FP64 arithmetic instructions ({zmm} on zmm)")
+    if packed_ops < least:
+        print(f"NOT VECTORIZED: fewer than {least} packed instructions", file=sys.stderr)
+        sys.exit(1)
+    return packed_ops
+
+
+def print_cpu(info: dict) -> None:
+    flags = " ".join(info["vector_flags"])
+    print(f"CPU: {info['model']}, {info['cores']} cores at {info['mhz']:.0f} MHz, {flags}")
+    print(f"FP64 peak: {info['peak_gflops']:.1f} GFLOP/s ({info['flops_per_cycle']} flops/cycle/core)")
 
 
 def main() -> None:
@@ -105,17 +122,10 @@ def main() -> None:
     from pdav.model.arrays import pack_scenario
 
     info = cpu()
-    flags = " ".join(info["vector_flags"])
-    print(f"CPU: {info['model']}, {info['cores']} cores at {info['mhz']:.0f} MHz, {flags}")
-    print(f"FP64 peak: {info['peak_gflops']:.1f} GFLOP/s ({info['flops_per_cycle']} flops/cycle/core)")
+    print_cpu(info)
     out: dict = {"cpu": info}
     if not a.skip_asm:
-        packed_ops, zmm = vectorized()
-        out["packed_fp64_instructions"] = packed_ops
-        print(f"lanes_chunk: {packed_ops} packed FP64 arithmetic instructions ({zmm} on zmm)")
-        if packed_ops < MIN_PACKED:
-            print(f"NOT VECTORIZED: fewer than {MIN_PACKED} packed instructions", file=sys.stderr)
-            sys.exit(1)
+        out["packed_fp64_instructions"] = check_vectorized("lanes_chunk", least=MIN_PACKED)
 
     sc = basin_scenario(pdav.paper_scenario(), 1.0)
     packed = pack_scenario(sc)

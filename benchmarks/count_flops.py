@@ -9,6 +9,12 @@ one side, as Numba does (Rodrigues' polynomial below pi/4, so no sine is counted
 
     python benchmarks/count_flops.py                  # the held-reference flow field (basin)
     python benchmarks/count_flops.py --rate 2.6e6     # also the fraction of FP64 peak
+    python benchmarks/count_flops.py --sampled        # the sampled loop's held-command step
+
+The sampled loop's step (``--sampled``: RKMK4 over ``held_omega_dot``, the actuator's lag
+on all three axes, as in the shipped Monte Carlo campaign) calls ``exp``; the SIMD lanes
+compute it in :data:`LANE_EXP_FLOPS` operations (:mod:`pdav.integrate.lane_math`: four
+comparisons, the reduction's seven, Horner's 26, the scaling's two), counted in.
 
 The peak assumed for ``--rate`` (steps/s on one core) is the machine's: GHz x FLOPs/cycle
 (``--ghz``, ``--flops-per-cycle``; 2.6 GHz and 32 = two 512-bit FMA units for the Xeon
@@ -31,7 +37,9 @@ from pdav.model.arrays import pack_loop
 from pdav.model.closed_loop import loop_arrays
 from pdav.model.params import Reference
 
-COUNT = {"flops": 0, "sqrt": 0, "sin": 0, "cos": 0}
+COUNT = {"flops": 0, "sqrt": 0, "sin": 0, "cos": 0, "exp": 0}
+#: flops of one ``exp`` of the lanes (pdav.integrate.lane_math.lane_exp, counted by hand)
+LANE_EXP_FLOPS = 39
 
 
 class F(float):
@@ -98,10 +106,32 @@ def counting_primitives() -> dict:
         "sqrt": _fn("sqrt", math.sqrt),
         "sin": _fn("sin", math.sin),
         "cos": _fn("cos", math.cos),
+        "exp": _fn("exp", math.exp),
         "select": lambda c, a, b: a if c else b,
         "fmin": lambda a, b: a if a < b else b,
         "fmax": lambda a, b: a if a > b else b,
     }
+
+
+def sampled_step_flops() -> int:
+    """Flops of one RKMK4 step of the sampled loop's held-command plant (a lag on each
+    axis, no rate limit), its ``exp`` as the lanes compute it."""
+    eq = build_backend(equations, counting_primitives())
+    plant = np.array([F(x) for x in pack_loop(loop_arrays(paper_scenario()))[0]])
+    act = (F(2 * math.pi * 1000.0), F(math.inf), F(0.3), F(0.3), F(0.3))
+    z0, c = (F(0.01), F(-0.02), F(0.0)), (F(0.1), F(0.05), F(-0.1))
+
+    def field(s, R, w, a):
+        return eq.held_omega_dot(plant, R, w, z0, c, s, act, True, False), 0.0
+
+    prims = {n: getattr(eq, n) for n in equations.__all__ if n in vars(kernel_source)}
+    prims.update(field=field, diag_zero=None, diag_max=None, N_DIAG=6, prange=range)
+    k = build_backend(kernel_source, prims)
+    R = tuple(F(x) for x in np.eye(3).ravel())
+    for key in COUNT:
+        COUNT[key] = 0
+    k.rkmk4_step(F(1e-5), R, (F(1.0), F(-2.0), F(1000.0)), F(1e-5), None)
+    return COUNT["flops"] + LANE_EXP_FLOPS * COUNT["exp"]
 
 
 def main() -> None:
@@ -109,7 +139,12 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=None, help="measured steps/s on one core")
     ap.add_argument("--ghz", type=float, default=2.6)
     ap.add_argument("--flops-per-cycle", type=float, default=32.0)
+    ap.add_argument("--sampled", action="store_true", help="the sampled loop's step instead")
     args = ap.parse_args()
+    if args.sampled:
+        flops = sampled_step_flops()
+        print(json.dumps({"per_step": {**COUNT, "flops_with_lane_exp": flops}}, indent=2))
+        return
     eq = build_backend(equations, counting_primitives())
 
     sc = paper_scenario()

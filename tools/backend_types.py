@@ -27,6 +27,7 @@ SOURCES = (
     ("BatchBackend", "pdav.integrate.batch_source"),
     ("LanesBackend", "pdav.integrate.lanes_source"),
     ("SampledBackend", "pdav.integrate.sampled_source"),
+    ("SampledLanesBackend", "pdav.integrate.sampled_lanes_source"),
 )
 
 TARGET = Path(__file__).resolve().parents[1] / "src" / "pdav" / "_backend_types.py"

@@ -17,6 +17,7 @@ __all__ = [
     "BatchBackend",
     "LanesBackend",
     "SampledBackend",
+    "SampledLanesBackend",
 ]
 
 
@@ -350,4 +351,68 @@ class SampledBackend(Protocol):
         o_tpk: Any,
         o_wm: Any,
         done: Any,
+    ) -> Any: ...
+
+
+class SampledLanesBackend(Protocol):
+    """A backend built from :mod:`pdav.integrate.sampled_lanes_source`."""
+
+    def lane_state(self, W: Any, j: Any) -> Any: ...
+    def lane_args(self, W: Any, j: Any, first: Any, lag: Any, slew: Any) -> Any: ...
+    def lane_time(self, W: Any, j: Any, i: Any) -> Any: ...
+    def lane_hold_steps(self, W: Any, lag: Any, slew: Any) -> Any: ...
+    def redo_flagged(self, W: Any, i: Any, lag: Any, slew: Any) -> Any: ...
+    def sampled_lanes_block(
+        self,
+        b0: Any,
+        nb: Any,
+        R0: Any,
+        w0: Any,
+        plant: Any,
+        model: Any,
+        gains: Any,
+        ref: Any,
+        r_start: Any,
+        act: Any,
+        sens: Any,
+        lay: Any,
+        timing: Any,
+        noise: Any,
+        o_R: Any,
+        o_w: Any,
+        o_psi: Any,
+        o_ew: Any,
+        o_u: Any,
+        o_tau: Any,
+        o_tpk: Any,
+        o_wm: Any,
+        done: Any,
+        lag: Any,
+        slew: Any,
+    ) -> Any: ...
+    def sampled_lanes_rows(
+        self,
+        R0: Any,
+        w0: Any,
+        plant: Any,
+        model: Any,
+        gains: Any,
+        ref: Any,
+        r_start: Any,
+        act: Any,
+        sens: Any,
+        lay: Any,
+        timing: Any,
+        noise: Any,
+        o_R: Any,
+        o_w: Any,
+        o_psi: Any,
+        o_ew: Any,
+        o_u: Any,
+        o_tau: Any,
+        o_tpk: Any,
+        o_wm: Any,
+        done: Any,
+        lag: Any,
+        slew: Any,
     ) -> Any: ...

@@ -35,7 +35,7 @@ import numpy as np
 
 from pdav._backend_types import BatchBackend, KernelBackend, LanesBackend, LgviBackend, ModelBackend
 from pdav._rebind import build_backend, rebound, source_digest
-from pdav.integrate import batch_source, kernel_source, lanes_source, lgvi_source
+from pdav.integrate import batch_source, kernel_source, lane_math, lanes_source, lgvi_source
 from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
 from pdav.model.backends import NUMBA_INLINE, compiled_selects, numba_backend, numba_options, numba_primitives
@@ -46,6 +46,8 @@ __all__ = [
     "tracking_kernels",
     "batch_kernels",
     "lane_primitives",
+    "lane_model",
+    "lane_step_build",
     "lane_kernels",
     "lane_array",
     "lgvi_kernels",
@@ -111,7 +113,7 @@ def _digest() -> str:
     # every text that reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
         *backends.model_modules(), kernel_source, lgvi_source, batch_source, lanes_source,
-        sys.modules[__name__],
+        lane_math, sys.modules[__name__],
     )  # fmt: skip
 
 
@@ -246,14 +248,20 @@ def lane_primitives() -> dict:
     ``fmin`` and ``fmax`` inlined (a call stops LLVM's loop vectorizer), and ``branch``
     taking its first side, the common case the source puts there (Rodrigues' polynomial, the
     only ``branch`` of the source): the lanes' loop checks the step's largest squared angle
-    and redoes the steps beyond the polynomial's interval by the exact step."""
+    and redoes the steps beyond the polynomial's interval by the exact step; ``exp`` from
+    :mod:`pdav.integrate.lane_math` (the C library's is a call per lane)."""
     jit_inline = nb.njit(**numba_options(inline="always"))
 
     @jit_inline
     def branch(c, f, g, x):
         return f(x)
 
-    return {**numba_primitives(), **compiled_selects(jit_inline), "branch": branch}
+    return {
+        **numba_primitives(),
+        **compiled_selects(jit_inline),
+        "branch": branch,
+        "exp": lane_math.lane_exp(),
+    }
 
 
 def _compilers(flags: frozenset) -> Callable[[Callable], Callable]:
@@ -283,6 +291,18 @@ def _model_build(flags: frozenset, lanes: bool) -> ModelBackend:
     return cast(
         ModelBackend, build_backend(equations, prims, _compilers(flags), prefix=f"nbf{tag}_{_digest()}_")
     )
+
+
+def lane_model() -> ModelBackend:
+    """The model source over the lanes' primitives (:func:`lane_primitives`), no fastmath."""
+    return _model_build(frozenset(), True)
+
+
+def lane_step_build(field, prefix: str) -> KernelBackend:
+    """:mod:`pdav.integrate.kernel_source` over a vector ``field`` of the lanes' model
+    (:func:`lane_model`), compiled as the lanes' builds are; its ``rkmk4_lane_step`` is the
+    step of a lanes' loop."""
+    return _kernel_build(lane_model(), field, _compilers(frozenset()), f"{prefix}{_digest()}_")
 
 
 def _lane_field(held: bool, model: ModelBackend, prefix: str):

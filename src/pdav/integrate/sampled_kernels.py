@@ -25,15 +25,22 @@ from typing import Any, cast
 import numba as nb
 import numpy as np
 
-from pdav._backend_types import SampledBackend
-from pdav._rebind import build_backend, source_digest
-from pdav.integrate import kernel_source, sampled_source
+from pdav._backend_types import SampledBackend, SampledLanesBackend
+from pdav._rebind import build_backend, rebound, source_digest
+from pdav.integrate import kernel_source, lane_math, sampled_lanes_source, sampled_source
 from pdav.model import backends, equations
 from pdav.model.backends import numba_backend, numba_options
 from pdav.model.implementation import noise_samples
 from pdav.model.params import Scenario
 
-__all__ = ["sampled_kernels", "sampled_kernels_with", "PackedRun", "pack_run", "run_packed"]
+__all__ = [
+    "sampled_kernels",
+    "sampled_kernels_with",
+    "sampled_lane_kernels",
+    "PackedRun",
+    "pack_run",
+    "run_packed",
+]
 
 _NB = numba_backend()
 _jit = nb.njit(**numba_options())
@@ -51,7 +58,10 @@ def _held_field(s, R, w, args):
 @functools.cache
 def _digest() -> str:
     # every module whose text reaches the compiled code: Numba's cache checks only the caller's file
-    return source_digest(*backends.model_modules(), kernel_source, sampled_source, sys.modules[__name__])
+    return source_digest(
+        *backends.model_modules(), kernel_source, sampled_source, sampled_lanes_source, lane_math,
+        sys.modules[__name__],
+    )  # fmt: skip
 
 
 @functools.cache
@@ -96,6 +106,48 @@ def sampled_kernels_with(single: bool) -> SampledBackend:
     return _loop_build(c_controller.c_control_torque(single), _jit, tag)
 
 
+def _lane_plant() -> Callable:
+    """``lane_plant(W, j)``: the plant rows of lane ``j`` of a block as one tuple, generated
+    from the plant's layout (Numba builds a fixed-length tuple only from its elements
+    written out, and a view of the strided rows would cost reference counting per lane).
+    Inlined into its callers at Numba's level, so it needs no cache of its own."""
+    from pdav.model.layout import PLANT_SIZE
+
+    block, first = sampled_lanes_source.BLOCK, sampled_lanes_source.PLANT
+    items = ", ".join(f"W[j + {(first + r) * block}]" for r in range(PLANT_SIZE))
+    namespace: dict[str, Any] = {}
+    exec(f"def lane_plant(W, j):\n    return ({items},)\n", namespace)
+    return nb.njit(**{**numba_options(inline="always"), "cache": False})(namespace["lane_plant"])
+
+
+@functools.cache
+def sampled_lane_kernels() -> SampledLanesBackend:
+    """The sample loop in SIMD lanes (:mod:`pdav.integrate.sampled_lanes_source`): the
+    period's steps over the lanes' model, the per-sample work and the redone steps over
+    the model itself. Cached on disk."""
+    from pdav.integrate import compiled
+
+    tag = f"smpL_{_digest()}"
+    model = compiled.lane_model()
+    # held_omega_dot and its actuator inlined at Numba's level: left to LLVM, they stayed
+    # calls (too big to inline), and a call in the lanes' loop stops its vectorizer
+    axis = rebound(model.actuator_axis, f"{tag}_actuator_axis", _jit_inline)
+    held = rebound(model.held_omega_dot, f"{tag}_held_omega_dot", _jit_inline, actuator_axis=axis)
+    field = rebound(_held_field, f"{tag}_held_field", _jit_inline, _held_omega_dot=held)
+    lanes = compiled.lane_step_build(field, f"{tag}_")
+    prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(sampled_lanes_source)}
+    prims.update(
+        step=lanes.rkmk4_lane_step, exact_step=_held_step(), lane_plant=_lane_plant(),
+        fill_nan=sampled_kernels().fill_nan,
+    )  # fmt: skip
+    inline = {"lane_state", "lane_args", "lane_time"}
+
+    def compile_fn(f):
+        return _jit_inline(f) if f.__name__ in inline else _jit(f)
+
+    return cast(SampledLanesBackend, build_backend(sampled_lanes_source, prims, compile_fn, prefix=f"{tag}_"))
+
+
 class PackedRun(types.SimpleNamespace):
     """One scenario's sampled loop as the kernel's flat arrays (see :mod:`~pdav.integrate.sampled_source`)."""
 
@@ -133,13 +185,9 @@ def pack_run(sc: Scenario, n: int, steps: int) -> PackedRun:
 _FIELDS = ("R0", "w0", "plant", "model", "gains", "ref", "r_start", "act", "sens", "lay", "timing", "noise")
 
 
-def _run_rows(
-    rows: Sequence[PackedRun], n: int, kernels: SampledBackend | None = None
-) -> tuple[np.ndarray, ...]:
-    """Run rows that share their arrays' shapes with one kernel call."""
-    b = len(rows)
-    ins = [np.ascontiguousarray(np.stack([getattr(r, k) for r in rows])) for k in _FIELDS]
-    outs = (
+def _outputs(b: int, n: int) -> tuple[np.ndarray, ...]:
+    """The sampled loop's outputs for ``b`` runs of ``n`` periods, and their ``done``."""
+    return (
         np.empty((b, n + 1, 9)),
         np.empty((b, n + 1, 3)),
         np.empty((b, n + 1)),
@@ -148,11 +196,37 @@ def _run_rows(
         np.empty((b, n, 3)),
         np.empty((b, n, 3)),
         np.empty((b, n, 3)),
+        np.zeros(b, dtype=np.int64),
     )
-    done = np.zeros(b, dtype=np.int64)
-    args = (*ins, *outs, done)
-    (sampled_kernels() if kernels is None else kernels).sampled_rows(*args)
-    return (*outs, done)
+
+
+def _run_rows(
+    rows: Sequence[PackedRun],
+    n: int,
+    kernels: SampledBackend | None = None,
+    lanes: bool = False,
+    outs: tuple[np.ndarray, ...] | None = None,
+) -> tuple[np.ndarray, ...]:
+    """Run rows that share their arrays' shapes with one kernel call (``lanes``: in SIMD
+    lanes, :func:`sampled_lane_kernels`; the rows then share their actuator's kind too),
+    into ``outs`` (:func:`_outputs`' arrays, or views of them; default: new ones)."""
+    ins = [np.ascontiguousarray(np.stack([getattr(r, k) for r in rows])) for k in _FIELDS]
+    outs = _outputs(len(rows), n) if outs is None else outs
+    args = (*ins, *outs)
+    if lanes:
+        lag, slew = bool(rows[0].lay[0]), bool(rows[0].lay[1])
+        sampled_lane_kernels().sampled_lanes_rows(*(*args, lag, slew))
+    else:
+        (sampled_kernels() if kernels is None else kernels).sampled_rows(*args)
+    return outs
+
+
+#: The fewest runs of one kind (arrays' shapes, actuator) that go to the SIMD lanes: one
+#: block. Fewer run one after another, on the kernel every sampled run has compiled anyway:
+#: a block costs as much as some 4.4 single runs however few of its lanes are used
+#: (the lanes run 7.2x the single loop's steps per second on 32 runs, Zen 5, one core:
+#: ``python benchmarks/bench_sampled_lanes.py``).
+LANES_MIN = sampled_lanes_source.BLOCK
 
 
 def run_packed(
@@ -162,45 +236,66 @@ def run_packed(
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
     kernels: SampledBackend | None = None,
+    lanes: bool = True,
 ) -> tuple[np.ndarray, ...]:
     """Run packed rows on ``workers`` threads (default: the CPUs this process may use).
 
     Returns ``(R, w, Psi, e_omega, u, torque, torque_peak, omega_meas, done)`` stacked over the rows in
     their order. Rows are grouped by the shapes of their arrays (a reference with more
-    segments has a longer table); ``progress(k)`` gets the number of rows finished;
-    ``kernels``: another build of the loop (:func:`sampled_kernels_with`).
+    segments has a longer table) and their actuator's kind; a group of at least
+    :data:`LANES_MIN` runs goes through the SIMD lanes (``lanes``; the model's law only),
+    in tasks of one block. ``progress(k)`` gets the number of rows finished;
+    ``kernels``: another build of the loop (:func:`sampled_kernels_with`), one run after another.
     """
     b = len(rows)
+    bad = [i for i, r in enumerate(rows) if r.noise.shape[0] != n]
+    if bad:  # the kernels take n from the noise: a row packed for more periods would write past its outputs
+        raise ValueError(f"rows {bad[:5]} were packed for another number of periods than n = {n}")
     if workers is None:
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     # one task per few rows: threads stay busy, and progress moves
     per = max(1, min(16, math.ceil(b / max(1, 4 * workers))))
-    tasks: list[list[int]] = []
+    tasks: list[tuple[list[int], bool]] = []
     groups: dict[tuple, list[int]] = {}
     for i, r in enumerate(rows):
-        groups.setdefault(tuple(getattr(r, k).shape for k in _FIELDS), []).append(i)
+        key = (*(getattr(r, k).shape for k in _FIELDS), bool(r.lay[0]), bool(r.lay[1]))
+        groups.setdefault(key, []).append(i)
+    block = sampled_lanes_source.BLOCK
     for idx in groups.values():
-        tasks += [idx[j : j + per] for j in range(0, len(idx), per)]
-    results: list = [None] * b
+        in_lanes = lanes and kernels is None and len(idx) >= LANES_MIN
+        step = block if in_lanes else per
+        tasks += [(idx[j : j + step], in_lanes) for j in range(0, len(idx), step)]
+    full = _outputs(b, n)
     finished = 0
+    # built here, once: not by each pool thread at its first call
     if kernels is None:
-        kernels = sampled_kernels()  # built here, once: not by each pool thread at its first call
+        kernels = sampled_kernels()
+    if any(in_lanes for _, in_lanes in tasks):
+        sampled_lane_kernels()
     if len(tasks) == 1 or workers <= 1:
         pool_map: Callable[..., Iterator[Any]] = map
         pool = None
     else:
         pool = ThreadPoolExecutor(max_workers=workers)
         pool_map = pool.map
+
+    def run(task: tuple[list[int], bool]) -> None:
+        ix, in_lanes = task
+        contiguous = ix == list(range(ix[0], ix[-1] + 1))
+        # a run of consecutive rows writes into the result in place (a copy of 10^8 values
+        # per output, made while the other threads wait, cost 20 % of a campaign's time)
+        views = tuple(o[ix[0] : ix[-1] + 1] for o in full) if contiguous else None
+        out = _run_rows([rows[i] for i in ix], n, kernels, in_lanes, views)
+        if not contiguous:
+            for o, part in zip(full, out, strict=True):
+                o[ix] = part
+
     try:
-        for idx, out in zip(
-            tasks, pool_map(lambda ix: _run_rows([rows[i] for i in ix], n, kernels), tasks), strict=True
-        ):
-            for j, i in enumerate(idx):
-                results[i] = tuple(o[j] for o in out)
+        for (idx, _), _done in zip(tasks, pool_map(run, tasks), strict=True):
             finished += len(idx)
             if progress is not None:
                 progress(finished)
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-    return tuple(np.stack([r[k] for r in results]) for k in range(9))
+    return full

@@ -46,6 +46,7 @@ from pdav.analysis.robustness.campaign import (
 from pdav.analysis.robustness.montecarlo_chunks import (
     load_sample_chunk,
     run_sample_chunk,
+    run_sample_chunks,
     sample_chunk_dataset,
 )
 from pdav.analysis.robustness.montecarlo_files import (
@@ -292,6 +293,25 @@ class MonteCarloResult:
         return ds
 
 
+#: Samples run together in this process (whole chunks): enough for the sampled loop's SIMD
+#: lanes (:data:`pdav.integrate.sampled_kernels.LANES_MIN` runs of a kind) on every thread,
+#: few enough that an interrupted campaign loses little (its finished chunks are kept).
+BATCH_SAMPLES = 128
+
+
+def _batches(pending: list[int], groups: list[tuple[int, ...]], size: int) -> list[list[int]]:
+    """``pending`` chunks in consecutive batches of at least ``size`` samples (the last fewer)."""
+    out: list[list[int]] = [[]]
+    count = 0
+    for k in pending:
+        if count >= size:
+            out.append([])
+            count = 0
+        out[-1].append(k)
+        count += len(groups[k])
+    return [b for b in out if b]
+
+
 def run_montecarlo(
     camp: Campaign,
     out: str | Path | None = None,
@@ -343,10 +363,12 @@ def run_montecarlo(
             progress(done, N)
 
     if client is None:  # in-process: progress per run, not only per chunk
-        for k in pending:
+        for batch in _batches(pending, groups, BATCH_SAMPLES):
             base_done = done
             cb = None if progress is None else (lambda i, b=base_done: progress(b + i, N))
-            store(k, run_sample_chunk(camp, groups[k], cb, workers))
+            ran = run_sample_chunks(camp, [groups[k] for k in batch], cb, workers)
+            for k, rows in zip(batch, ran, strict=True):
+                store(k, rows)
     else:  # one thread a task: the cluster's workers, not nested pools, use the cores
         tasks = [partial(run_sample_chunk, camp, groups[k], None, 1) for k in pending]
         for j, rows in run_tasks(client, tasks):

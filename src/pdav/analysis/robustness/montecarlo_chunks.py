@@ -3,7 +3,7 @@ under the campaign's digest (read back only when it matches)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,7 @@ from pdav.analysis.robustness.sample_metrics import (
 )
 from pdav.io.chunks import BadChunkError, chunk_checksum, load_chunk
 
-__all__ = ["run_sample_chunk", "sample_chunk_dataset", "load_sample_chunk"]
+__all__ = ["run_sample_chunk", "run_sample_chunks", "sample_chunk_dataset", "load_sample_chunk"]
 
 # -- the campaign ---------------------------------------------------------------------------
 
@@ -39,7 +39,19 @@ def run_sample_chunk(
     workers: int | None = None,
 ) -> dict:
     """Draw and run the samples ``indices`` (a picklable Dask task); plain arrays back."""
-    drawn = [draw_sample(camp, i) for i in indices]
+    return run_sample_chunks(camp, [indices], progress, workers)[0]
+
+
+def run_sample_chunks(
+    camp: Campaign,
+    chunks: Sequence[tuple[int, ...]],
+    progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
+) -> list[dict]:
+    """Draw and run the samples of several chunks in one batch (so that the sampled loop's
+    SIMD lanes get enough runs at once), and return each chunk's arrays as
+    :func:`run_sample_chunk` does: a sample's numbers do not depend on its batch."""
+    drawn = [draw_sample(camp, i) for ix in chunks for i in ix]
     m = evaluate_scenarios(
         [d.scenario for d in drawn],
         duration=camp.duration,
@@ -54,7 +66,8 @@ def run_sample_chunk(
     out["steps"] = np.asarray(m.steps, dtype=np.int64)  # this run's work: not kept in the chunk files
     out["rejections"] = np.asarray([d.rejections for d in drawn], dtype=np.int64)
     out["values"] = np.stack([d.values for d in drawn]) if camp.columns else np.zeros((len(drawn), 0))
-    return out
+    edges = np.cumsum([0, *(len(ix) for ix in chunks)])
+    return [{k: v[a:b] for k, v in out.items()} for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
 def sample_chunk_dataset(rows: Mapping[str, np.ndarray], indices: tuple[int, ...], digest: str) -> xr.Dataset:
