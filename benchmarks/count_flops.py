@@ -13,7 +13,7 @@ one side, as Numba does (Rodrigues' polynomial below pi/4, so no sine is counted
 
 The sampled loop's step (``--sampled``: RKMK4 over ``held_omega_dot``, the actuator's lag
 on all three axes, as in the shipped Monte Carlo campaign) calls ``exp``; the SIMD lanes
-compute it in :data:`LANE_EXP_FLOPS` operations (:mod:`pdav.integrate.lane_math`: four
+compute it in ``VECTOR_EXP_FLOPS`` operations (:mod:`pdav.model.vector_exp`: four
 comparisons, the reduction's seven, Horner's 26, the scaling's two), counted in.
 
 The peak assumed for ``--rate`` (steps/s on one core) is the machine's: GHz x FLOPs/cycle
@@ -36,10 +36,9 @@ from pdav.model import equations
 from pdav.model.arrays import pack_loop
 from pdav.model.closed_loop import loop_arrays
 from pdav.model.params import Reference
+from pdav.model.vector_exp import VECTOR_EXP_FLOPS
 
 COUNT = {"flops": 0, "sqrt": 0, "sin": 0, "cos": 0, "exp": 0}
-#: flops of one ``exp`` of the lanes (pdav.integrate.lane_math.lane_exp, counted by hand)
-LANE_EXP_FLOPS = 39
 
 
 class F(float):
@@ -131,7 +130,7 @@ def sampled_step_flops() -> int:
     for key in COUNT:
         COUNT[key] = 0
     k.rkmk4_step(F(1e-5), R, (F(1.0), F(-2.0), F(1000.0)), F(1e-5), None)
-    return COUNT["flops"] + LANE_EXP_FLOPS * COUNT["exp"]
+    return COUNT["flops"] + VECTOR_EXP_FLOPS * COUNT["exp"]
 
 
 def main() -> None:

@@ -1,12 +1,13 @@
-"""The sampled loop in SIMD lanes against the one-run loop, and the lanes' ``exp``.
+"""The sampled loop in SIMD lanes against the one-run loop, and the Numba builds' ``exp``.
 
-The lanes (:mod:`pdav.integrate.sampled_lanes_source`) do the one-run loop's arithmetic but
-for two functions: Rodrigues' coefficients from their polynomial (within 1 ulp of ``sin``,
-``tests/test_rodrigues.py``) and ``exp`` from :mod:`pdav.integrate.lane_math` (within 2
-ulp, below). Over ``n`` periods of ``m`` steps each step adds a few ulp of difference that
-the stable closed loop does not amplify, so the two agree to ``n m`` times a few ulp of
-each quantity's scale: 1e-11 relative bounds that for the 40 x 50 = 2000 steps here with
-a margin of about 10.
+The lanes (:mod:`pdav.integrate.sampled_lanes_source`) do the one-run loop's arithmetic:
+Rodrigues' coefficients from the polynomial that the exact step also takes within its
+interval (a lane's step beyond it is redone by the exact step), and ``exp`` from
+:mod:`pdav.model.vector_exp` in both builds; IEEE operations give the same result in a
+vector register as in a scalar one, and Numba compiles both without fastmath (no
+contraction into FMAs). So a run's numbers are the same bit for bit in a lane as alone,
+whatever runs share its block: that is what these tests assert, and what keeps a Monte
+Carlo sample's numbers independent of the batch it ran in.
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ import pytest
 
 from pdav.analysis.robustness.campaign import draw_sample, load_campaign
 from pdav.integrate import sampled_kernels as sk
-from pdav.integrate.lane_math import lane_exp
 from pdav.integrate.sampled_lanes_source import BLOCK
+from pdav.model.backends import compiled_exp
 from pdav.model.implementation import Implementation
 
 N_PERIODS = 40
@@ -31,7 +32,7 @@ NAMES = ("R", "omega", "Psi", "e_omega", "u", "torque", "torque_peak", "omega_me
 def _exp_all(x: np.ndarray) -> np.ndarray:
     import numba as nb
 
-    f = lane_exp()
+    f = compiled_exp()
 
     @nb.njit
     def each(x, out):
@@ -79,16 +80,14 @@ def _both(rows: list[sk.PackedRun]) -> tuple[tuple[np.ndarray, ...], tuple[np.nd
     return one, lanes
 
 
-def _assert_rounding(one, lanes) -> None:
+def _assert_same(one, lanes) -> None:
     for name, a, b in zip(NAMES, one[:8], lanes[:8], strict=True):
-        assert np.array_equal(np.isnan(a), np.isnan(b)), name
-        scale = np.nanmax(np.abs(a))
-        assert np.nanmax(np.abs(a - b)) <= 1e-11 * scale, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
     np.testing.assert_array_equal(one[8], lanes[8])
 
 
 @pytest.mark.parametrize("rate_limit", [None, 40.0], ids=["lag", "lag+rate"])
-def test_the_lanes_run_the_one_run_loop_to_rounding(rate_limit):
+def test_the_lanes_run_the_one_run_loop_bit_for_bit(rate_limit):
     """Forty runs (a block and a padded one), each its own plant, gains, delay split and
     noise; one stopped by an overflow at its first step (NaN from there, in both)."""
     rows = _rows(BLOCK + 8, rate_limit=rate_limit)
@@ -97,7 +96,7 @@ def test_the_lanes_run_the_one_run_loop_to_rounding(rate_limit):
     rows[5].w0 = np.array([1e300, -1e300, 1e300])
     one, lanes = _both(rows)
     assert one[8][5] < N_PERIODS and one[8][0] == N_PERIODS
-    _assert_rounding(one, lanes)
+    _assert_same(one, lanes)
     if rate_limit is not None:  # the rate limit binds somewhere: the slew branch is tested
         du = np.abs(np.diff(one[5], axis=1)) / rows[0].timing[0]
         assert np.nanmax(du) >= 0.99 * rate_limit
@@ -106,7 +105,7 @@ def test_the_lanes_run_the_one_run_loop_to_rounding(rate_limit):
 def test_a_lane_beyond_the_polynomial_is_redone_by_the_exact_step():
     """One step a period at 1000 to 1620 Hz: the 1000 rad/s spin turns 1.0 to 0.62 rad a
     step, beyond the polynomial's pi/4 rad below 1273 Hz; the lanes redo those lanes' steps
-    by the exact step and still agree with the one-run loop (every run stays near its spin
+    by the exact step and still equal the one-run loop (every run stays near its spin
     axis: the loop is stable at these rates). The lanes take each run's own period."""
     camp = load_campaign(None)
     scs = []
@@ -120,7 +119,7 @@ def test_a_lane_beyond_the_polynomial_is_redone_by_the_exact_step():
     one = sk.run_packed(rows, N_PERIODS, workers=1, lanes=False)
     assert 0.2 * BLOCK * N_PERIODS < redone < 0.8 * BLOCK * N_PERIODS
     assert np.nanmax(one[2]) < 1e-3 and np.all(one[8] == N_PERIODS)
-    _assert_rounding(one, outs)
+    _assert_same(one, outs)
 
 
 def test_fewer_runs_than_a_block_and_mixed_actuators_stay_on_the_one_run_loop(monkeypatch):

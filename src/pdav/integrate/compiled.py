@@ -35,7 +35,7 @@ import numpy as np
 
 from pdav._backend_types import BatchBackend, KernelBackend, LanesBackend, LgviBackend, ModelBackend
 from pdav._rebind import build_backend, rebound, source_digest
-from pdav.integrate import batch_source, kernel_source, lane_math, lanes_source, lgvi_source
+from pdav.integrate import batch_source, kernel_source, lanes_source, lgvi_source
 from pdav.model import backends, equations, layout
 from pdav.model.arrays import pack_loop
 from pdav.model.backends import NUMBA_INLINE, compiled_selects, numba_backend, numba_options, numba_primitives
@@ -113,7 +113,7 @@ def _digest() -> str:
     # every text that reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
         *backends.model_modules(), kernel_source, lgvi_source, batch_source, lanes_source,
-        lane_math, sys.modules[__name__],
+        sys.modules[__name__],
     )  # fmt: skip
 
 
@@ -248,20 +248,15 @@ def lane_primitives() -> dict:
     ``fmin`` and ``fmax`` inlined (a call stops LLVM's loop vectorizer), and ``branch``
     taking its first side, the common case the source puts there (Rodrigues' polynomial, the
     only ``branch`` of the source): the lanes' loop checks the step's largest squared angle
-    and redoes the steps beyond the polynomial's interval by the exact step; ``exp`` from
-    :mod:`pdav.integrate.lane_math` (the C library's is a call per lane)."""
+    and redoes the steps beyond the polynomial's interval by the exact step (``exp`` is
+    every Numba build's, :mod:`pdav.model.vector_exp`)."""
     jit_inline = nb.njit(**numba_options(inline="always"))
 
     @jit_inline
     def branch(c, f, g, x):
         return f(x)
 
-    return {
-        **numba_primitives(),
-        **compiled_selects(jit_inline),
-        "branch": branch,
-        "exp": lane_math.lane_exp(),
-    }
+    return {**numba_primitives(), **compiled_selects(jit_inline), "branch": branch}
 
 
 def _compilers(flags: frozenset) -> Callable[[Callable], Callable]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from pdav._backend_types import SampledBackend, SampledLanesBackend
 from pdav._rebind import build_backend, rebound, source_digest
-from pdav.integrate import kernel_source, lane_math, sampled_lanes_source, sampled_source
+from pdav.integrate import kernel_source, sampled_lanes_source, sampled_source
 from pdav.model import backends, equations
 from pdav.model.backends import numba_backend, numba_options
 from pdav.model.implementation import noise_samples
@@ -59,7 +59,7 @@ def _held_field(s, R, w, args):
 def _digest() -> str:
     # every module whose text reaches the compiled code: Numba's cache checks only the caller's file
     return source_digest(
-        *backends.model_modules(), kernel_source, sampled_source, sampled_lanes_source, lane_math,
+        *backends.model_modules(), kernel_source, sampled_source, sampled_lanes_source,
         sys.modules[__name__],
     )  # fmt: skip
 

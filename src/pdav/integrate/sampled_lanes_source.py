@@ -7,11 +7,12 @@ work done once per sample (the reference, the measurement, eq:u, the delay line,
 actuator's state at the holds' ends) one lane after another with the model's own
 functions, then the period's RKMK4 steps with every lane's state and parameters in rows of
 :data:`BLOCK` lanes (structure of arrays), a loop LLVM vectorizes as it does
-:mod:`pdav.integrate.lanes_source`'s. The semantics are :mod:`pdav.integrate.sampled_source`'s,
-step for step; the lanes differ from it by rounding only (their Rodrigues coefficients
-from the polynomial, their ``exp`` from :mod:`pdav.integrate.lane_math`; a step beyond the
-polynomial's interval is redone by the exact step), pinned by
-``tests/test_sampled_lanes.py``.
+:mod:`pdav.integrate.lanes_source`'s. The semantics and the arithmetic are
+:mod:`pdav.integrate.sampled_source`'s, step for step: the lanes' Rodrigues coefficients
+come from the polynomial, which the exact step takes too within its interval (a lane's
+step beyond it is redone by the exact step), and both builds take ``exp`` from
+:mod:`pdav.model.vector_exp`, so a run gives the same numbers in a lane as alone, whatever
+runs share its block (``tests/test_sampled_lanes.py``).
 
 A lane's period is ``M`` steps: with a split delay, ``m1`` steps of ``h1 = f / m1`` under the
 oldest command ``c0`` from the actuator state ``z`` at ``t_k``, then ``m2`` of ``h2 = (T - f) /

@@ -28,13 +28,14 @@ from pdav import _rebind, so3_scalar
 from pdav._backend_types import ModelBackend
 from pdav._rebind import build_backend, jax_primitives, numpy_primitives, source_digest
 from pdav._writable import notice_once
-from pdav.model import equations, layout, params
+from pdav.model import equations, layout, params, vector_exp
 
 __all__ = [
     "numba_backend",
     "jax_backend",
     "numpy_backend",
     "numba_primitives",
+    "compiled_exp",
     "compiled_selects",
     "model_modules",
     "NUMBA_OPTIONS",
@@ -91,7 +92,7 @@ def model_modules() -> tuple[types.ModuleType, ...]:
     """Every module whose text reaches a compiled build of the source (the layout's plant
     offsets come from the declaration in :mod:`pdav.model.params`): the digest of compiled
     names covers them all, since Numba's disk cache checks only a function's own file."""
-    return (so3_scalar, equations, layout, params, _rebind, sys.modules[__name__])
+    return (so3_scalar, equations, layout, params, vector_exp, _rebind, sys.modules[__name__])
 
 
 def compiled_selects(jit: Any) -> dict[str, Any]:
@@ -113,8 +114,37 @@ def compiled_selects(jit: Any) -> dict[str, Any]:
 
 
 @functools.cache
+def compiled_exp() -> Any:
+    """:func:`pdav.model.vector_exp.exp` compiled (cached on disk; LLVM inlines it), its bit
+    casts written as LLVM ``bitcast`` (Numba has none for scalars; free, and it vectorizes)."""
+    import numba as nb
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def as_bits(typingctx: Any, x: Any) -> Any:
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], ir.IntType(64))
+
+        return types.int64(types.float64), codegen
+
+    @intrinsic
+    def from_bits(typingctx: Any, n: Any) -> Any:
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], ir.DoubleType())
+
+        return types.float64(types.int64), codegen
+
+    return _rebind.rebound(
+        vector_exp.exp, "vector_exp", nb.njit(**numba_options()), as_bits=as_bits, from_bits=from_bits
+    )
+
+
+@functools.cache
 def numba_primitives() -> dict[str, Any]:
-    """``math`` functions and compiled ``select``/``branch``/``fmin``/``fmax`` for Numba builds."""
+    """``math`` functions, :mod:`pdav.model.vector_exp`'s ``exp`` and compiled
+    ``select``/``branch``/``fmin``/``fmax`` for Numba builds."""
     import math
 
     import numba as nb
@@ -125,8 +155,9 @@ def numba_primitives() -> dict[str, Any]:
             return f(x)
         return g(x)
 
+    # exp: one that vectorizes, the same in the SIMD lanes and in every one-run loop
     return {
-        "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "exp": math.exp,
+        "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "exp": compiled_exp(),
         "branch": branch, **compiled_selects(nb.njit(**numba_options())),
     }  # fmt: skip
 

@@ -45,7 +45,6 @@ from pdav.analysis.robustness.campaign import (
 )
 from pdav.analysis.robustness.montecarlo_chunks import (
     load_sample_chunk,
-    run_sample_chunk,
     run_sample_chunks,
     sample_chunk_dataset,
 )
@@ -370,9 +369,14 @@ def run_montecarlo(
             for k, rows in zip(batch, ran, strict=True):
                 store(k, rows)
     else:  # one thread a task: the cluster's workers, not nested pools, use the cores
-        tasks = [partial(run_sample_chunk, camp, groups[k], None, 1) for k in pending]
-        for j, rows in run_tasks(client, tasks):
-            store(pending[j], rows)
+        from pdav.integrate.sampled_lanes_source import BLOCK
+
+        # a task of one block of the sampled loop's SIMD lanes at least (whole chunks)
+        batches = _batches(pending, groups, BLOCK)
+        tasks = [partial(run_sample_chunks, camp, [groups[k] for k in batch], None, 1) for batch in batches]
+        for j, ran in run_tasks(client, tasks):
+            for k, rows in zip(batches[j], ran, strict=True):
+                store(k, rows)
     order = range(len(groups))
 
     def cat(name: str) -> np.ndarray:

@@ -18,7 +18,7 @@ from pdav.analysis.robustness.sample_metrics import (
 )
 from pdav.io.chunks import BadChunkError, chunk_checksum, load_chunk
 
-__all__ = ["run_sample_chunk", "run_sample_chunks", "sample_chunk_dataset", "load_sample_chunk"]
+__all__ = ["run_sample_chunks", "sample_chunk_dataset", "load_sample_chunk"]
 
 # -- the campaign ---------------------------------------------------------------------------
 
@@ -32,25 +32,16 @@ _METRIC_VARS = (
 )
 
 
-def run_sample_chunk(
-    camp: Campaign,
-    indices: tuple[int, ...],
-    progress: Callable[[int], None] | None = None,
-    workers: int | None = None,
-) -> dict:
-    """Draw and run the samples ``indices`` (a picklable Dask task); plain arrays back."""
-    return run_sample_chunks(camp, [indices], progress, workers)[0]
-
-
 def run_sample_chunks(
     camp: Campaign,
     chunks: Sequence[tuple[int, ...]],
     progress: Callable[[int], None] | None = None,
     workers: int | None = None,
 ) -> list[dict]:
-    """Draw and run the samples of several chunks in one batch (so that the sampled loop's
-    SIMD lanes get enough runs at once), and return each chunk's arrays as
-    :func:`run_sample_chunk` does: a sample's numbers do not depend on its batch."""
+    """Draw and run the samples of several chunks in one batch, so that the sampled loop's
+    SIMD lanes get enough runs at once (a picklable Dask task); plain arrays back, one dict
+    per chunk. A sample's numbers do not depend on its batch (each is drawn from its own
+    generator and run alone, in a lane or not, to rounding)."""
     drawn = [draw_sample(camp, i) for ix in chunks for i in ix]
     m = evaluate_scenarios(
         [d.scenario for d in drawn],

@@ -1,0 +1,76 @@
+"""``exp`` for pdav's Numba builds: branch-free arithmetic that LLVM's loop vectorizer packs.
+
+The SIMD lanes (:mod:`pdav.integrate.lanes_source`, :mod:`pdav.integrate.sampled_lanes_source`)
+must not call a library function inside their loops: without a vector math library
+(Numba's SVML needs a patched LLVM, which the PyPI wheels are not), a call to ``exp`` is
+made once per lane, and the sampled loop's actuator lag takes 12 of them per RKMK4 step.
+Every Numba build of the model uses this one (:func:`pdav.model.backends.compiled_exp`),
+so that the lanes and the one-run loops do the same arithmetic and agree bit for bit.
+Written by hand because no library offers a Numba-inlinable vector ``exp``: the classic
+Cody-Waite reduction ``x = n ln 2 + r``, ``|r| <= ln 2 / 2``, a degree-13 Taylor polynomial
+in ``r`` (remainder below 5e-18 relative), and ``2^n`` built in the exponent bits. Its
+error against the C library's ``exp`` is at most 2 ulp over ``[-708, 709.78]`` (1 ulp
+measured, ``tests/test_sampled_lanes.py``).
+
+Below ``-708`` it returns 0 (the true value is below 3.4e-308), above 709.78 ``inf``; NaN
+stays NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+__all__ = ["exp", "VECTOR_EXP_FLOPS"]
+
+_LOG2E = 1.4426950408889634
+# ln 2 split so that n * _LN2_HI is exact for |n| < 2^11 (fdlibm's constants)
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+# 1.5 * 2^52: adding it rounds to an integer, which then sits in the low bits of the sum
+_SHIFT = 6755399441055744.0
+_SHIFT_BITS = struct.unpack("<q", struct.pack("<d", _SHIFT))[0]
+_LO, _HI = -708.0, 709.78  # exp(709.78) < DBL_MAX
+#: Taylor coefficients 1/k!, k = 13 .. 0 (Horner order)
+_C = tuple(1.0 / math.factorial(k) for k in range(13, -1, -1))
+#: floating-point operations of one call: 4 comparisons, the reduction's 7, Horner's 26,
+#: the scaling's 2 (benchmarks/count_flops.py counts the lanes' steps with it)
+VECTOR_EXP_FLOPS = 39
+
+
+def as_bits(x):  # rebound: the bits of a float64 as an int64 (LLVM bitcast)
+    raise NotImplementedError
+
+
+def from_bits(n):  # rebound: an int64's bits as a float64
+    raise NotImplementedError
+
+
+def exp(x):
+    """``e^x`` (float64), written for Numba: compiled by
+    :func:`pdav.model.backends.compiled_exp` with ``as_bits``/``from_bits`` bound."""
+    # NaN fails both comparisons and flows through the arithmetic
+    xc = _LO if x < _LO else x
+    xc = _HI if xc > _HI else xc
+    k = xc * _LOG2E + _SHIFT
+    n = k - _SHIFT  # round(x / ln 2), exact
+    r = (xc - n * _LN2_HI) - n * _LN2_LO
+    p = _C[0]
+    p = p * r + _C[1]
+    p = p * r + _C[2]
+    p = p * r + _C[3]
+    p = p * r + _C[4]
+    p = p * r + _C[5]
+    p = p * r + _C[6]
+    p = p * r + _C[7]
+    p = p * r + _C[8]
+    p = p * r + _C[9]
+    p = p * r + _C[10]
+    p = p * r + _C[11]
+    p = p * r + _C[12]
+    p = p * r + _C[13]
+    # 2^(n - 1) (n - 1 + 1023 stays in the normal exponents 1..2046), then p 2 (exact)
+    scale = from_bits((as_bits(k) - _SHIFT_BITS + 1022) << 52)
+    y = (p * 2.0) * scale
+    y = 0.0 if x < _LO else y
+    return math.inf if x > _HI else y
