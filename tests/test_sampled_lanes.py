@@ -45,8 +45,10 @@ def _exp_all(x: np.ndarray) -> np.ndarray:
 
 
 def test_the_lanes_exp_is_within_two_ulp_of_the_c_library():
-    """Degree-13 Taylor on |r| <= ln 2 / 2 (truncation 5e-18), Horner's roundings and the
-    final product: at most 2 ulp in all (1 measured here); the ends as documented."""
+    """Degree-13 Taylor on |r| <= ln 2 / 2 (truncation 5e-18), the roundings of its small
+    terms (scaled down by their size), of the last two additions and of the final product,
+    against the C library's own half ulp: at most 2 ulp in all (1 measured here); the ends
+    as documented."""
     rng = np.random.default_rng(7)
     x = np.concatenate([rng.uniform(-708.0, 709.78, 200_000), rng.uniform(-1.0, 1.0, 100_000),
                         np.linspace(-708.0, 709.78, 20_001), [0.0, -0.0, 1e-300, -5e-324]])  # fmt: skip
