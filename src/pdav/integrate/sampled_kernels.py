@@ -222,10 +222,11 @@ def _run_rows(
 
 
 #: The fewest runs of one kind (arrays' shapes, actuator) that go to the SIMD lanes: one
-#: block. Fewer run one after another, on the kernel every sampled run has compiled anyway:
-#: a block costs as much as some 4.4 single runs however few of its lanes are used
-#: (the lanes run 7.2x the single loop's steps per second on 32 runs, Zen 5, one core:
-#: ``python benchmarks/bench_sampled_lanes.py``).
+#: block. Fewer run one after another, on the kernel every sampled run has compiled anyway
+#: (and a program with a handful of runs is spared the lanes' 30 s build): a block costs
+#: as much as some 3.6 single runs however few of its lanes are used (the lanes run 9x the
+#: single loop's steps per second, Zen 5, one thread: ``python benchmarks/bench_sampled_lanes.py``).
+#: The numbers are the same either way, bit for bit.
 LANES_MIN = sampled_lanes_source.BLOCK
 
 

@@ -40,8 +40,8 @@ def run_sample_chunks(
 ) -> list[dict]:
     """Draw and run the samples of several chunks in one batch, so that the sampled loop's
     SIMD lanes get enough runs at once (a picklable Dask task); plain arrays back, one dict
-    per chunk. A sample's numbers do not depend on its batch (each is drawn from its own
-    generator and run alone, in a lane or not, to rounding)."""
+    per chunk. A sample's numbers do not depend on its batch: it is drawn from its own
+    generator, and its run gives the same numbers bit for bit in a lane as alone."""
     drawn = [draw_sample(camp, i) for ix in chunks for i in ix]
     m = evaluate_scenarios(
         [d.scenario for d in drawn],
