@@ -39,6 +39,7 @@ LONGEST_FIRST = (
     "test_batch.py",
     "test_c_export.py",
     "test_montecarlo.py",
+    "test_sampled_lanes.py",
     "test_sampled_kernels.py",
 )
 
