@@ -100,6 +100,18 @@ def check_vectorized(name: str, script: str = _ASM, least: int = 500) -> int:
     return packed_ops
 
 
+def best_interleaved(run, repeat: int) -> dict[bool, float]:
+    """The best wall time of ``run(lanes)`` for ``lanes`` True and False, the two alternated
+    ``repeat`` times (a machine's load then weighs on both alike)."""
+    best = {True: np.inf, False: np.inf}
+    for _ in range(repeat):
+        for lanes in (True, False):
+            t = time.perf_counter()
+            run(lanes)
+            best[lanes] = min(best[lanes], time.perf_counter() - t)
+    return best
+
+
 def print_cpu(info: dict) -> None:
     flags = " ".join(info["vector_flags"])
     print(f"CPU: {info['model']}, {info['cores']} cores at {info['mhz']:.0f} MHz, {flags}")
@@ -133,12 +145,12 @@ def main() -> None:
     threads = a.threads or info["cores"]
     for lanes in (True, False):  # compile or load, and a first touch of everything
         compiled.threaded_flow_run(R0, w0, 0.0, 5e-6, 1e-3, 10, packed, threads=threads, lanes=lanes)
-    best = {True: np.inf, False: np.inf}
-    for _ in range(a.repeat):
-        for lanes in (True, False):
-            t = time.perf_counter()
-            compiled.threaded_flow_run(R0, w0, 0.0, 5e-6, 1e-3, a.steps, packed, threads=threads, lanes=lanes)
-            best[lanes] = min(best[lanes], time.perf_counter() - t)
+    best = best_interleaved(
+        lambda lanes: compiled.threaded_flow_run(
+            R0, w0, 0.0, 5e-6, 1e-3, a.steps, packed, threads=threads, lanes=lanes
+        ),
+        a.repeat,
+    )
     steps = a.points * a.steps
     for lanes, name in ((True, "lanes"), (False, "one after another")):
         rate = steps / best[lanes]

@@ -18,13 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_lanes import check_vectorized, cpu, print_cpu  # noqa: E402
+from bench_lanes import best_interleaved, check_vectorized, cpu, print_cpu  # noqa: E402
 from count_flops import sampled_step_flops  # noqa: E402
 
 MIN_PACKED = 500
@@ -73,12 +70,9 @@ def main() -> None:
     for lanes in (True, False):  # compile or load, and a first touch of everything
         sk.run_packed(warm, 2, lanes=lanes)
     for threads in sorted({1, info["cores"]}):
-        best = {True: np.inf, False: np.inf}
-        for _ in range(a.repeat):
-            for lanes in (True, False):
-                t = time.perf_counter()
-                sk.run_packed(rows, a.periods, workers=threads, lanes=lanes)
-                best[lanes] = min(best[lanes], time.perf_counter() - t)
+        best = best_interleaved(
+            lambda lanes, w=threads: sk.run_packed(rows, a.periods, workers=w, lanes=lanes), a.repeat
+        )
         for lanes, name in ((True, "lanes"), (False, "one run after another")):
             rate = steps / best[lanes]
             frac = rate * flops / (info["peak_gflops"] * 1e9 * threads / info["cores"])

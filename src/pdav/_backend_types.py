@@ -293,6 +293,35 @@ class SampledBackend(Protocol):
         lag: Any,
         slew: Any,
     ) -> Any: ...
+    def sample_state(
+        self,
+        k: Any,
+        R: Any,
+        w: Any,
+        ref: Any,
+        r_start: Any,
+        gains: Any,
+        T: Any,
+        o_R: Any,
+        o_w: Any,
+        o_psi: Any,
+        o_ew: Any,
+    ) -> Any: ...
+    def sample_command(self, R: Any, w: Any, nk: Any, sens: Any, model: Any, gains: Any, rs: Any) -> Any: ...
+    def actuator_period(
+        self,
+        z: Any,
+        c0: Any,
+        c1: Any,
+        split: Any,
+        T: Any,
+        f: Any,
+        w_b: Any,
+        rate: Any,
+        limit: Any,
+        lag: Any,
+        slew: Any,
+    ) -> Any: ...
     def fill_nan(
         self,
         k: Any,

@@ -135,11 +135,9 @@ def sampled_lane_kernels() -> SampledLanesBackend:
     held = rebound(model.held_omega_dot, f"{tag}_held_omega_dot", _jit_inline, actuator_axis=axis)
     field = rebound(_held_field, f"{tag}_held_field", _jit_inline, _held_omega_dot=held)
     lanes = compiled.lane_step_build(field, f"{tag}_")
-    prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(sampled_lanes_source)}
-    prims.update(
-        step=lanes.rkmk4_lane_step, exact_step=_held_step(), lane_plant=_lane_plant(),
-        fill_nan=sampled_kernels().fill_nan,
-    )  # fmt: skip
+    one = sampled_kernels()  # the per-sample work: the one-run loop's own functions
+    prims = {n: getattr(one, n) for n in ("sample_state", "sample_command", "actuator_period", "fill_nan")}
+    prims.update(step=lanes.rkmk4_lane_step, exact_step=_held_step(), lane_plant=_lane_plant())
     inline = {"lane_state", "lane_args", "lane_time"}
 
     def compile_fn(f):

@@ -4,8 +4,9 @@
 dependent RKMK4 steps. Here a block of :data:`BLOCK` runs (each its own plant, controller
 model, gains, reference, hardware and noise) goes through each sample period together: the
 work done once per sample (the reference, the measurement, eq:u, the delay line, the
-actuator's state at the holds' ends) one lane after another with the model's own
-functions, then the period's RKMK4 steps with every lane's state and parameters in rows of
+actuator's state at the holds' ends) one lane after another with the one-run loop's own
+functions (:func:`~pdav.integrate.sampled_source.sample_state`, ``sample_command``,
+``actuator_period``), then the period's RKMK4 steps with every lane's state and parameters in rows of
 :data:`BLOCK` lanes (structure of arrays), a loop LLVM vectorizes as it does
 :mod:`pdav.integrate.lanes_source`'s. The semantics and the arithmetic are
 :mod:`pdav.integrate.sampled_source`'s, step for step: the lanes' Rodrigues coefficients
@@ -35,17 +36,7 @@ from math import isfinite
 
 import numpy as np
 
-from pdav.integrate.sampled_source import fill_nan
-from pdav.model.equations import (
-    actuator_axis,
-    clip,
-    control_torque,
-    errors,
-    expm,
-    gyro_reading,
-    mm,
-    reference,
-)
+from pdav.integrate.sampled_source import actuator_period, fill_nan, sample_command, sample_state
 from pdav.so3_scalar import POLY_T2
 
 __all__ = [
@@ -206,53 +197,27 @@ def sampled_lanes_block(
                 continue
             T, f = timing[b, 0], timing[b, 1]
             nbuf, split, m1, m2 = lay[b, 2], lay[b, 3] > 0, lay[b, 4], lay[b, 5]
-            r_d, q_d, q_d_dot, om_d, om_d_dot = reference(k * T, ref[b], r_start[b])
-            err = errors(R, w, r_d, q_d, q_d_dot, om_d, om_d_dot, gains[b])
-            o_psi[b, k] = err[0]
-            for r in range(9):
-                o_R[b, k, r] = R[r]
-            for r in range(3):
-                o_w[b, k, r] = w[r]
-                o_ew[b, k, r] = err[4][r]
+            rs = sample_state(k, R, w, ref[b], r_start[b], gains[b], T, o_R[b], o_w[b], o_psi[b], o_ew[b])
             if k == n:
                 done[b] = n
                 continue
-            nk = noise[b, k]
-            sig_a = sens[b, 5]
-            R_m = mm(R, expm((sig_a * nk[3], sig_a * nk[4], sig_a * nk[5])))
-            w_m = gyro_reading(
-                w, (sens[b, 0], sens[b, 1], sens[b, 2]), sens[b, 3], (nk[0], nk[1], nk[2]), sens[b, 4]
-            )
-            u = control_torque(model[b], gains[b], R_m, w_m, r_d, q_d, q_d_dot, om_d, om_d_dot)[0]  # eq:u
-            w_b, rate = act[b, 0], act[b, 1]
+            u, w_m = sample_command(R, w, noise[b, k], sens[b], model[b], gains[b], rs)
             for r in range(3):
                 buf[j, nbuf, r] = u[r]
                 o_u[b, k, r] = u[r]
                 o_wm[b, k, r] = w_m[r]
-                # the torque at t_k: the oldest command in flight through the actuator at s = 0
-                o_tau[b, k, r] = clip(
-                    actuator_axis(Z[j, r], buf[j, 0, r], 0.0, w_b, rate, lag, slew), act[b, 2 + r]
-                )
             for r in range(3):
                 c0 = buf[j, 0, r]
                 c1 = buf[j, 1, r] if split else c0
-                z = Z[j, r]
+                tau, z_f, peak, z_end = actuator_period(
+                    Z[j, r], c0, c1, split, T, f, act[b, 0], act[b, 1], act[b, 2 + r], lag, slew
+                )
+                o_tau[b, k, r] = tau
+                o_tpk[b, k, r] = peak
                 W[j + (C0 + r) * BLOCK] = c0
                 W[j + (C1 + r) * BLOCK] = c1
-                W[j + (Z0 + r) * BLOCK] = z
-                if split:
-                    zf = actuator_axis(z, c0, f, w_b, rate, lag, slew)
-                    tau_f = clip(actuator_axis(zf, c1, 0.0, w_b, rate, lag, slew), act[b, 2 + r])
-                    o_tpk[b, k, r] = max(abs(o_tau[b, k, r]), abs(tau_f))
-                    z_end = actuator_axis(zf, c1, T - f, w_b, rate, lag, slew)
-                else:
-                    zf = z
-                    o_tpk[b, k, r] = abs(o_tau[b, k, r])
-                    z_end = actuator_axis(z, c0, T, w_b, rate, lag, slew)
-                W[j + (ZF + r) * BLOCK] = zf
-                # and at the period's end, before the next sample's command
-                tau_end = clip(actuator_axis(z_end, c1, 0.0, w_b, rate, lag, slew), act[b, 2 + r])
-                o_tpk[b, k, r] = max(o_tpk[b, k, r], abs(tau_end))
+                W[j + (Z0 + r) * BLOCK] = Z[j, r]
+                W[j + (ZF + r) * BLOCK] = z_f
                 Z[j, r] = z_end
             W[j + H1 * BLOCK] = f / m1 if split else 0.0
             W[j + H2 * BLOCK] = (T - f) / m2 if split else T / m2

@@ -44,10 +44,7 @@ def _adaptive_hold(rtol: float, atol: float):
         y0 = np.array([*R, *w], dtype=float)
         sol = solve_ivp(rhs, (0.0, float(duration)), y0, method="DOP853", rtol=rtol, atol=atol)
         y = sol.y[:, -1] if sol.success else np.full(12, np.nan)
-        z1 = tuple(
-            float(nb.actuator_axis(z[j], c[j], float(duration), act[0], act[1], lag, slew)) for j in range(3)
-        )
-        return tuple(float(x) for x in y[:9]), tuple(float(x) for x in y[9:]), z1
+        return tuple(float(x) for x in y[:9]), tuple(float(x) for x in y[9:])
 
     return hold
 

@@ -30,7 +30,15 @@ from pdav.model.equations import (
     reference,
 )
 
-__all__ = ["hold", "fill_nan", "sampled_run", "sampled_rows"]
+__all__ = [
+    "hold",
+    "sample_state",
+    "sample_command",
+    "actuator_period",
+    "fill_nan",
+    "sampled_run",
+    "sampled_rows",
+]
 
 
 def rkmk4_step(t, R, w, h, args):  # rebound per build: RKMK4 over held_omega_dot
@@ -38,19 +46,58 @@ def rkmk4_step(t, R, w, h, args):  # rebound per build: RKMK4 over held_omega_do
 
 
 def hold(R, w, z, c, duration, steps, plant, act, lag, slew):
-    """The true plant for ``duration`` s under the held command ``c``: ``steps`` RKMK4 steps
-    of ``duration / steps``, so that steps land on the hold's ends. Returns ``(R, w, z)``."""
+    """The true plant for ``duration`` s under the held command ``c`` from the actuator state
+    ``z``: ``steps`` RKMK4 steps of ``duration / steps``, so that steps land on the hold's
+    ends. Returns ``(R, w)`` (the actuator's state at the end: :func:`actuator_period`)."""
     h = duration / steps
     args = (plant, z, c, act, lag, slew)
     for i in range(steps):
         R, w, _ = rkmk4_step(i * h, R, w, h, args)
-    w_b, rate = act[0], act[1]
-    z1 = (
-        actuator_axis(z[0], c[0], duration, w_b, rate, lag, slew),
-        actuator_axis(z[1], c[1], duration, w_b, rate, lag, slew),
-        actuator_axis(z[2], c[2], duration, w_b, rate, lag, slew),
-    )
-    return R, w, z1
+    return R, w
+
+
+def sample_state(k, R, w, ref, r_start, gains, T, o_R, o_w, o_psi, o_ew):
+    """Row ``k`` of the state outputs: the true state and eq:psi, eq:eo against the reference
+    at ``t_k = k T``. Returns that reference ``(r_d, q_d, q_d_dot, om_d, om_d_dot)``."""
+    rs = reference(k * T, ref, r_start)
+    err = errors(R, w, rs[0], rs[1], rs[2], rs[3], rs[4], gains)
+    o_psi[k] = err[0]
+    for j in range(9):
+        o_R[k, j] = R[j]
+    for j in range(3):
+        o_w[k, j] = w[j]
+        o_ew[k, j] = err[4][j]
+    return rs
+
+
+def sample_command(R, w, nk, sens, model, gains, rs):
+    """``(u, w_m)``: eq:u computed from the state measured at ``t_k`` (the sample's noise
+    ``nk``, ``sens`` as :mod:`pdav.integrate.sampled_source` says) and the gyro reading."""
+    sig_a = sens[5]
+    R_m = mm(R, expm((sig_a * nk[3], sig_a * nk[4], sig_a * nk[5])))
+    w_m = gyro_reading(w, (sens[0], sens[1], sens[2]), sens[3], (nk[0], nk[1], nk[2]), sens[4])
+    return control_torque(model, gains, R_m, w_m, rs[0], rs[1], rs[2], rs[3], rs[4])[0], w_m  # eq:u
+
+
+def actuator_period(z, c0, c1, split, T, f, w_b, rate, limit, lag, slew):
+    """One axis of the actuator over a period from its state ``z`` at ``t_k``, under ``c0``
+    and, from ``t_k + f`` (``split``), ``c1``: ``(tau, z_f, peak, z_end)``, the torque on
+    the body at ``t_k``, the state at ``t_k + f`` (``z`` without a split), the largest
+    ``|torque|`` over the period (the actuator moves monotonically toward each held command,
+    so the extremes are at ``t_k``, ``t_k + f`` and ``t_{k+1}``) and the state at ``t_{k+1}``."""
+    tau = clip(actuator_axis(z, c0, 0.0, w_b, rate, lag, slew), limit)
+    if split:
+        z_f = actuator_axis(z, c0, f, w_b, rate, lag, slew)
+        # at t_k + f the next command takes over
+        peak = max(abs(tau), abs(clip(actuator_axis(z_f, c1, 0.0, w_b, rate, lag, slew), limit)))
+        z_end = actuator_axis(z_f, c1, T - f, w_b, rate, lag, slew)
+    else:
+        z_f = z
+        peak = abs(tau)
+        z_end = actuator_axis(z, c0, T, w_b, rate, lag, slew)
+    # and at the period's end, before the next sample's command
+    peak = max(peak, abs(clip(actuator_axis(z_end, c1, 0.0, w_b, rate, lag, slew), limit)))
+    return tau, z_f, peak, z_end
 
 
 def sampled_run(
@@ -88,53 +135,36 @@ def sampled_run(
     n = noise.shape[0]
     T, f = timing[0], timing[1]
     lag, slew, nbuf, split, m1, m2 = lay[0] > 0, lay[1] > 0, lay[2], lay[3] > 0, lay[4], lay[5]
-    bias = (sens[0], sens[1], sens[2])
-    sig_g, rng, sig_a = sens[3], sens[4], sens[5]
     buf = np.zeros((nbuf + 1, 3))  # the commands in flight, oldest first; the last slot is u_k
     R = (R0[0], R0[1], R0[2], R0[3], R0[4], R0[5], R0[6], R0[7], R0[8])
     w = (w0[0], w0[1], w0[2])
     z = (0.0, 0.0, 0.0)
-    w_b, rate = act[0], act[1]
     for k in range(n + 1):
         if not (isfinite(w[0]) and isfinite(w[1]) and isfinite(w[2])):
             fill_nan(k, o_R, o_w, o_psi, o_ew, o_u, o_tau, o_tpk, o_wm)
             return k
-        r_d, q_d, q_d_dot, om_d, om_d_dot = reference(k * T, ref, r_start)
-        err = errors(R, w, r_d, q_d, q_d_dot, om_d, om_d_dot, gains)
-        o_psi[k] = err[0]
-        for j in range(9):
-            o_R[k, j] = R[j]
-        for j in range(3):
-            o_w[k, j] = w[j]
-            o_ew[k, j] = err[4][j]
+        rs = sample_state(k, R, w, ref, r_start, gains, T, o_R, o_w, o_psi, o_ew)
         if k == n:
             break
-        nk = noise[k]
-        R_m = mm(R, expm((sig_a * nk[3], sig_a * nk[4], sig_a * nk[5])))
-        w_m = gyro_reading(w, bias, sig_g, (nk[0], nk[1], nk[2]), rng)
-        u = control_torque(model, gains, R_m, w_m, r_d, q_d, q_d_dot, om_d, om_d_dot)[0]  # eq:u
+        u, w_m = sample_command(R, w, noise[k], sens, model, gains, rs)
         for j in range(3):
             buf[nbuf, j] = u[j]
             o_u[k, j] = u[j]
             o_wm[k, j] = w_m[j]
-            # the torque at t_k: the oldest command in flight through the actuator at s = 0
-            o_tau[k, j] = clip(actuator_axis(z[j], buf[0, j], 0.0, w_b, rate, lag, slew), act[2 + j])
         c0 = (buf[0, 0], buf[0, 1], buf[0, 2])
+        c1 = (buf[1, 0], buf[1, 1], buf[1, 2]) if split else c0
+        a0 = actuator_period(z[0], c0[0], c1[0], split, T, f, act[0], act[1], act[2], lag, slew)
+        a1 = actuator_period(z[1], c0[1], c1[1], split, T, f, act[0], act[1], act[3], lag, slew)
+        a2 = actuator_period(z[2], c0[2], c1[2], split, T, f, act[0], act[1], act[4], lag, slew)
+        for j, a in enumerate((a0, a1, a2)):
+            o_tau[k, j] = a[0]
+            o_tpk[k, j] = a[2]
         if split:
-            R, w, z = hold(R, w, z, c0, f, m1, plant, act, lag, slew)
-            c1 = (buf[1, 0], buf[1, 1], buf[1, 2])
-            for j in range(3):  # at t_k + f the next command takes over
-                tau_f = clip(actuator_axis(z[j], c1[j], 0.0, w_b, rate, lag, slew), act[2 + j])
-                o_tpk[k, j] = max(abs(o_tau[k, j]), abs(tau_f))
-            R, w, z = hold(R, w, z, c1, T - f, m2, plant, act, lag, slew)
+            R, w = hold(R, w, z, c0, f, m1, plant, act, lag, slew)
+            R, w = hold(R, w, (a0[1], a1[1], a2[1]), c1, T - f, m2, plant, act, lag, slew)
         else:
-            c1 = c0
-            for j in range(3):
-                o_tpk[k, j] = abs(o_tau[k, j])
-            R, w, z = hold(R, w, z, c0, T, m2, plant, act, lag, slew)
-        for j in range(3):  # and at the period's end, before the next sample's command
-            tau_end = clip(actuator_axis(z[j], c1[j], 0.0, w_b, rate, lag, slew), act[2 + j])
-            o_tpk[k, j] = max(o_tpk[k, j], abs(tau_end))
+            R, w = hold(R, w, z, c0, T, m2, plant, act, lag, slew)
+        z = (a0[3], a1[3], a2[3])
         for i in range(nbuf):
             for j in range(3):
                 buf[i, j] = buf[i + 1, j]
