@@ -17,30 +17,37 @@ settings.load_profile("pdav")
 
 
 #: The test files that take longest from a fresh clone (cold Numba and JAX caches), longest
-#: first (measured with ``--durations=0``). With ``--dist loadfile`` xdist hands whole files
-#: to the workers in collection order, so these go first: a long file picked up last would
+#: first (measured per file in a cold run on 25 Dec 2026). With ``--dist loadfile`` and
+#: ``--no-loadscope-reorder`` (pyproject.toml) xdist hands whole files to the workers in
+#: collection order, so these go first: a long file picked up last would
 #: leave the other core idle while it runs.
 LONGEST_FIRST = (
     "test_vehicle_head.py",
-    "test_vehicle_motor.py",
     "test_sweep.py",
+    "test_vehicle_motor.py",
     "test_lgvi.py",
     "test_sampling.py",
-    "test_hardening_sampled.py",
-    "test_friction.py",
-    "test_one_place.py",
-    "test_manifold.py",
-    "test_lanes.py",
-    "test_margins.py",
-    "test_design.py",
-    "test_hardening_third.py",
-    "test_backends.py",
-    "test_floquet.py",
-    "test_batch.py",
-    "test_c_export.py",
     "test_montecarlo.py",
-    "test_sampled_lanes.py",
+    "test_one_place.py",
+    "test_hardening_sampled.py",
+    "test_floquet.py",
+    "test_cluster_security.py",
+    "test_manifold.py",
+    "test_hardening_third.py",
+    "test_friction.py",
+    "test_lanes.py",
+    "test_batch.py",
+    "test_api.py",
+    "test_backends.py",
+    "test_design.py",
+    "test_c_export.py",
+    "test_vehicles.py",
+    "test_hardening_output.py",
+    "test_margins.py",
+    "test_cli_simulate.py",
+    "test_integrate.py",
     "test_sampled_kernels.py",
+    "test_cli_latency.py",
 )
 
 
