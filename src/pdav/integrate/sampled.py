@@ -64,6 +64,7 @@ __all__ = [
     "hold_layout",
     "actuator_state",
     "held_flow",
+    "held_period",
     "period_map",
     "run_jax",
     "default_steps_per_sample",
@@ -119,12 +120,24 @@ def held_flow(
 
 def _holds(plant, R, w, z0s, cs, durations, steps, act, lay: HoldLayout):  # noqa: N803
     """``(R, w)`` after the holds ``(z0s[j], cs[j])`` for ``durations[j]`` s in ``steps[j]``
-    RKMK4 steps each, one after the other, in ONE ``lax.scan``: a step selects its hold's
-    command, actuator start, step size and time from its index. Two scans would give XLA two
+    RKMK4 steps each, one after the other, in ONE loop: a step selects its hold's
+    command, actuator start, step size and time from its index. Two loops would give XLA two
     copies of the loop body to compile (the one-sample map's Jacobian took 6 s to compile
-    with two, issue 21 item 7); the arithmetic of each step is the same either way."""
-    starts = np.cumsum((0,) + tuple(steps))  # step index where each hold begins (static)
-    hs = [d / m for d, m in zip(durations, steps, strict=True)]
+    with two, issue 21 item 7); the arithmetic of each step is the same either way.
+
+    ``steps``: Python ints (a ``lax.scan`` of static length), or traced integers (a
+    ``fori_loop`` whose trip count is data, so that one compilation serves every step count
+    and split: the one-sample map's Jacobian, :mod:`pdav.analysis.sampled.sampled_map`); a
+    hold of 0 steps is skipped."""
+    static = all(isinstance(m, int) for m in steps)
+    if static:
+        starts = np.cumsum((0,) + tuple(steps))  # step index where each hold begins (static)
+        hs = [d / m for d, m in zip(durations, steps, strict=True)]
+        begins = [float(a) for a in starts[:-1]]
+    else:
+        starts = jnp.cumsum(jnp.asarray((0,) + tuple(steps)))
+        hs = [d / jnp.maximum(m, 1) for d, m in zip(durations, steps, strict=True)]
+        begins = [a.astype(float) for a in starts[:-1]]
 
     def pick(i, values):  # values[j] for the hold that step i is in
         out = values[-1]
@@ -135,7 +148,7 @@ def _holds(plant, R, w, z0s, cs, durations, steps, act, lay: HoldLayout):  # noq
     def body(carry, _):
         i, R, w = carry  # noqa: N806
         h = pick(i, hs)
-        s0 = pick(i, [(i - float(a)) * hj for a, hj in zip(starts[:-1], hs, strict=True)])
+        s0 = pick(i, [(i - a) * hj for a, hj in zip(begins, hs, strict=True)])
         z0, c = pick(i, z0s), pick(i, cs)
 
         def field(s, R, w):  # noqa: N803
@@ -145,8 +158,37 @@ def _holds(plant, R, w, z0s, cs, durations, steps, act, lay: HoldLayout):  # noq
         R1, w1, _ = rkmk4_step(field, s0, R, w, h)  # noqa: N806
         return (i + 1.0, R1, w1), None
 
-    (_, R, w), _ = jax.lax.scan(body, (jnp.asarray(0.0), R, w), None, length=int(starts[-1]))  # noqa: N806
+    init = (jnp.asarray(0.0), R, w)
+    if static:
+        (_, R, w), _ = jax.lax.scan(body, init, None, length=int(starts[-1]))  # noqa: N806
+    else:
+        _, R, w = jax.lax.fori_loop(0, starts[-1], lambda _, c: body(c, None)[0], init)  # noqa: N806
     return R, w
+
+
+def held_period(
+    plant: PlantArrays,
+    R: Array,  # noqa: N803
+    w: Array,
+    z: Array,
+    c_a: Array,
+    c_b: Array,
+    T: Array,  # noqa: N803
+    f: Array,
+    steps: tuple[Any, Any],
+    act: ActuatorArrays,
+    lay: HoldLayout,
+):
+    """One sample period of the true plant with ``c_a`` held on ``[0, f)`` and ``c_b`` on
+    ``[f, T)``, in ``steps = (m1, m2)`` RKMK4 steps: ``(R, w, z)`` at ``T``.
+
+    With traced ``steps`` (:func:`_holds`), ``f = 0`` and ``m1 = 0`` is the period without a
+    split (``c_b`` throughout, ``z`` untouched at ``f``): one compilation serves both."""
+    z_f = actuator_state(z, c_a, f, act, lay)
+    if not all(isinstance(m, int) for m in steps):
+        z_f = jnp.where(f > 0.0, z_f, z)  # c_a - (c_a - z) e^0 is z only to rounding
+    R, w = _holds(plant, R, w, (z, z_f), (c_a, c_b), (f, T - f), steps, act, lay)  # noqa: N806
+    return R, w, actuator_state(z_f, c_b, T - f, act, lay)
 
 
 def period_map(
@@ -169,9 +211,7 @@ def period_map(
     """
     cmds = jnp.concatenate([buf, u[None, :]], axis=0)
     if lay.split:  # cmds[0] on [0, f), cmds[1] on [f, T)
-        z_f = actuator_state(z, cmds[0], f, act, lay)
-        R, w = _holds(plant, R, w, (z, z_f), (cmds[0], cmds[1]), (f, T - f), (lay.m1, lay.m2), act, lay)  # noqa: N806
-        z = actuator_state(z_f, cmds[1], T - f, act, lay)
+        R, w, z = held_period(plant, R, w, z, cmds[0], cmds[1], T, f, (lay.m1, lay.m2), act, lay)  # noqa: N806
     else:
         R, w, z = held_flow(plant, R, w, z, cmds[0], T, lay.m2, act, lay)  # noqa: N806
     return R, w, z, cmds[1:]

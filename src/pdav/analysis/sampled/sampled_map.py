@@ -17,7 +17,7 @@ from jax import Array
 
 from pdav import so3
 from pdav.errors import ParameterError
-from pdav.integrate.sampled import HoldLayout, actuator_arrays, hold_layout, period_map
+from pdav.integrate.sampled import HoldLayout, actuator_arrays, held_period, hold_layout, period_map
 from pdav.model.arrays import gain_arrays, pack_gains, pack_plant, plant_arrays
 from pdav.model.backends import numpy_backend
 from pdav.model.control import control_torque
@@ -185,16 +185,39 @@ def _equilibrium_state(pt: LoopPoint, lay: HoldLayout) -> np.ndarray:
     return np.concatenate(parts)
 
 
-@partial(jax.jit, static_argnames=("lay",))
-def _jac(x0, consts, T, f, lay: HoldLayout):
-    def both(x):
-        y = _chart_map(x, consts, T, f, lay)
+def _core_map(v: Array, consts, T: Array, f: Array, b_is_u: Array, steps, lag: bool):
+    """The period's dynamics on the inputs it reads, whatever the delay:
+    ``v = (eta, dw, c_a, c_b[, z])`` -> ``(eta1, dw1[, z1], u)``.
+
+    ``c_a`` is held on ``[0, f)``, ``c_b`` on ``[f, T)`` (``f = 0`` and ``steps[0] = 0``: no
+    split); ``b_is_u``: ``c_b`` is this sample's own command ``u`` (a delay under one period),
+    so ``v``'s ``c_b`` is unused. Every buffered command but ``c_a`` and ``c_b`` only shifts,
+    so :func:`exact_jacobian` assembles the whole map's Jacobian from this one's: its shape
+    does not depend on the delay, the rate or the step count, which are data, and one
+    compilation (per lag: with or without a state ``z``) serves every loop point.
+    """
+    plant, model, gains, ref, spin, act = consts
+    lay = HoldLayout(lag=lag, rate=False, n_buffer=0, split=True, m1=0, m2=0)  # actuator flags only
+    w_e = spin * jnp.asarray(_E3)
+    R = so3.expm_so3(v[:3])  # R_e(0) = I on the desired branch
+    w = w_e + v[3:6]
+    u, _ = control_torque(model, gains, R, w, ref)  # eq:u at the sample
+    c_b = jnp.where(b_is_u, u, v[9:12])
+    z = v[12:15] if lag else jnp.zeros(3)
+    R1, w1, z1 = held_period(plant, R, w, z, v[6:9], c_b, T, f, steps, act, lay)
+    eta1 = so3.vee(so3.matmul(so3.expm_so3(T * w_e).T, R1))  # first-order chart, enough for the Jacobian
+    return jnp.concatenate([eta1, w1 - w_e, *((z1,) if lag else ()), u])
+
+
+@partial(jax.jit, static_argnames=("lag",))
+def _jac(v0, consts, T, f, b_is_u, m1, m2, lag: bool):
+    def both(v):
+        y = _core_map(v, consts, T, f, b_is_u, (m1, m2), lag)
         return y, y
 
     # the value as jacfwd's aux: computed in the same loop as the tangents (a second call
     # of the map would be a second copy of its loop for XLA to compile)
-    M, y = jax.jacfwd(both, has_aux=True)(x0)
-    return M, y - x0
+    return jax.jacfwd(both, has_aux=True)(v0)
 
 
 _map = jax.jit(_chart_map, static_argnames=("lay",))
@@ -213,12 +236,40 @@ def _lin_layout(pt: LoopPoint, steps: int | None) -> HoldLayout:
 def exact_jacobian(pt: LoopPoint, steps: int | None = None) -> tuple[np.ndarray, float]:
     """``(M, residual)``: Jacobian of the exact one-sample map at the equilibrium by autodiff,
     and ``max |F(x_e) - x_e|`` (how well ``x_e`` is a fixed point; 0 to rounding for a
-    perfect model, not for a mismatched one)."""
+    perfect model, not for a mismatched one).
+
+    Autodiff runs over :func:`_core_map` (the inputs the period reads); ``M`` is assembled
+    from it: the buffer shifts (identity blocks), its newest slot takes ``u`` (the gain
+    ``K``). :func:`exact_jacobian_fd` differentiates the whole map instead, the check."""
     lay = _lin_layout(pt, steps)
     x0 = _equilibrium_state(pt, lay)
     n, f = pt.implementation.delay_periods
-    M, res = _jac(jnp.asarray(x0), _consts(pt), jnp.asarray(pt.period), jnp.asarray(f), lay)
-    return np.asarray(M), float(np.max(np.abs(np.asarray(res))))
+    lag, nb = lay.lag, lay.n_buffer
+    u_e = _equilibrium_command(pt.scenario, pt.spin)
+    v0 = np.concatenate([np.zeros(6), u_e, u_e, *((u_e,) if lag else ())])
+    m1 = lay.m1 if lay.split else 0
+    Jc, y = _jac(jnp.asarray(v0), _consts(pt), jnp.asarray(pt.period), jnp.asarray(f), jnp.asarray(n == 0),
+                 jnp.asarray(m1), jnp.asarray(lay.m2), lag=lag)  # fmt: skip
+    Jc, y = np.asarray(Jc), np.asarray(y)
+    ny = 9 if lag else 6  # (eta1, dw1[, z1]); then u
+    big = x0.size
+    rows = [*range(6), *range(big - 3, big)] if lag else list(range(6))
+    slot = [np.arange(6 + 3 * j, 9 + 3 * j) for j in range(nb)]  # buffer slot j, oldest first
+    M = np.zeros((big, big))  # noqa: N806
+    M[np.ix_(rows, range(6))] = Jc[:ny, :6]
+    if lay.split:  # c_a = cmds[0], the oldest slot
+        M[np.ix_(rows, slot[0])] += Jc[:ny, 6:9]
+    if n > 0:  # c_b = cmds[1] with a split, cmds[0] without
+        M[np.ix_(rows, slot[1 if lay.split else 0])] += Jc[:ny, 9:12]
+    if lag:
+        M[np.ix_(rows, range(big - 3, big))] = Jc[:ny, 12:15]
+    for j in range(nb - 1):  # buf1[j] = buf[j + 1]
+        M[np.ix_(slot[j], slot[j + 1])] = np.eye(3)
+    if nb:
+        M[np.ix_(slot[-1], range(6))] = Jc[ny:, :6]  # buf1[-1] = u = u(eta, dw)
+    # F(x_e) - x_e: the chart offsets, the newest slot (u - u_e; the others shift u_e), z
+    res = [y[:6], *((y[ny:] - u_e,) if nb else ()), *((y[6:9] - u_e,) if lag else ())]
+    return M, float(np.max(np.abs(np.concatenate(res))))
 
 
 def exact_jacobian_fd(pt: LoopPoint, steps: int | None = None, rel_step: float = 1e-6) -> np.ndarray:
