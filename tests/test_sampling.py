@@ -111,12 +111,15 @@ def test_body_plant_model_closed_by_the_gain_is_the_true_linearization(paper):
         np.testing.assert_allclose(A + B @ K, fro, rtol=0, atol=1e-9 * np.abs(fro).max())
 
 
-@pytest.mark.parametrize(("delay", "bw"), [(0.0, None), (2.5e-4, 800.0)])
+@pytest.mark.parametrize(("delay", "bw"), [(0.0, None), (6.5e-4, 800.0), (8e-4, None)])
 def test_exact_jacobian_autodiff_fd_and_zoh_agree(paper, delay, bw):
     """Autodiff of the exact map against central differences (error ~ rounding/step +
     step^2, about 1e-8 here) and against the ZOH of the linear model (RK4 error, about
     1e-10): 1e-6 leaves room for both and still fails on any modelling slip (a wrong
-    sign or frame changes entries at order 1)."""
+    sign or frame changes entries at order 1). The delays: none; 1.625 periods with a lag
+    (split, two commands in flight: ``c_a`` the oldest, ``c_b`` the next); exactly 2
+    periods (no split, ``c_b`` the oldest): the autodiff Jacobian is assembled from the
+    inputs a period reads, the differences are of the whole map."""
     pt = loop_point(paper, sample_rate=2500.0, delay=delay, bandwidth_hz=bw)
     M, residual = exact_jacobian(pt)
     assert residual < 1e-12  # the equilibrium is a fixed point of the sampled loop
