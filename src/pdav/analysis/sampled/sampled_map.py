@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from functools import lru_cache, partial
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -209,7 +210,7 @@ def _core_map(v: Array, consts, T: Array, f: Array, b_is_u: Array, steps, lag: b
     return jnp.concatenate([eta1, w1 - w_e, *((z1,) if lag else ()), u])
 
 
-@partial(jax.jit, static_argnames=("lag",))
+@jit_traced_cache(static_argnames=("lag",))  # traced once, on disk (tracing it: ~1 s a process)
 def _jac(v0, consts, T, f, b_is_u, m1, m2, lag: bool):
     def both(v):
         y = _core_map(v, consts, T, f, b_is_u, (m1, m2), lag)
