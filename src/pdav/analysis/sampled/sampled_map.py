@@ -254,20 +254,21 @@ def exact_jacobian(pt: LoopPoint, steps: int | None = None) -> tuple[np.ndarray,
     Jc, y = np.asarray(Jc), np.asarray(y)
     ny = 9 if lag else 6  # (eta1, dw1[, z1]); then u
     big = x0.size
-    rows = [*range(6), *range(big - 3, big)] if lag else list(range(6))
+    first, last = np.arange(6), np.arange(big - 3, big)  # (eta, dw); z when lagged
+    rows = np.concatenate([first, last]) if lag else first
     slot = [np.arange(6 + 3 * j, 9 + 3 * j) for j in range(nb)]  # buffer slot j, oldest first
     M = np.zeros((big, big))  # noqa: N806
-    M[np.ix_(rows, range(6))] = Jc[:ny, :6]
+    M[np.ix_(rows, first)] = Jc[:ny, :6]
     if lay.split:  # c_a = cmds[0], the oldest slot
         M[np.ix_(rows, slot[0])] += Jc[:ny, 6:9]
     if n > 0:  # c_b = cmds[1] with a split, cmds[0] without
         M[np.ix_(rows, slot[1 if lay.split else 0])] += Jc[:ny, 9:12]
     if lag:
-        M[np.ix_(rows, range(big - 3, big))] = Jc[:ny, 12:15]
+        M[np.ix_(rows, last)] = Jc[:ny, 12:15]
     for j in range(nb - 1):  # buf1[j] = buf[j + 1]
         M[np.ix_(slot[j], slot[j + 1])] = np.eye(3)
     if nb:
-        M[np.ix_(slot[-1], range(6))] = Jc[ny:, :6]  # buf1[-1] = u = u(eta, dw)
+        M[np.ix_(slot[-1], first)] = Jc[ny:, :6]  # buf1[-1] = u = u(eta, dw)
     # F(x_e) - x_e: the chart offsets, the newest slot (u - u_e; the others shift u_e), z
     res = [y[:6], *((y[ny:] - u_e,) if nb else ()), *((y[6:9] - u_e,) if lag else ())]
     return M, float(np.max(np.abs(np.concatenate(res))))
