@@ -6,16 +6,13 @@ Jacobians are built once for all of its commands; its stdout and stderr are capt
 
 from __future__ import annotations
 
-import contextlib
 import html
-import io
 import json
 import os
 import re
-import signal
 from pathlib import Path
 
-from pdav.cli import main
+from _cli import run_pdav
 
 #: what no text or JSON pdav writes may hold: a number that does not exist, printed
 MISSING = re.compile(r"\b(nan|NaN|None|inf|Infinity)\b")
@@ -31,20 +28,8 @@ COMMANDS = (
 
 def pdav(*args: str) -> tuple[int, str, str]:
     """``pdav ARGS`` in this process: ``(exit code, stdout, stderr)``."""
-    out, err = io.StringIO(), io.StringIO()
-    code = 0
-    # main() installs pdav's SIGINT/SIGTERM handlers (they exit the process): put the test
-    # worker's own back afterwards
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            main(list(args))
-        except SystemExit as e:
-            code = e.code if isinstance(e.code, int) else 1
-        finally:
-            for s, h in saved.items():
-                signal.signal(s, h)
-    return code, out.getvalue(), err.getvalue()
+    r = run_pdav(*args)
+    return r.returncode, r.stdout, r.stderr
 
 
 def report_text(folder: Path) -> str:

@@ -292,13 +292,10 @@ def test_sphere_view_occlusion():
     ],
 )
 def test_cli_bad_step_or_shoot_is_one_line_exit_2(tmp_path, args, needle):
-    import subprocess
-    import sys
+    from _cli import run_pdav
 
     out = tmp_path / "out"
-    pdav = [sys.executable, "-c", "from pdav.cli import main; main()"]
-    p = subprocess.run([*pdav, "manifold", "--points", "1", *args, "--out", str(out)],
-                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    p = run_pdav("manifold", "--points", "1", *args, "--out", str(out))
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
