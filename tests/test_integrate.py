@@ -76,8 +76,10 @@ def test_backward_returns_to_the_start():
     la = loop_arrays(SC)
     R0, w0 = initial_state(SC)
     h, n = 5e-6, 600
-    _, R1, w1, _ = sample_flow(field, la, 0.0, jnp.asarray(R0), jnp.asarray(w0), h, 1, n)
-    _, R2, w2, _ = sample_flow(field, la, n * h, R1[-1], w1[-1], -h, 1, n)
+    # 4 samples, as the test above: the same program (n_samples shapes the output, so it
+    # is static; the step count per sample is traced), compiled once for both
+    _, R1, w1, _ = sample_flow(field, la, 0.0, jnp.asarray(R0), jnp.asarray(w0), h, 4, n // 4)
+    _, R2, w2, _ = sample_flow(field, la, n * h, R1[-1], w1[-1], -h, 4, n // 4)
     # RK4 is not symmetric: the return error is the global error, O(h^4)
     assert np.abs(np.asarray(w2[-1]) - w0).max() < 1e-6 * np.abs(w0).max()
     assert np.abs(np.asarray(R2[-1]) - R0).max() < 1e-8
