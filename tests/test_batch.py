@@ -75,8 +75,10 @@ def test_matches_single_trajectory_path(held, states, settings, result, single):
     (``compiled.IDENTITY_FASTMATH``) rounds each fused product once instead of twice: at most
     half an ulp per operation and step, so over N_STEPS steps of this converging flow
     (no amplification: these states are far from the saddle) at most N_STEPS ulps of the
-    state's scale. The JAX batch equals the JAX single path to a few ulps (XLA may fuse a
-    vmapped loop differently).
+    state's scale. The JAX batch and the JAX single path are two XLA programs (a vmapped
+    loop and a plain one) that XLA may fuse, hence contract, differently: the same bound
+    of N_STEPS ulps (measured: 3 ulps of 1 in R, 3 of the spin in omega, since the RKMK4
+    stages 2-4 run in one ``lax.scan``; 0.5 ulp with the stages unrolled).
     """
     from pdav.integrate import compiled
     from pdav.integrate.compiled import pack, run_chunk
@@ -101,8 +103,8 @@ def test_matches_single_trajectory_path(held, states, settings, result, single):
         assert close_ulps(result.omega[k], w[-1], ulps=N_STEPS)
     jx = batch.batch_flow(held, *states, dataclasses.replace(settings, engine="jax"))
     for k, (_, R, w) in enumerate(single):
-        assert close_ulps(jx.R[k], R[-1])
-        assert close_ulps(jx.omega[k], w[-1])
+        assert close_ulps(jx.R[k], R[-1], ulps=N_STEPS)
+        assert close_ulps(jx.omega[k], w[-1], ulps=N_STEPS)
     # the two engines: RKMK4 in both, stage rotations rounded differently (R exp(S(u)) in
     # registers, R + R (exp(S(u)) - I) in JAX); 400 steps keep them within 1e-13
     assert np.abs(jx.R - result.R).max() < 1e-13

@@ -46,7 +46,7 @@ def sample_flow(
 
     ``steps_per_sample`` is traced (a ``fori_loop`` whose trip count is an argument), not a
     static argument: one compilation serves every step count, so the monodromy of a new
-    scenario (:func:`pdav.analysis.linear.floquet.monodromy`, 6-9 s to compile) reuses the
+    scenario (:func:`pdav.analysis.linear.floquet.monodromy`, 3.6 s to compile) reuses the
     program of the last one from JAX's disk cache. ``n_samples`` shapes the output, so it
     stays static.
     """

@@ -19,6 +19,7 @@ from typing import Any
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
 
 import jax
+import jax.numpy as jnp
 from jax import Array
 
 from pdav import so3
@@ -43,18 +44,22 @@ def rkmk4_step(f: VectorField, t: Array, R: Array, w: Any, h: Array, *, rate: Ca
 
     k1w, aux = f(t, R, w)
     k1u = body(w)
-    u2 = 0.5 * h * k1u
-    w2 = axpy(0.5 * h, w, k1w)
-    k2w, _ = f(t + 0.5 * h, so3.times_expm(R, u2), w2)
-    k2u = so3.dexpinv(u2, body(w2))
-    u3 = 0.5 * h * k2u
-    w3 = axpy(0.5 * h, w, k2w)
-    k3w, _ = f(t + 0.5 * h, so3.times_expm(R, u3), w3)
-    k3u = so3.dexpinv(u3, body(w3))
-    u4 = h * k3u
-    w4 = axpy(h, w, k3w)
-    k4w, _ = f(t + h, so3.times_expm(R, u4), w4)
-    k4u = so3.dexpinv(u4, body(w4))
+
+    # stages 2-4 in one lax.scan: XLA then compiles the vector field (the controller and
+    # the reference inside it) twice instead of four times, and every JAX program built
+    # on this step (monodromy, the sampled map's Jacobian, flows) compiles in about half
+    # the time. Each stage's arithmetic is the unrolled one's: c h with c = 1/2, 1/2, 1
+    def stage(k, c):
+        ku, kw = k
+        ui = (c * h) * ku
+        wi = axpy(c * h, w, kw)
+        kiw, _ = f(t + c * h, so3.times_expm(R, ui), wi)
+        kiu = so3.dexpinv(ui, body(wi))
+        return (kiu, kiw), (kiu, kiw)
+
+    _, (ku, kw) = jax.lax.scan(stage, (k1u, k1w), jnp.asarray([0.5, 0.5, 1.0]))
+    k2u, k3u, k4u = ku[0], ku[1], ku[2]
+    k2w, k3w, k4w = (jax.tree_util.tree_map(lambda x, j=j: x[j], kw) for j in range(3))
     u = (h / 6.0) * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
     w1 = jax.tree_util.tree_map(
         lambda x, a, b, c, d: x + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d), w, k1w, k2w, k3w, k4w
