@@ -77,7 +77,10 @@ field = lambda la, t, R, w: (closed_loop_rhs(la, t, R, w), jnp.zeros(()))
 R0j, w0j = jnp.asarray(R0), jnp.asarray(w0)
 out["jax rkmk4"] = float(sample_flow(field, la, 0.0, R0j, w0j, 1e-4, 1, n)[2][-1, 2])
 for m in ("rkmk4", "lgvi"):
-    _, w, *_ = flow_run(R0[None], w0[None], 0.0, 1e-4, 1e-9, n, pack(la), integrator=m)
+    # lanes=False: one trajectory, not a block of 64 lanes of which 63 are padding (18 s here,
+    # where the kernels run as Python); the lanes' RKMK4 is the same rkmk4_increment of
+    # kernel_source, pinned to this loop by tests/test_lanes.py
+    _, w, *_ = flow_run(R0[None], w0[None], 0.0, 1e-4, 1e-9, n, pack(la), integrator=m, lanes=False)
     out["numba " + m] = float(w[0, 2])
 flow = lgvi_flow(closed_loop_torque, la, la.plant.J, 0.0, R0j, w0j, 1e-4, 1, n)
 out["jax lgvi"] = float(flow.w[-1, 2])
