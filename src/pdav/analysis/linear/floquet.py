@@ -304,10 +304,23 @@ def _flow_map(x0: Array, eq: Equilibrium, period: Array, steps: int) -> Array:
     return jnp.concatenate([eta, w[-1] - eq.omega])
 
 
+@jax.jit
+def _flow_map_jac(x0: Array, eq: Equilibrium, period: Array, steps: int) -> tuple[Array, Array]:
+    """``(d flow / d x0, flow(x0))``: the Jacobian by ``jacfwd``, the value as its aux. One
+    program serves the monodromy and the differences of :func:`monodromy_fd` (a plain
+    ``_flow_map`` would be a second compilation, 2-3 s, for 12 evaluations of 0.01 s)."""
+
+    def both(x):
+        y = _flow_map(x, eq, period, steps)
+        return y, y
+
+    return jax.jacfwd(both, has_aux=True)(x0)
+
+
 def monodromy(eq: Equilibrium, steps: int | None = None) -> np.ndarray:
     """Monodromy matrix (6x6, body chart) by ``jax.jacfwd`` through RKMK4 over one period."""
     n = default_steps(eq) if steps is None else int(steps)
-    jac = jax.jacfwd(_flow_map)(jnp.zeros(6), eq, jnp.asarray(eq.period), n)
+    jac, _ = _flow_map_jac(jnp.zeros(6), eq, jnp.asarray(eq.period), n)
     return np.asarray(jac)
 
 
@@ -326,8 +339,8 @@ def monodromy_fd(eq: Equilibrium, steps: int | None = None, rel_step: float = 1e
     for i in range(6):
         d = rel_step * (1.0 if i < 3 else max(abs(eq.spin), 1.0)) / max(growth, 1.0)
         e = jnp.zeros(6).at[i].set(d)
-        plus = _flow_map(e, eq, period, n)
-        minus = _flow_map(-e, eq, period, n)
+        plus = _flow_map_jac(e, eq, period, n)[1]
+        minus = _flow_map_jac(-e, eq, period, n)[1]
         cols.append(np.asarray(plus - minus) / (2.0 * d))
     return np.array(cols).T
 
