@@ -1,6 +1,8 @@
 """The exact one-sample map of the sampled loop at the desired equilibrium, and its Jacobian
-(autodiff through the RKMK4 holds of :func:`pdav.integrate.sampled.period_map`, and
-central differences as its check). Semantics: :mod:`pdav.analysis.sampled.sampling`."""
+(autodiff through the RKMK4 holds of :func:`pdav.integrate.sampled.held_period` over the
+inputs a period reads, assembled to the whole state; central differences of the whole map,
+:func:`pdav.integrate.sampled.period_map`, as its check). Semantics:
+:mod:`pdav.analysis.sampled.sampling`."""
 
 from __future__ import annotations
 
