@@ -48,7 +48,8 @@ def rkmk4_step(f: VectorField, t: Array, R: Array, w: Any, h: Array, *, rate: Ca
     # stages 2-4 in one lax.scan: XLA then compiles the vector field (the controller and
     # the reference inside it) twice instead of four times, and every JAX program built
     # on this step (monodromy, the sampled map's Jacobian, flows) compiles in about half
-    # the time. Each stage's arithmetic is the unrolled one's: c h with c = 1/2, 1/2, 1
+    # the time. Each stage does the unrolled one's operations (c h with c = 1/2, 1/2, 1);
+    # XLA fuses the rolled loop differently, so results move by a few ulps (test_batch)
     def stage(k, c):
         ku, kw = k
         ui = (c * h) * ku
