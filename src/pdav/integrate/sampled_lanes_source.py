@@ -49,8 +49,8 @@ __all__ = [
     "sampled_lanes_rows",
 ]
 
-#: Lanes per block: their rows (64 with today's plant, 16 kB) stay in the L1 cache across a
-#: period's steps.
+#: Lanes per block: the block's 64 rows of BLOCK lanes (with today's plant: 16 kB) stay in
+#: the L1 cache across a period's steps.
 BLOCK = 32
 # rows of a block's work array, BLOCK lanes each
 C0, C1, Z0, ZF = 13, 16, 19, 22  # held commands and actuator states at the holds' starts
@@ -180,6 +180,12 @@ def sampled_lanes_block(
             W[j + (ACT + r) * BLOCK] = act[b, r]
         for r in range(n_plant):
             W[j + (PLANT + r) * BLOCK] = plant[b, r]
+        if j < nb:  # the lane's steps: its layout, fixed for the run (padding keeps M = 0)
+            T, f, split, m1, m2 = timing[b, 0], timing[b, 1], lay[b, 3] > 0, lay[b, 4], lay[b, 5]
+            W[j + H1 * BLOCK] = f / m1 if split else 0.0
+            W[j + H2 * BLOCK] = (T - f) / m2 if split else T / m2
+            W[j + M1 * BLOCK] = float(m1) if split else 0.0
+            W[j + STEPS * BLOCK] = float(m1 + m2 if split else m2)
     alive = np.zeros(BLOCK, dtype=np.bool_)
     alive[:nb] = True
     redone = 0
@@ -196,7 +202,7 @@ def sampled_lanes_block(
                 W[j + STEPS * BLOCK] = 0.0
                 continue
             T, f = timing[b, 0], timing[b, 1]
-            nbuf, split, m1, m2 = lay[b, 2], lay[b, 3] > 0, lay[b, 4], lay[b, 5]
+            nbuf, split = lay[b, 2], lay[b, 3] > 0
             rs = sample_state(k, R, w, ref[b], r_start[b], gains[b], T, o_R[b], o_w[b], o_psi[b], o_ew[b])
             if k == n:
                 done[b] = n
@@ -219,11 +225,6 @@ def sampled_lanes_block(
                 W[j + (Z0 + r) * BLOCK] = Z[j, r]
                 W[j + (ZF + r) * BLOCK] = z_f
                 Z[j, r] = z_end
-            W[j + H1 * BLOCK] = f / m1 if split else 0.0
-            W[j + H2 * BLOCK] = (T - f) / m2 if split else T / m2
-            W[j + M1 * BLOCK] = float(m1) if split else 0.0
-            steps = m1 + m2 if split else m2
-            W[j + STEPS * BLOCK] = float(steps)
             for i in range(nbuf):
                 for r in range(3):
                     buf[j, i, r] = buf[j, i + 1, r]
