@@ -112,6 +112,11 @@ def best_interleaved(run, repeat: int) -> dict[bool, float]:
     return best
 
 
+def fraction_of_peak(rate: float, flops: int, info: dict, threads: int) -> float:
+    """``rate`` steps/s of ``flops`` each as a fraction of the FP64 peak of ``threads`` cores."""
+    return rate * flops / (info["peak_gflops"] * 1e9 * threads / info["cores"])
+
+
 def print_cpu(info: dict) -> None:
     flags = " ".join(info["vector_flags"])
     print(f"CPU: {info['model']}, {info['cores']} cores at {info['mhz']:.0f} MHz, {flags}")
@@ -154,7 +159,7 @@ def main() -> None:
     steps = a.points * a.steps
     for lanes, name in ((True, "lanes"), (False, "one after another")):
         rate = steps / best[lanes]
-        frac = rate * FLOPS_PER_STEP / (info["peak_gflops"] * 1e9)
+        frac = fraction_of_peak(rate, FLOPS_PER_STEP, info, threads)
         out[name] = {"steps_per_second": rate, "fraction_of_fp64_peak": frac, "threads": threads}
         print(f"{name:>18}: {rate:.3g} steps/s on {threads} threads, {100 * frac:.1f} % of FP64 peak")
     out["ratio"] = best[False] / best[True]

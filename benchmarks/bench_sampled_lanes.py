@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_lanes import best_interleaved, check_vectorized, cpu, print_cpu  # noqa: E402
+from bench_lanes import best_interleaved, check_vectorized, cpu, fraction_of_peak, print_cpu  # noqa: E402
 from count_flops import sampled_step_flops  # noqa: E402
 
 MIN_PACKED = 500
@@ -75,7 +75,7 @@ def main() -> None:
         )
         for lanes, name in ((True, "lanes"), (False, "one run after another")):
             rate = steps / best[lanes]
-            frac = rate * flops / (info["peak_gflops"] * 1e9 * threads / info["cores"])
+            frac = fraction_of_peak(rate, flops, info, threads)
             out[f"{name}, {threads} threads"] = {"steps_per_second": rate, "fraction_of_fp64_peak": frac}
             print(f"{name:>22} on {threads} threads: {rate:.3g} steps/s, {100 * frac:.1f} % of FP64 peak")
         out[f"ratio, {threads} threads"] = best[False] / best[True]
