@@ -122,6 +122,7 @@ def test_batch_rows_are_the_single_runs_bit_for_bit(paper):
         assert np.array_equal(batch.omega[k], r.omega)
         assert np.array_equal(batch.q[k], r.R[:, :, 2])
         assert np.array_equal(batch.torque[k], r.torque)
+        assert np.array_equal(batch.torque_peak[k], r.torque_peak)
     assert np.all(batch.orthogonality < 1e-12)
     assert not np.any(batch.diverged)
 

@@ -372,7 +372,7 @@ def test_noise_effect_is_zero_noise_exact_and_grows_with_the_density(paper):
     sc = _short(paper)
     ne = noise_effect(sc, [0.0, 1e-2], steps_per_sample=8)
     res = simulate_sampled(sc, steps_per_sample=8)
-    err = pointing_error_deg(res)[res.t >= res.t[-1] - sc.reference.hold]
+    err = pointing_error_deg(res.Psi)[res.t >= res.t[-1] - sc.reference.hold]
     assert ne.max_deg[0] == err.max()
     assert ne.rms_deg[1] > ne.rms_deg[0] and ne.psi_spectrum.shape == (2, ne.freq_hz.size)
     assert set(ne.to_xarray().data_vars) == {"max_deg", "rms_deg", "psi_spectrum"}

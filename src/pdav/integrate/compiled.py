@@ -94,7 +94,8 @@ def _max6(a, x):
 #: reductions run once per step; see pdav.model.backends.NUMBA_INLINE for why).
 _INLINE = frozenset(
     {
-        "rkmk4_increment", "rkmk4_step", "rkmk4_flow_step", "rkmk4_lane_step",
+        "rkmk4_stage", "rkmk4_combine", "rkmk4_increment", "rkmk4_rolled_increment", "rkmk4_step",
+        "rkmk4_flow_step", "rkmk4_lane_step",
         "flow_load", "flow_reduce", "flow_save", "flow_lane_load", "flow_lane_save",
         "saddle_load", "saddle_reduce", "saddle_save", "saddle_lane_load", "saddle_lane_save",
         "solve3", "unit", "rotation_map", "rotation_jacobian_column", "rotation_jacobian",

@@ -29,7 +29,10 @@ import numpy as np
 from pdav.model.equations import axpy, dexpinv, dot, expm, fmax, mm, scale, times_expm
 
 __all__ = [
+    "rkmk4_stage",
+    "rkmk4_combine",
     "rkmk4_increment",
+    "rkmk4_rolled_increment",
     "rkmk4_step",
     "rkmk4_flow_step",
     "rkmk4_lane_step",
@@ -67,33 +70,60 @@ def diag_max(acc, aux):  # rebound per build: running maxima of |diagnostics| (i
     raise NotImplementedError
 
 
-def rkmk4_increment(t, R, w, h, args):
-    """The stages of one RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``: ``(du, w1, aux
-    at the start, (u2, u3, u4))``, ``R1 = R exp(S(du))``; ``u2 .. u4`` are the stages'
-    rotation vectors, which the lanes' step checks (:func:`rkmk4_lane_step`)."""
-    k1w, aux = field(t, R, w, args)
-    k1u = w
-    u2 = scale(0.5 * h, k1u)
-    w2 = axpy(0.5 * h, k1w, w)
-    k2w = field(t + 0.5 * h, mm(R, expm(u2)), w2, args)[0]
-    k2u = dexpinv(u2, w2)
-    u3 = scale(0.5 * h, k2u)
-    w3 = axpy(0.5 * h, k2w, w)
-    k3w = field(t + 0.5 * h, mm(R, expm(u3)), w3, args)[0]
-    k3u = dexpinv(u3, w3)
-    u4 = scale(h, k3u)
-    w4 = axpy(h, k3w, w)
-    k4w = field(t + h, mm(R, expm(u4)), w4, args)[0]
-    k4u = dexpinv(u4, w4)
+def rkmk4_stage(t, R, w, c, ku, kw, args):
+    """One of RKMK4's stages 2-4 at ``t + c`` from the previous stage's ``(ku, kw)``: its
+    rotation vector ``u = c ku`` and its ``(dexp^-1_u(w_s), field)``, ``w_s = w + c kw``."""
+    u = scale(c, ku)
+    ws = axpy(c, kw, w)
+    return u, dexpinv(u, ws), field(t + c, mm(R, expm(u)), ws, args)[0]
+
+
+def rkmk4_combine(h, w, k1u, k1w, k2u, k2w, k3u, k3w, k4u, k4w):
+    """RKMK4's update from its four stages: ``(du, w1)``."""
     s6 = h / 6.0
     du = scale(s6, axpy(2.0, k2u, axpy(2.0, k3u, axpy(1.0, k1u, k4u))))
     w1 = axpy(s6, axpy(2.0, k2w, axpy(2.0, k3w, axpy(1.0, k1w, k4w))), w)
+    return du, w1
+
+
+def rkmk4_increment(t, R, w, h, args):
+    """The stages of one RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``, written out
+    one after another: ``(du, w1, aux at the start, (u2, u3, u4))``, ``R1 = R exp(S(du))``;
+    ``u2 .. u4`` are the stages' rotation vectors, which the lanes' step checks
+    (:func:`rkmk4_lane_step`). The lanes need the stages written out: a loop over them
+    inside the loop over lanes stops LLVM's vectorizer (``benchmarks/bench_lanes.py``
+    counts the packed instructions)."""
+    k1w, aux = field(t, R, w, args)
+    u2, k2u, k2w = rkmk4_stage(t, R, w, 0.5 * h, w, k1w, args)
+    u3, k3u, k3w = rkmk4_stage(t, R, w, 0.5 * h, k2u, k2w, args)
+    u4, k4u, k4w = rkmk4_stage(t, R, w, h, k3u, k3w, args)
+    du, w1 = rkmk4_combine(h, w, w, k1w, k2u, k2w, k3u, k3w, k4u, k4w)
     return du, w1, aux, (u2, u3, u4)
+
+
+def rkmk4_rolled_increment(t, R, w, h, args):
+    """:func:`rkmk4_increment`'s ``(du, w1, aux)`` with stages 2-4 in one loop: the same
+    operations in the same order, so the same bits (``tests/test_lanes.py`` and
+    ``tests/test_sampled_lanes.py`` pin the lanes, written out, to the loops built on
+    this). The vector field is compiled once instead of three times more: the paper's
+    tracking kernel compiles in 5.1 s instead of 7.9 s, and runs as fast (as JAX's RKMK4,
+    :func:`pdav.integrate.lie_rk.rkmk4_step`, runs its stages in one ``lax.scan``)."""
+    k1w, aux = field(t, R, w, args)
+    ku, kw = w, k1w
+    k2u, k2w, k3u, k3w = w, k1w, w, k1w
+    for s in range(3):
+        _, ku, kw = rkmk4_stage(t, R, w, h if s == 2 else 0.5 * h, ku, kw, args)
+        if s == 0:
+            k2u, k2w = ku, kw
+        elif s == 1:
+            k3u, k3w = ku, kw
+    du, w1 = rkmk4_combine(h, w, w, k1w, k2u, k2w, k3u, k3w, ku, kw)
+    return du, w1, aux
 
 
 def rkmk4_step(t, R, w, h, args):
     """One RKMK4 step of ``R_dot = R S(w)``, ``w_dot = field``: ``(R1, w1, aux at the start)``."""
-    du, w1, aux, _ = rkmk4_increment(t, R, w, h, args)
+    du, w1, aux = rkmk4_rolled_increment(t, R, w, h, args)
     return times_expm(R, du), w1, aux
 
 

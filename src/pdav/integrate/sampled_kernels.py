@@ -70,8 +70,10 @@ def _held_step() -> Callable:
     prims = {n: getattr(_NB, n) for n in equations.__all__ if n in vars(kernel_source)}
     prims.update(field=_held_field)
 
+    inline = {"rkmk4_step", "rkmk4_stage", "rkmk4_combine"}
+
     def step_compile(f):
-        return _jit_inline(f) if f.__name__ == "rkmk4_step" else _jit(f)
+        return _jit_inline(f) if f.__name__ in inline else _jit(f)
 
     return build_backend(kernel_source, prims, step_compile, prefix=f"held_{_digest()}_").rkmk4_step
 

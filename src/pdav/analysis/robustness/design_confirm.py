@@ -118,7 +118,13 @@ def _rates(prob: DesignProblem, i: int, a: float, g: float) -> tuple[float, floa
 
 
 def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignConfirmation:
-    """Simulate the designed ``gains`` as :class:`DesignConfirmation` says."""
+    """Simulate the designed ``gains`` as :class:`DesignConfirmation` says.
+
+    The manoeuvre at each family's worst point and the nominal one are one batch of the
+    sampled engine (:func:`pdav.integrate.sampled_batch.simulate_sampled_batch`: threads,
+    and the SIMD lanes for a block or more of runs), the same numbers bit for bit as a
+    run of each alone (``tests/test_sampled_kernels.py``)."""
+    from pdav.integrate.sampled_batch import simulate_sampled_batch
     from pdav.integrate.sampled_loop import simulate_sampled
 
     base = dataclasses.replace(prob.scenario, gains=gains, sensors=None)
@@ -127,28 +133,31 @@ def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignCon
     )
     a, g = gains.Lambda / gains.eta, gains.gamma
     radii = prob.radii(np.array(a), np.array(g))
-    out: dict[str, dict[str, Any]] = {}
+    worst: dict[str, int] = {}
     for kind in dict.fromkeys(p.kind for p in prob.points):
         idx = [i for i, p in enumerate(prob.points) if p.kind == kind]
-        worst = max(idx, key=lambda i: radii[i])
-        sc = at_point(base, prob.points[worst])
-        res = simulate_sampled(sc, steps_per_sample=STEPS)
-        err = pointing_error_deg(res)
+        worst[kind] = max(idx, key=lambda i: radii[i])
+    runs = simulate_sampled_batch(
+        [*(at_point(base, prob.points[i]) for i in worst.values()), base], steps_per_sample=STEPS
+    )
+    out: dict[str, dict[str, Any]] = {}
+    for k, (kind, i) in enumerate(worst.items()):
+        err = pointing_error_deg(runs.Psi[k])
         # settled: finite, within 0.1 degree over the last 5 % of the run and not growing there
         # (a scaled torque leaves a small forced error where gravity turns with the spin)
         m = max(2, len(err) // 20)
         tail, before = err[-m:], err[-2 * m : -m]
         ok = bool(np.all(np.isfinite(err)) and tail.max() < 0.1 and tail.max() <= 1.5 * before.max() + 1e-9)
-        tq = float(np.abs(res.torque_peak).max()) if np.all(np.isfinite(res.torque_peak)) else math.inf
+        tpk = runs.torque_peak[k]
+        tq = float(np.abs(tpk).max()) if np.all(np.isfinite(tpk)) else math.inf
         out[kind] = {
-            "value": prob.points[worst].value,
-            "spectral_radius": float(radii[worst]),
+            "value": prob.points[i].value,
+            "spectral_radius": float(radii[i]),
             "converged": ok,
             "final_pointing_error_deg": float(err[-1]),
             "peak_torque": tq,
         }
-    nominal = simulate_sampled(base, steps_per_sample=STEPS)
-    peak = float(np.abs(nominal.torque_peak).max())
+    peak = float(np.abs(runs.torque_peak[-1]).max())
     # the perturbation at the binding point: its pointing angle |q x q_d| = |(R e3)_perp|
     # (q_d = e3 on the hold), free of the rounding floor of 1 - q . q_d
     sc = at_point(base, prob.points[binding])

@@ -26,17 +26,19 @@ import numpy as np
 import xarray as xr
 
 from pdav.errors import ParameterError
-from pdav.integrate.sampled_loop import SampledResult, simulate_sampled
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.model.implementation import Actuator, Implementation, Sensors
 from pdav.model.params import Scenario
 
 __all__ = ["TorqueMargin", "torque_margin", "NoiseEffect", "noise_effect", "pointing_error_deg"]
 
 
-def pointing_error_deg(res: SampledResult) -> np.ndarray:
-    """Angle between ``q`` and ``q_d`` at the samples (deg): ``arccos(1 - Psi)`` (eq:psi)."""
+def pointing_error_deg(Psi: np.ndarray) -> np.ndarray:
+    """Angle between ``q`` and ``q_d`` (deg) from ``Psi`` at the samples (a run's
+    :attr:`~pdav.integrate.sampled_loop.SampledResult.Psi`, or a batch's row):
+    ``arccos(1 - Psi)`` (eq:psi)."""
     with np.errstate(invalid="ignore"):
-        return np.degrees(np.arccos(np.clip(1.0 - res.Psi, -1.0, 1.0)))
+        return np.degrees(np.arccos(np.clip(1.0 - Psi, -1.0, 1.0)))
 
 
 def _sampled(sc: Scenario, sample_rate: float | None) -> tuple[Scenario, Implementation]:
@@ -120,12 +122,12 @@ def torque_margin(
         res = simulate_sampled(s, steps_per_sample=steps_per_sample)
         if progress is not None:
             progress(runs)
-        err = pointing_error_deg(res)
+        err = pointing_error_deg(res.Psi)
         return math.inf if not np.all(np.isfinite(err)) else float(err.max())
 
     res0 = simulate_sampled(free, steps_per_sample=steps_per_sample)
     peak = np.abs(res0.torque).max(axis=0)
-    e0 = float(pointing_error_deg(res0).max())
+    e0 = float(pointing_error_deg(res0.Psi).max())
     if not e0 <= tolerance_deg:
         how = f"error {e0:.3g} deg" if math.isfinite(e0) else "the loop diverges"
         raise ParameterError(
@@ -231,7 +233,7 @@ def noise_effect(
             steps_per_sample=steps_per_sample,
         )
         last = res.t >= res.t[-1] - hold
-        err = pointing_error_deg(res)[last]
+        err = pointing_error_deg(res.Psi)[last]
         mx[k] = float(err.max())
         rms[k] = float(np.sqrt(np.mean(err**2)))
         freq, amp = amplitude_spectrum(res.Psi[last], impl.sample_rate)
