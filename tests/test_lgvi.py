@@ -191,13 +191,14 @@ def test_relative_equilibria_under_the_discrete_flow():
     # relative equilibrium as a fixed point (up to its spin phase): exact at the focus
     lae = loop_arrays(Scenario(reference=Reference(segments=())))
     Wd = jnp.array([0.0, 0.0, 1000.0])
-    R, w, _ = _lgvi(lae, jnp.eye(3), Wd, 5e-6, 2000)
+    R, w, _ = _lgvi(lae, jnp.eye(3, dtype=jnp.float64), Wd, 5e-6, 2000)
     assert float(jnp.max(jnp.abs(R[:, 2] - jnp.array([0.0, 0.0, 1.0])))) < 1e-15
     assert float(jnp.max(jnp.abs(w - Wd))) < 1e-12
     # at the saddle, R_e = exp(pi S(e1)) carries sin(pi) ~ 1.2e-16 of rounding; that
     # perturbation grows at the true unstable exponent (Lambda + 2)/eta = 2083 1/s (the
     # frozen eq:mat predicts 2367 1/s): the double-precision limit of the manifold study
-    Re = so3.rot_x(jnp.pi)
+    # strongly typed (a NumPy angle): a weakly typed R would compile _lgvi again (3 s cold)
+    Re = so3.rot_x(np.float64(np.pi))
     We = jnp.array([0.0, 0.0, -1000.0])
     dev = []
     for n in (1000, 2000):
@@ -329,7 +330,9 @@ def test_numba_step_residuals_match_jax_above_rounding():
     R1, w1, _, res_f, res_w = lgvi_kernels().lgvi_step(
         0.01, tuple(R.ravel()), tuple(w), 3e-4, tuple(pack(la))
     )
-    R1j, w1j, res_fj, res_wj = _jax_step(la, 0.01, jnp.asarray(R), jnp.asarray(w), 3e-4)
+    # t and h typed as the test above passes them (a Python float, a NumPy one): the same
+    # compiled step (3 s cold), not a second one for other weak types
+    R1j, w1j, res_fj, res_wj = _jax_step(la, 0.01, jnp.asarray(R), jnp.asarray(w), np.float64(3e-4))
     assert 1e-10 < float(res_wj) < 1e-6
     assert res_w == pytest.approx(float(res_wj), rel=1e-6)
     assert res_f < 1e-15 and float(res_fj) < 1e-15

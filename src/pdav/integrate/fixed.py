@@ -36,6 +36,7 @@ def sample_flow(
     n_samples: int,
     steps_per_sample: int,
     method: str = "rkmk4",
+    first_steps: int | None = None,
 ):
     """Integrate ``R_dot = R S(w)``, ``w_dot = field(args, t, R, w)[0]`` with a fixed step.
 
@@ -48,7 +49,9 @@ def sample_flow(
     static argument: one compilation serves every step count, so the monodromy of a new
     scenario (:func:`pdav.analysis.linear.floquet.monodromy`, 3.6 s to compile) reuses the
     program of the last one from JAX's disk cache. ``n_samples`` shapes the output, so it
-    stays static.
+    stays static. ``first_steps`` (traced as well; default ``steps_per_sample``) steps
+    come before the first sample, so that a flow measured over a late window returns only
+    that window's samples: the program does not change with where the window starts.
     """
     stepper = STEPPERS[method]
     f = partial(field, args)
@@ -60,12 +63,14 @@ def sample_flow(
         R1, w1, aux = stepper(f, t, R, w, h)
         return i + 1, R1, w1, jnp.maximum(amax, jnp.abs(aux))
 
-    def outer(carry, _):
+    first = steps_per_sample if first_steps is None else first_steps
+
+    def outer(carry, k):
         i, R, w, _ = carry
         start = (i, R, w, jnp.zeros_like(aux0))
-        i, R, w, amax = jax.lax.fori_loop(0, steps_per_sample, inner, start)
+        i, R, w, amax = jax.lax.fori_loop(0, jnp.where(k == 0, first, steps_per_sample), inner, start)
         return (i, R, w, amax), (t0 + i * h, R, w, amax)
 
     init = (jnp.asarray(0, dtype=jnp.int64), R0, w0, jnp.zeros_like(aux0))
-    _, out = jax.lax.scan(outer, init, None, length=n_samples)
+    _, out = jax.lax.scan(outer, init, jnp.arange(n_samples))
     return out

@@ -102,10 +102,16 @@ def measurement_window(eqs: list[Equilibrium]) -> SweepWindow:
     return SweepWindow(t0, t0 + length, 0.01 / fastest)
 
 
-@jit_traced_cache(static_argnames=("n_samples", "steps_per_sample"))  # traced once, on disk
-def _batched_flow(R0, w0, ref_states, gains, h, n_samples, steps_per_sample):
+@jit_traced_cache(static_argnames=("n_fit",))  # traced once, on disk
+def _batched_flow(R0, w0, ref_states, gains, h, first_steps, steps_per_sample, n_fit):
+    """``R`` at ``n_fit`` samples ``steps_per_sample`` steps apart, the first after
+    ``first_steps``. Both counts are data: one program serves every window (a static
+    sample count had compiled one per scenario and equilibrium set, 1-2 s each)."""
+
     def one(r, w, ref):
-        _, R, _, _ = sample_flow(closed_loop_field, (ref, gains), 0.0, r, w, h, n_samples, steps_per_sample)
+        _, R, _, _ = sample_flow(
+            closed_loop_field, (ref, gains), 0.0, r, w, h, n_fit, steps_per_sample, first_steps=first_steps
+        )
         return R
 
     return jax.vmap(one)(R0, w0, ref_states)
@@ -145,12 +151,13 @@ def nonlinear_rate(
     h = window.step
     m = max(1, round((window.t_end - window.t_start) / (h * (n_fit - 1))))
     n_start = max(1, round(window.t_start / (h * m)))
-    n_samples = n_start + n_fit - 1
-    R = np.asarray(_batched_flow(jnp.asarray(R0), jnp.asarray(w0), refs, eqs[0].gains, h, n_samples, m))
-    t = (np.arange(1, n_samples + 1) * m * h)[n_start - 1 :]
+    R = np.asarray(
+        _batched_flow(jnp.asarray(R0), jnp.asarray(w0), refs, eqs[0].gains, h, n_start * m, m, n_fit=n_fit)
+    )
+    t = np.arange(n_start, n_start + n_fit) * m * h
     rates = np.zeros(len(eqs))
     for i, e in enumerate(eqs):
-        q = R[i, n_start - 1 :, :, 2]
+        q = R[i, :, :, 2]
         qe = np.asarray(e.q)
         ang = np.arctan2(np.linalg.norm(np.cross(q, qe), axis=1), q @ qe)
         rates[i] = np.polyfit(t, np.log(ang), 1)[0]
