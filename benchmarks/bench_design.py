@@ -15,7 +15,8 @@ Both search the same ``(Lambda/eta, gamma)`` log grid of the paper's vehicle at 
 
 Reported: seconds for the grid, the ratio, and the largest difference of the two ``sigma``
 grids (they must agree to rounding). Then the whole ``pdav.design`` (search, minimum rate,
-rate curve, confirmation by simulation) once compiled.
+rate curve, confirmation by simulation) once compiled, and the confirmation's manoeuvres
+as one batch against one run after another.
 """
 
 from __future__ import annotations
@@ -27,9 +28,12 @@ import time
 import numpy as np
 
 from pdav.analysis.robustness.design import design
+from pdav.analysis.robustness.design_confirm import STEPS, at_point
 from pdav.analysis.robustness.gain_design import design_problem, scaled_inertia_plant
 from pdav.analysis.sampled.sampled_map import LoopPoint, controller_gain
 from pdav.analysis.sampled.zoh import _loop_matrix, body_plant_model, spectral_radius
+from pdav.integrate.sampled_batch import simulate_sampled_batch
+from pdav.integrate.sampled_loop import simulate_sampled
 from pdav.io.scenario import parse_scenario
 from pdav.model.params import Gains
 
@@ -83,6 +87,34 @@ def main() -> None:
     t = time.perf_counter()
     d = design(sc)
     print(f"pdav.design (compiled): {time.perf_counter() - t:.2f} s; sigma {d.decay_rate:.4g} 1/s")
+    confirmation_runs(prob, d.gains)
+
+
+def confirmation_runs(prob, gains: Gains, repeat: int = 3) -> None:
+    """The confirmation's manoeuvres (each family's worst point and the nominal one, 48 steps
+    a period) as ``confirm_design`` runs them, one batch of the sampled engine, against the
+    same runs one after another (``simulate_sampled``), best of ``repeat``; the same numbers."""
+    base = dataclasses.replace(prob.scenario, gains=gains, sensors=None)
+    radii = prob.radii(np.array(gains.Lambda / gains.eta), np.array(gains.gamma))
+    worst = {}
+    for i, p in enumerate(prob.points):
+        if p.kind not in worst or radii[i] > radii[worst[p.kind]]:
+            worst[p.kind] = i
+    runs = [*(at_point(base, prob.points[i]) for i in worst.values()), base]
+    simulate_sampled_batch(runs, steps_per_sample=STEPS)  # compiled, or loaded
+    t_batch, t_one = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        batch = simulate_sampled_batch(runs, steps_per_sample=STEPS)
+        t_batch.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        one = [simulate_sampled(r, steps_per_sample=STEPS) for r in runs]
+        t_one.append(time.perf_counter() - t)
+    same = all(np.array_equal(batch.Psi[k], r.Psi) for k, r in enumerate(one))
+    print(
+        f"confirmation's {len(runs)} manoeuvres: one batch {min(t_batch):.3f} s, one after another "
+        f"{min(t_one):.3f} s, ratio {min(t_one) / min(t_batch):.2f}x; the same Psi: {same}"
+    )
 
 
 if __name__ == "__main__":
