@@ -85,6 +85,19 @@ def test_backward_returns_to_the_start():
     assert np.abs(np.asarray(R2[-1]) - R0).max() < 1e-8
 
 
+def test_first_steps_start_the_samples_later_on_the_same_path():
+    # the stability sweep's window: the samples after first_steps steps are the same states,
+    # at the same times, as the later samples of a flow sampled from the start
+    la = loop_arrays(SC)
+    R0, w0 = initial_state(SC)
+    h, m = 5e-6, 150
+    t, R, w, _ = sample_flow(field, la, 0.0, jnp.asarray(R0), jnp.asarray(w0), h, 4, m)
+    t2, R2, w2, _ = sample_flow(field, la, 0.0, jnp.asarray(R0), jnp.asarray(w0), h, 4, m, first_steps=2 * m)
+    assert np.array_equal(np.asarray(t2[:3]), np.asarray(t[1:])) and float(t2[0]) == 2 * m * h
+    assert np.array_equal(np.asarray(R2[:3]), np.asarray(R[1:]))
+    assert np.array_equal(np.asarray(w2[:3]), np.asarray(w[1:]))
+
+
 def test_attitude_stays_on_so3_without_projection():
     R, _ = numba_final(5e-6, t_end=0.2)
     assert float(so3.orthogonality_error(R)) < 1e-13

@@ -105,9 +105,10 @@ def rkmk4_rolled_increment(t, R, w, h, args):
     """:func:`rkmk4_increment`'s ``(du, w1, aux)`` with stages 2-4 in one loop: the same
     operations in the same order, so the same bits (``tests/test_lanes.py`` and
     ``tests/test_sampled_lanes.py`` pin the lanes, written out, to the loops built on
-    this). The vector field is compiled once instead of three times more: the paper's
-    tracking kernel compiles in 5.1 s instead of 7.9 s, and runs as fast (as JAX's RKMK4,
-    :func:`pdav.integrate.lie_rk.rkmk4_step`, runs its stages in one ``lax.scan``)."""
+    this). The vector field, inlined, appears twice in the step instead of four times:
+    cold, the batched loop compiles in 3.1-3.4 s instead of 4.7-5.0 s and the paper's
+    tracking kernel in 5.1-5.6 s instead of 6.5-6.8 s (Zen 5), and both run as fast (as
+    JAX's RKMK4, :func:`pdav.integrate.lie_rk.rkmk4_step`, runs its stages in one ``lax.scan``)."""
     k1w, aux = field(t, R, w, args)
     ku, kw = w, k1w
     k2u, k2w, k3u, k3w = w, k1w, w, k1w
