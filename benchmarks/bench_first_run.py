@@ -63,8 +63,15 @@ def cold_run(python: Path, pkg: Path, scratch: Path) -> tuple[float, list[str]]:
             f.unlink()
     home = Path(tempfile.mkdtemp(dir=scratch))
     env = {**os.environ, "HOME": str(home)}
-    env.pop("NUMBA_CACHE_DIR", None)
-    env.pop("PDAV_REPORT_WORKERS", None)
+    # every variable that would point a cache outside the new HOME, or change the workers
+    for name in (
+        "NUMBA_CACHE_DIR",
+        "XDG_CACHE_HOME",
+        "PDAV_JAX_CACHE",
+        "JAX_COMPILATION_CACHE_DIR",
+        "PDAV_REPORT_WORKERS",
+    ):
+        env.pop(name, None)
     pdav = python.parent / "pdav"
     tic = time.perf_counter()
     res = subprocess.run(

@@ -15,7 +15,7 @@ What it does, in one process:
 3. Times the basin map's flows (``P`` points of the Fibonacci sphere, the paper's vehicle
    with its reference held at ``R_d = I``, ``N`` steps of 5 us) on ``T`` threads, the lanes
    and the one-after-another loop interleaved, best of ``K``: steps/s, the ratio, and the
-   fraction of the FP64 peak at 1299 flops per step (``benchmarks/count_flops.py``).
+   fraction of the FP64 peak at 1295 flops per step (``benchmarks/count_flops.py``).
 
 End to end, ``pdav basin --points 2000 --json`` reports its own steps/s
 (``benchmarks/bench_basin.py`` times it against another source tree).
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-FLOPS_PER_STEP = 1299  # benchmarks/count_flops.py, the held-reference flow field
+FLOPS_PER_STEP = 1295  # benchmarks/count_flops.py, the held-reference flow field (1299 before 25 Dec 2026)
 MIN_PACKED = 500
 
 _ASM = """

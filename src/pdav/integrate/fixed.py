@@ -40,8 +40,9 @@ def sample_flow(
 ):
     """Integrate ``R_dot = R S(w)``, ``w_dot = field(args, t, R, w)[0]`` with a fixed step.
 
-    Returns ``(t, R, w, aux_max)`` at the ``n_samples`` sample times ``t0 + k m h``,
-    ``k = 1..n_samples``, ``m = steps_per_sample`` (the initial state is not included),
+    Returns ``(t, R, w, aux_max)`` at the ``n_samples`` sample times ``t0 + (f + (k - 1) m) h``,
+    ``k = 1..n_samples``, ``m = steps_per_sample``, ``f = first_steps`` (default ``m``: the
+    times ``t0 + k m h``; the initial state is not included),
     and ``aux_max`` of shape ``(n_samples, ...)``: the max of ``|aux|`` over the steps
     that end at each sample. ``h < 0`` integrates backward.
 

@@ -103,7 +103,7 @@ def rkmk4_increment(t, R, w, h, args):
 
 def rkmk4_rolled_increment(t, R, w, h, args):
     """:func:`rkmk4_increment`'s ``(du, w1, aux)`` with stages 2-4 in one loop: the same
-    operations in the same order, so the same bits (``tests/test_lanes.py`` and
+    arithmetic on the same values, so the same bits (``tests/test_lanes.py`` and
     ``tests/test_sampled_lanes.py`` pin the lanes, written out, to the loops built on
     this). The vector field, inlined, appears twice in the step instead of four times:
     cold, the batched loop compiles in 3.1-3.4 s instead of 4.7-5.0 s and the paper's

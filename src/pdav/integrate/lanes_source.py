@@ -1,7 +1,7 @@
 """pdav's batched loop in SIMD lanes: many trajectories advanced side by side, one step at a time.
 
 :mod:`pdav.integrate.batch_source` runs one trajectory after another, each a long chain of
-dependent operations (a step is 1299 flops, most of them waiting on the one before). Here
+dependent operations (a step is 1295 flops, most of them waiting on the one before). Here
 the loop is turned inside out: for each step, the same operations run over a block of
 trajectories laid out as structure-of-arrays (row ``j`` of ``X`` is component ``j`` of
 every trajectory), so LLVM's loop vectorizer packs 4 trajectories in each AVX2 register (8
