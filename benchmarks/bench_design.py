@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from pdav.analysis.robustness.design import design
-from pdav.analysis.robustness.design_confirm import STEPS, at_point
+from pdav.analysis.robustness.design_confirm import STEPS, manoeuvre_runs
 from pdav.analysis.robustness.gain_design import design_problem, scaled_inertia_plant
 from pdav.analysis.sampled.sampled_map import LoopPoint, controller_gain
 from pdav.analysis.sampled.zoh import _loop_matrix, body_plant_model, spectral_radius
@@ -94,13 +94,7 @@ def confirmation_runs(prob, gains: Gains, repeat: int = 3) -> None:
     """The confirmation's manoeuvres (each family's worst point and the nominal one, 48 steps
     a period) as ``confirm_design`` runs them, one batch of the sampled engine, against the
     same runs one after another (``simulate_sampled``), best of ``repeat``; the same numbers."""
-    base = dataclasses.replace(prob.scenario, gains=gains, sensors=None)
-    radii = prob.radii(np.array(gains.Lambda / gains.eta), np.array(gains.gamma))
-    worst = {}
-    for i, p in enumerate(prob.points):
-        if p.kind not in worst or radii[i] > radii[worst[p.kind]]:
-            worst[p.kind] = i
-    runs = [*(at_point(base, prob.points[i]) for i in worst.values()), base]
+    runs = manoeuvre_runs(prob, gains).scenarios
     simulate_sampled_batch(runs, steps_per_sample=STEPS)  # compiled, or loaded
     t_batch, t_one = [], []
     for _ in range(repeat):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -117,6 +117,30 @@ def _rates(prob: DesignProblem, i: int, a: float, g: float) -> tuple[float, floa
     return -math.log(rho) * fs, (-math.log(nxt) * fs if nxt > 0 else math.inf)
 
 
+class Manoeuvres(NamedTuple):
+    """What the confirmation flies (:func:`manoeuvre_runs`)."""
+
+    base: Scenario  # the designed gains at the design's rate, no sensor noise
+    worst: dict[str, int]  # each family's worst point: kind -> index into prob.points
+    radii: np.ndarray  # the spectral radius of every point at the designed gains
+    scenarios: list[Scenario]  # the worst points' manoeuvres in that order, then base
+
+
+def manoeuvre_runs(prob: DesignProblem, gains: Gains) -> Manoeuvres:
+    """The manoeuvres :func:`confirm_design` flies for ``gains`` (``bench_design.py`` times
+    the same ones)."""
+    base = dataclasses.replace(prob.scenario, gains=gains, sensors=None)
+    base = dataclasses.replace(
+        base, implementation=dataclasses.replace(base.sampled_implementation, sample_rate=prob.sample_rate)
+    )
+    radii = prob.radii(np.array(gains.Lambda / gains.eta), np.array(gains.gamma))
+    worst: dict[str, int] = {}
+    for kind in dict.fromkeys(p.kind for p in prob.points):
+        idx = [i for i, p in enumerate(prob.points) if p.kind == kind]
+        worst[kind] = max(idx, key=lambda i: radii[i])
+    return Manoeuvres(base, worst, radii, [*(at_point(base, prob.points[i]) for i in worst.values()), base])
+
+
 def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignConfirmation:
     """Simulate the designed ``gains`` as :class:`DesignConfirmation` says.
 
@@ -127,19 +151,9 @@ def confirm_design(prob: DesignProblem, gains: Gains, binding: int) -> DesignCon
     from pdav.integrate.sampled_batch import simulate_sampled_batch
     from pdav.integrate.sampled_loop import simulate_sampled
 
-    base = dataclasses.replace(prob.scenario, gains=gains, sensors=None)
-    base = dataclasses.replace(
-        base, implementation=dataclasses.replace(base.sampled_implementation, sample_rate=prob.sample_rate)
-    )
     a, g = gains.Lambda / gains.eta, gains.gamma
-    radii = prob.radii(np.array(a), np.array(g))
-    worst: dict[str, int] = {}
-    for kind in dict.fromkeys(p.kind for p in prob.points):
-        idx = [i for i, p in enumerate(prob.points) if p.kind == kind]
-        worst[kind] = max(idx, key=lambda i: radii[i])
-    runs = simulate_sampled_batch(
-        [*(at_point(base, prob.points[i]) for i in worst.values()), base], steps_per_sample=STEPS
-    )
+    base, worst, radii, scenarios = manoeuvre_runs(prob, gains)
+    runs = simulate_sampled_batch(scenarios, steps_per_sample=STEPS)
     out: dict[str, dict[str, Any]] = {}
     for k, (kind, i) in enumerate(worst.items()):
         err = pointing_error_deg(runs.Psi[k])
