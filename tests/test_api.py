@@ -204,6 +204,46 @@ def test_jax_cache_folder_follows_the_environment(monkeypatch, tmp_path):
     assert cache_dir() is None  # JAX reads its own variable
 
 
+def test_every_pdav_program_is_compiled_through_its_one_jit():
+    """``jax.jit`` appears only in ``pdav/_jax.py``: every other module compiles through
+    ``pdav._jax.jit`` (or ``jit_traced_cache``), so all get pdav's XLA options."""
+    found = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path.name == "_jax.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            is_jit = isinstance(node, ast.Attribute) and node.attr in ("jit", "filter_jit")
+            if is_jit and isinstance(node.value, ast.Name) and node.value.id in ("jax", "eqx", "equinox"):
+                found.append(f"{path.relative_to(SRC)}:{node.lineno}")
+    assert not found, f"use pdav._jax.jit instead of jax.jit at {found}"
+    assert "jit" in (SRC / "integrate" / "fixed.py").read_text()  # the scan is not vacuous
+
+
+def test_xla_options_are_pdavs_where_xla_knows_them_else_its_defaults(monkeypatch):
+    import pdav._jax as pj
+
+    import jax
+
+    try:
+        jax.jit(lambda x: 2.0 * x, compiler_options=pj.CPU_OPTIONS).lower(1.0).compile()
+        known = jax.default_backend() == "cpu"
+    except Exception:  # noqa: BLE001  (an XLA without the option)
+        known = False
+    assert pj.compiler_options() == (pj.CPU_OPTIONS if known else None)
+    f = pj.jit(lambda x, n: x * n, static_argnames=("n",))
+    assert float(f(1.5, n=3)) == 4.5 and f.lower(1.5, n=3).compile() is not None
+    # an option this XLA does not have: the probe says so, and programs compile with defaults
+    monkeypatch.setattr(pj, "CPU_OPTIONS", {"xla_cpu_no_such_option_in_any_xla": True})
+    pj.compiler_options.cache_clear()
+    try:
+        assert pj.compiler_options() is None
+        assert float(pj.jit(lambda x: x + 1.0)(2.0)) == 3.0
+    finally:
+        monkeypatch.undo()
+        pj.compiler_options.cache_clear()
+    assert pj.compiler_options() == (pj.CPU_OPTIONS if known else None)
+
+
 #: Public names that are inputs, not results: the validated parameter sets, and the model's
 #: pytrees of arrays that JAX traces (NamedTuples, internal by the result convention).
 _INPUTS = {"Plant", "Gains", "Segment", "Reference", "Integrator", "Initial", "Scenario", "Mismatch",

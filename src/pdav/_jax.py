@@ -34,7 +34,7 @@ import jax
 
 from pdav._writable import can_create, notice_once
 
-__all__ = ["cache_dir", "jit_traced_cache"]
+__all__ = ["cache_dir", "compiler_options", "jit", "jit_traced_cache"]
 
 jax.config.update("jax_enable_x64", True)
 
@@ -65,6 +65,84 @@ _dir = cache_dir()
 if _dir is not None:
     jax.config.update("jax_compilation_cache_dir", _dir)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
+
+
+# --------------------------------------------------------------------------------------
+# The XLA options of every program pdav compiles
+# --------------------------------------------------------------------------------------
+
+#: XLA:CPU options for pdav's programs. The MLIR fusion emitters (XLA:CPU's default since
+#: about jaxlib 0.5) compile pdav's programs (small scalar state, the model source unrolled
+#: inside ``lax`` loops) about 1.7x slower than the legacy LLVM emitters, and the programs
+#: run far slower: on jaxlib 0.10.2 (2-core Zen 5), the one-sample map's Jacobian compiled
+#: in 2.6 s against 4.5-5 s, the XLA time of a cold ``pdav reproduce`` in one process was
+#: 13-16 s against 23-26 s, and ``benchmarks/bench_gpu.py --max-log2 10`` on the CPU ran
+#: the batched engine at 1.0-1.4e6 steps/s against 6-8e4. The results agree to rounding
+#: (a few ulps: exp, sin and FMA contraction are emitted differently).
+CPU_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def compiler_options() -> dict[str, Any] | None:
+    """:data:`CPU_OPTIONS` where JAX runs on the CPU and its XLA knows them, else ``None``.
+
+    Probed once, by compiling a one-operation program with them: an XLA that has dropped
+    (or never had) an option says "No such compile option", and pdav's programs are then
+    compiled with XLA's defaults."""
+    if jax.default_backend() != "cpu":
+        return None
+    try:
+        jax.jit(lambda x: x + 1.0, compiler_options=CPU_OPTIONS).lower(0.0).compile()
+    except Exception:  # noqa: BLE001  (an XLA without these options: its defaults)
+        return None
+    return dict(CPU_OPTIONS)
+
+
+def _top_level(args: tuple, kwargs: dict) -> bool:
+    """Whether a call is outside every JAX trace: XLA options may only be given to a
+    top-level ``jit`` (inside another program they are that program's)."""
+    clean = getattr(jax._src.core, "trace_state_clean", None)  # not public: checked for
+    if clean is not None:
+        return bool(clean())
+    leaves = jax.tree_util.tree_leaves((args, kwargs))
+    return not any(isinstance(x, jax.core.Tracer) for x in leaves)
+
+
+class _Jit:
+    """:func:`jit` of one function: ``jax.jit`` with :func:`compiler_options`, built at the
+    first use (the probe compiles, and importing a pdav module must not); called inside
+    another trace (``jit``, ``vmap``, ``grad``), the plain ``jax.jit``."""
+
+    def __init__(self, fun: Callable[..., Any], kwargs: dict[str, Any]) -> None:
+        self._fun = fun
+        self._kwargs = kwargs
+        self._jitted: Any = None
+        self._nested = jax.jit(fun, **kwargs)
+        functools.update_wrapper(self, fun)
+
+    def _get(self) -> Any:
+        if self._jitted is None:
+            self._jitted = jax.jit(self._fun, compiler_options=compiler_options(), **self._kwargs)
+        return self._jitted
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if not _top_level(args, kwargs):
+            return self._nested(*args, **kwargs)
+        return self._get()(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:  # .lower, .trace, .eval_shape, ... of the jit
+        if name.startswith("_"):  # not found on the instance (copy/pickle probe before __init__)
+            raise AttributeError(name)
+        return getattr(self._get(), name)
+
+
+def jit(fun: Callable[..., Any] | None = None, /, **kwargs: Any) -> Any:
+    """``jax.jit(fun, **kwargs)`` compiled with :func:`compiler_options`: every pdav program
+    goes through here (or :func:`jit_traced_cache`), so each gets the same XLA options.
+    Usable as ``@jit``, ``@partial(jit, static_argnames=...)`` or ``jit(f, ...)``."""
+    if fun is None:
+        return functools.partial(jit, **kwargs)
+    return _Jit(fun, kwargs)
 
 
 # --------------------------------------------------------------------------------------
@@ -120,7 +198,7 @@ class _TracedCache:
 
     def __init__(self, fun: Callable[..., Any], static_argnames: tuple[str, ...]) -> None:
         self._fun = fun
-        self._jit = jax.jit(fun, static_argnames=static_argnames)
+        self._jit = jit(fun, static_argnames=static_argnames)
         self._sig = inspect.signature(fun)
         self._static = static_argnames
         self._calls: dict[str, Callable[..., Any]] = {}
@@ -179,7 +257,7 @@ class _TracedCache:
                 os.replace(tmp, path)
             except OSError:
                 pass  # a read-only cache: this process still uses the program it traced
-        return jax.jit(exp.call)
+        return jax.jit(exp.call, compiler_options=compiler_options())
 
 
 def jit_traced_cache(fun: Callable[..., Any] | None = None, *, static_argnames: tuple[str, ...] = ()):

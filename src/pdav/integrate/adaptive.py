@@ -11,9 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
 import diffrax
-import jax
 import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
@@ -48,7 +48,7 @@ def adaptive_flow(
     t1 = ts[-1]
     direction_dt = jnp.where(t1 >= t0, 1e-6, -1e-6)
 
-    @jax.jit
+    @jit
     def run(y0, args, ts):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vf),

@@ -350,16 +350,14 @@ def _batch_flow_chunk(
 
 @functools.cache
 def _jitted_chunk():
-    import pdav._jax  # noqa: F401  (float64 before any JAX use)
+    from pdav._jax import jit  # float64 before any JAX use; pdav's XLA options
 
-    import jax
-
-    f = jax.jit(_batch_flow_chunk, static_argnames=("n_steps", "method", "unroll"))
+    f = jit(_batch_flow_chunk, static_argnames=("n_steps", "method", "unroll"))
     return functools.wraps(_batch_flow_chunk)(f)
 
 
 def __getattr__(name: str) -> Any:
-    """``batch_flow_chunk``: :func:`_batch_flow_chunk` under ``jax.jit``, and ``STEPPERS``
+    """``batch_flow_chunk``: :func:`_batch_flow_chunk` under :func:`pdav._jax.jit`, and ``STEPPERS``
     (:data:`pdav.integrate.STEPPERS`): JAX is imported then."""
     if name == "batch_flow_chunk":
         return _jitted_chunk()

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from functools import partial
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
 import jax
 import jax.numpy as jnp
@@ -25,7 +26,7 @@ __all__ = ["sample_flow", "STEPPERS"]
 STEPPERS: dict[str, Callable] = {"rkmk4": rkmk4_step, "lgvi": lgvi_step}
 
 
-@partial(jax.jit, static_argnames=("field", "n_samples", "method"))
+@partial(jit, static_argnames=("field", "n_samples", "method"))
 def sample_flow(
     field: Callable,
     args: object,

@@ -50,6 +50,7 @@ from functools import partial
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
 import jax
 import jax.numpy as jnp
@@ -242,7 +243,7 @@ def closed_loop_torque(la, t: Array, R: Array, w: Array) -> tuple[Array, Array]:
 
 
 @partial(
-    jax.jit,
+    jit,
     static_argnames=("torque_field", "n_samples", "steps_per_sample", "f_iterations", "w_iterations"),
 )
 def lgvi_flow(

@@ -58,7 +58,9 @@ def rkmk4_step(f: VectorField, t: Array, R: Array, w: Any, h: Array, *, rate: Ca
         kiu = so3.dexpinv(ui, body(wi))
         return (kiu, kiw), (kiu, kiw)
 
-    _, (ku, kw) = jax.lax.scan(stage, (k1u, k1w), jnp.asarray([0.5, 0.5, 1.0]))
+    # the coefficients in the state's precision: a float32 run stays float32 (bench_gpu)
+    cs = jnp.asarray([0.5, 0.5, 1.0], dtype=jnp.result_type(k1u))
+    _, (ku, kw) = jax.lax.scan(stage, (k1u, k1w), cs)
     k2u, k3u, k4u = ku[0], ku[1], ku[2]
     k2w, k3w, k4w = (jax.tree_util.tree_map(lambda x, j=j: x[j], kw) for j in range(3))
     u = (h / 6.0) * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)

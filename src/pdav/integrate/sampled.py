@@ -31,6 +31,7 @@ from functools import lru_cache, partial
 from typing import Any, NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
 import jax
 import jax.numpy as jnp
@@ -217,7 +218,7 @@ def period_map(
     return R, w, z, cmds[1:]
 
 
-@partial(jax.jit, static_argnames=("lay", "n_samples"))
+@partial(jit, static_argnames=("lay", "n_samples"))
 def _run(la, act, sens, R0, w0, noise, T, f, lay: HoldLayout, n_samples: int):  # noqa: N803
     bias, sig_g, rng, sig_a = sens
 

@@ -24,8 +24,8 @@ import math
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -120,7 +120,7 @@ def equilibrium(
     return Equilibrium(R=R, omega=omega, q=q, ref_state=ref_state, gains=gain_arrays(scenario.gains))
 
 
-@jax.jit
+@jit
 def _state(w: Array, z: Array, antipodal: Array) -> tuple[Array, Array, Array, ReferenceState]:
     """``(R(0), omega, q, reference)`` of :func:`equilibrium`, as one compiled call.
 

@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
-from pdav._jax import jit_traced_cache
+from pdav._jax import jit, jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -126,7 +126,7 @@ def _check_frame(frame: str) -> None:
         raise ParameterError("frame", frame, "must be 'body' or 'inertial'")
 
 
-@jit_traced_cache(static_argnames=("frame",))  # jax.jit, traced program on disk (~0.3 s a process)
+@jit_traced_cache(static_argnames=("frame",))  # jit, traced program on disk (~0.3 s a process)
 def _true_A(eq: Equilibrium, frame: str) -> Array:
     """Jacobian of the closed loop in the time-invariant chart ``frame``, at ``t = 0``."""
     ref, gains = eq.ref_state, eq.gains
@@ -288,7 +288,7 @@ def default_steps(eq: Equilibrium, h_lambda: float = 0.01, minimum: int = 256) -
     return 64 * math.ceil(n / 64)
 
 
-@jax.jit  # steps traced: one program for every scenario's step count (sample_flow)
+@jit  # steps traced: one program for every scenario's step count (sample_flow)
 def _flow_map(x0: Array, eq: Equilibrium, period: Array, steps: int) -> Array:
     """One period of the nonlinear closed loop in body coordinates: ``x(0) -> x(T)``.
 
@@ -304,7 +304,7 @@ def _flow_map(x0: Array, eq: Equilibrium, period: Array, steps: int) -> Array:
     return jnp.concatenate([eta, w[-1] - eq.omega])
 
 
-@jax.jit
+@jit
 def _flow_map_jac(x0: Array, eq: Equilibrium, period: Array, steps: int) -> tuple[Array, Array]:
     """``(d flow / d x0, flow(x0))``: the Jacobian by ``jacfwd``, the value as its aux. One
     program serves the monodromy and the differences of :func:`monodromy_fd` (a plain

@@ -11,8 +11,8 @@ scenario's reference (:func:`pdav.model.reference.reference_state`) as a
 from __future__ import annotations
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -42,7 +42,7 @@ def state_from_vector(x) -> tuple[np.ndarray, np.ndarray]:
     return x[..., :9].reshape(x.shape[:-1] + (3, 3)), x[..., 9:]
 
 
-@jax.jit
+@jit
 def _update(la: LoopArrays, t, x, d):
     R, w = x[:9].reshape(3, 3), x[9:]
     ref = reference_state(la.ref, t)
@@ -51,7 +51,7 @@ def _update(la: LoopArrays, t, x, d):
     return jnp.concatenate([(R @ so3.hat(w)).reshape(9), w_dot])  # eq:eom_2: R_dot = R S(omega)
 
 
-@jax.jit
+@jit
 def _output(la: LoopArrays, t, x):
     R, w = x[:9].reshape(3, 3), x[9:]
     err = errors(R, w, reference_state(la.ref, t), la.gains)

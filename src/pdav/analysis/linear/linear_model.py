@@ -107,7 +107,7 @@ def _outputs(eq: Equilibrium, R: Array, w: Array) -> Array:  # noqa: N803
     return jnp.stack([err.e_q[0], err.e_q[1], err.e_omega[2]])  # eq:eq, eq:eo
 
 
-@jit_traced_cache  # jax.jit, its traced program kept on disk (tracing it: ~0.6 s a process)
+@jit_traced_cache  # jit, its traced program kept on disk (tracing it: ~0.6 s a process)
 def _jacobians(eq: Equilibrium, plant: PlantArrays, model: PlantArrays, frame: Array):
     """``A_p, B_p`` (plant, torque input), ``K = du/dx`` (controller), ``C`` at ``x = 0``."""
     x0 = jnp.zeros(6)

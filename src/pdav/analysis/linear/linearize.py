@@ -54,7 +54,7 @@ def _outer(a: Array, b: Array) -> Array:
     return a[:, None] * b[None, :]
 
 
-@jit_traced_cache  # jax.jit, its traced program kept on disk (tracing it: ~0.2 s a process)
+@jit_traced_cache  # jit, its traced program kept on disk (tracing it: ~0.2 s a process)
 def paper_A(R: Array, omega: Array, ref_state: ReferenceState, gains: GainArrays) -> Array:
     """The matrix ``A`` (6x6) of eq:mat, ``x_dot = A x`` with ``x = (xi, dw)``.
 

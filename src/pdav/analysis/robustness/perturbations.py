@@ -8,6 +8,7 @@ from functools import partial
 from typing import NamedTuple
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
 import jax
 import jax.numpy as jnp
@@ -145,7 +146,7 @@ def _flow(eq, plant, model, u_eq, p, x0, h, n_samples, steps_per_sample):
     return x
 
 
-@partial(jax.jit, static_argnames=("n_samples",))
+@partial(jit, static_argnames=("n_samples",))
 def _flows(eq, plant, model, u_eq, ps, x0, h, n_samples, steps_per_sample):
     """:func:`_flow` vmapped over a batch of perturbations (leading axis of ``ps``)."""
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from functools import lru_cache, partial
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
-from pdav._jax import jit_traced_cache
+from pdav._jax import jit, jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -223,7 +223,7 @@ def _jac(v0, consts, T, f, b_is_u, m1, m2, lag: bool):
     return jax.jacfwd(both, has_aux=True)(v0)
 
 
-_map = jax.jit(_chart_map, static_argnames=("lay",))
+_map = jit(_chart_map, static_argnames=("lay",))
 
 
 def _lin_layout(pt: LoopPoint, steps: int | None) -> HoldLayout:
@@ -305,7 +305,7 @@ def exact_jacobian_fd(pt: LoopPoint, steps: int | None = None, rel_step: float =
     return np.array(cols).T
 
 
-@jax.jit
+@jit
 def _gain(model, gains, ref, spin):
     def u_of(x):
         return control_torque(model, gains, so3.expm_so3(x[:3]), spin * jnp.asarray(_E3) + x[3:], ref)[0]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import pdav._jax  # noqa: F401  (float64 before any JAX use)
+from pdav._jax import jit
 
 import jax
 import jax.numpy as jnp
@@ -40,7 +41,7 @@ _E3 = np.array([0.0, 0.0, 1.0])
 # --------------------------------------------------------------------------------------
 
 
-@jax.jit
+@jit
 def _plant_jacobian(plant: Array, spin: Array) -> Array:
     """``d omega_dot / d(eta, dw, tau)`` (3x9) of eq:eom_1 at ``R = exp(S(eta))``,
     ``omega = spin e3 + dw`` and torque ``tau``, at zero (autodiff of the one model source)."""
