@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from pdav._jax import jit
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -91,12 +93,12 @@ def states(draw):
     return R, w, t
 
 
-@jax.jit
+@jit
 def _jax_loop(t, R, w, packed):
     return jax_backend().closed_loop(t, R, w, *packed)
 
 
-@jax.jit
+@jit
 def _jax_arrays(la, t, R, w):
     """The array-level JAX API every analysis uses, on the same source (jitted once)."""
     out = torque_and_errors(la, t, R, w)

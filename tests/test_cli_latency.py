@@ -4,14 +4,14 @@
   equal the JAX ones, and the parameters packed in NumPy equal those packed from JAX arrays;
 - the spectral peak search that stops early equals the search over every local maximum;
 - :func:`pdav._jax.jit_traced_cache` (traced programs kept on disk) returns what
-  ``jax.jit`` returns, bitwise, and falls back to it inside other transformations.
+  ``pdav._jax.jit`` returns, bitwise, and falls back to ``jax.jit`` inside other transformations.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-from pdav._jax import jit_traced_cache
+from pdav._jax import jit, jit_traced_cache
 
 import jax
 import jax.numpy as jnp
@@ -142,7 +142,7 @@ def test_traced_cache_equals_jit_and_skips_tracing_in_a_new_process(monkeypatch,
     pytest.importorskip("flatbuffers")  # jax.export serialization needs it
     monkeypatch.setenv("PDAV_JAX_CACHE", str(tmp_path))
     x, pair = jnp.linspace(0.1, 1.0, 4), (jnp.asarray(1.7), jnp.arange(4.0))
-    want = jax.jit(_field, static_argnames=("mode",))(x, pair, 2.0, mode="cos")
+    want = jit(_field, static_argnames=("mode",))(x, pair, 2.0, mode="cos")  # pdav's jit: its XLA options
     calls.clear()
     first = jit_traced_cache(_field, static_argnames=("mode",))
     got = first(x, pair, 2.0, mode="cos")

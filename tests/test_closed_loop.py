@@ -1,5 +1,7 @@
 """The closed loop: plant + control law reproduces eq:cld; the sliding variable obeys ds/dt = -gamma s."""
 
+from pdav._jax import jit
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -46,8 +48,8 @@ def test_plant_plus_control_law_is_eq_cld(seed):
     rng = np.random.default_rng(seed)
     sc = Scenario(plant=random_plant(rng), reference=random_reference(rng, ["paper", "consistent"][seed % 2]))
     la = loop_arrays(sc)
-    rhs = jax.jit(closed_loop_rhs)
-    cld = jax.jit(cld_rhs)
+    rhs = jit(closed_loop_rhs)
+    cld = jit(cld_rhs)
     for _ in range(5):
         t = rng.uniform(0, sc.reference.duration)
         R = np.asarray(so3.expm_so3(rng.normal(size=3) * 2))

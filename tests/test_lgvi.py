@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from functools import partial
 
+from pdav._jax import jit
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,7 +55,7 @@ def _field(la, t, R, w):
     return closed_loop_rhs(la, t, R, w), jnp.zeros(())
 
 
-@jax.jit
+@jit
 def _lgvi(la, R, w, h, n):
     tq = partial(closed_loop_torque, la)
 
@@ -65,7 +67,7 @@ def _lgvi(la, R, w, h, n):
     return jax.lax.fori_loop(0, n, body, (R, w, jnp.asarray(0.0)))
 
 
-@jax.jit
+@jit
 def _rk(la, R, w, h, n):
     f = partial(_field, la)
 
@@ -156,7 +158,7 @@ def test_rotation_solve_large_angles():
     f_true = jnp.asarray(rng.normal(size=(4, 3))) * jnp.array([1e-6, 1e-3, 0.1, 0.3])[:, None]
     F = so3.expm_so3(f_true)
     g = so3.vee(F @ Jd - Jd @ jnp.swapaxes(F, -1, -2))  # the left side, built from its solution
-    f, res = jax.jit(jax.vmap(solve_discrete_rotation, in_axes=(None, 0)))(J, g)
+    f, res = jit(jax.vmap(solve_discrete_rotation, in_axes=(None, 0)))(J, g)
     assert float(jnp.max(res)) < 1e-15
     assert float(jnp.max(jnp.abs(f - f_true))) < 1e-14
 
@@ -168,7 +170,7 @@ def test_free_rigid_body_conserves_spatial_momentum():
     def free(t, R, w):
         return jnp.zeros(3), jnp.zeros(())
 
-    @jax.jit
+    @jit
     def run(R, w):
         def body(i, c):
             R1, w1, _, _ = lgvi_step_torque(J, free, 0.0, c[0], c[1], 2e-4)
@@ -244,13 +246,13 @@ def test_plain_field_without_inertia_is_refused():
 # --- the Numba LGVI (pdav.integrate.lgvi_source) pinned to this JAX step ----------------------
 
 
-@jax.jit
+@jit
 def _jax_step(la, t, R, w, h):
     R1, w1, aux, res = lgvi_step_torque(la.plant.J, partial(closed_loop_torque, la), t, R, w, h)
     return R1, w1, res.rotation, res.momentum
 
 
-@jax.jit
+@jit
 def _jax_dM_dW(la, t, R, w):
     return jax.jacfwd(lambda v: closed_loop_torque(la, t, R, v)[0])(w)
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
+from pdav._jax import jit
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -218,7 +219,7 @@ def test_held_flow_is_fourth_order_in_the_step(paper):
 
     ms = (16, 32, 64, 512)
 
-    @jax.jit
+    @jit
     def run(R0, w0, z0, c):  # noqa: N803 - one compilation for every step count
         out = []
         for m in ms:
