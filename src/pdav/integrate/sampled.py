@@ -179,15 +179,28 @@ def held_period(
     steps: tuple[Any, Any],
     act: ActuatorArrays,
     lay: HoldLayout,
+    lagged: Array | None = None,
 ):
     """One sample period of the true plant with ``c_a`` held on ``[0, f)`` and ``c_b`` on
     ``[f, T)``, in ``steps = (m1, m2)`` RKMK4 steps: ``(R, w, z)`` at ``T``.
 
     With traced ``steps`` (:func:`_holds`), ``f = 0`` and ``m1 = 0`` is the period without a
-    split (``c_b`` throughout, ``z`` untouched at ``f``): one compilation serves both."""
+    split (``c_b`` throughout, ``z`` untouched at ``f``): one compilation serves both.
+
+    ``lagged`` (a traced bool, with ``lay.lag`` and no rate limit): ``False`` takes the lag
+    out exactly, so that one compilation serves loops with and without it (the one-sample
+    map's Jacobian). Each hold's actuator then starts at its own command, and
+    ``c - (c - c) e^(-w_b s)`` is ``c`` and its derivative ``dc``, bit for bit those of the
+    ideal actuator; ``w_b`` is set finite (``inf * 0`` at ``s = 0`` would be NaN). The
+    ``z`` returned is then meaningless."""
+    if lagged is not None:
+        act = act._replace(w_b=jnp.where(lagged, act.w_b, 1.0))
+        z = jnp.where(lagged, z, c_a)
     z_f = actuator_state(z, c_a, f, act, lay)
     if not all(isinstance(m, int) for m in steps):
         z_f = jnp.where(f > 0.0, z_f, z)  # c_a - (c_a - z) e^0 is z only to rounding
+    if lagged is not None:
+        z_f = jnp.where(lagged, z_f, c_b)
     R, w = _holds(plant, R, w, (z, z_f), (c_a, c_b), (f, T - f), steps, act, lay)  # noqa: N806
     return R, w, actuator_state(z_f, c_b, T - f, act, lay)
 

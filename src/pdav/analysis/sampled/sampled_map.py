@@ -188,38 +188,39 @@ def _equilibrium_state(pt: LoopPoint, lay: HoldLayout) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _core_map(v: Array, consts, T: Array, f: Array, b_is_u: Array, steps, lag: bool):
-    """The period's dynamics on the inputs it reads, whatever the delay:
-    ``v = (eta, dw, c_a, c_b[, z])`` -> ``(eta1, dw1[, z1], u)``.
+def _core_map(v: Array, consts, T: Array, f: Array, b_is_u: Array, steps, lagged: Array):
+    """The period's dynamics on the inputs it reads, whatever the delay and the lag:
+    ``v = (eta, dw, c_a, c_b, z)`` -> ``(eta1, dw1, z1, u)``.
 
     ``c_a`` is held on ``[0, f)``, ``c_b`` on ``[f, T)`` (``f = 0`` and ``steps[0] = 0``: no
     split); ``b_is_u``: ``c_b`` is this sample's own command ``u`` (a delay under one period),
     so ``v``'s ``c_b`` is unused. Every buffered command but ``c_a`` and ``c_b`` only shifts,
     so :func:`exact_jacobian` assembles the whole map's Jacobian from this one's: its shape
-    does not depend on the delay, the rate or the step count, which are data, and one
-    compilation (per lag: with or without a state ``z``) serves every loop point.
+    does not depend on the delay, the rate, the step count or the lag, which are data
+    (``lagged`` False: the ideal actuator exactly, :func:`pdav.integrate.sampled.held_period`;
+    ``z`` and ``z1`` are then unused), and one compilation serves every loop point.
     """
     plant, model, gains, ref, spin, act = consts
-    lay = HoldLayout(lag=lag, rate=False, n_buffer=0, split=True, m1=0, m2=0)  # actuator flags only
+    lay = HoldLayout(lag=True, rate=False, n_buffer=0, split=True, m1=0, m2=0)  # actuator flags only
     w_e = spin * jnp.asarray(_E3)
     R = so3.expm_so3(v[:3])  # R_e(0) = I on the desired branch
     w = w_e + v[3:6]
     u, _ = control_torque(model, gains, R, w, ref)  # eq:u at the sample
     c_b = jnp.where(b_is_u, u, v[9:12])
-    z = v[12:15] if lag else jnp.zeros(3)
-    R1, w1, z1 = held_period(plant, R, w, z, v[6:9], c_b, T, f, steps, act, lay)
+    R1, w1, z1 = held_period(plant, R, w, v[12:15], v[6:9], c_b, T, f, steps, act, lay, lagged)
     eta1 = so3.vee(so3.matmul(so3.expm_so3(T * w_e).T, R1))  # first-order chart, enough for the Jacobian
-    return jnp.concatenate([eta1, w1 - w_e, *((z1,) if lag else ()), u])
+    return jnp.concatenate([eta1, w1 - w_e, z1, u])
 
 
-@jit_traced_cache(static_argnames=("lag",))  # traced once, on disk (tracing it: ~1 s a process)
-def _jac(v0, consts, T, f, b_is_u, m1, m2, lag: bool):
+@jit_traced_cache  # traced once, on disk (tracing it: ~1 s a process)
+def _jac(v0, consts, T, f, b_is_u, m1, m2, lagged):
     def both(v):
-        y = _core_map(v, consts, T, f, b_is_u, (m1, m2), lag)
+        y = _core_map(v, consts, T, f, b_is_u, (m1, m2), lagged)
         return y, y
 
     # the value as jacfwd's aux: computed in the same loop as the tangents (a second call
-    # of the map would be a second copy of its loop for XLA to compile)
+    # of the map would be a second copy of its loop for XLA to compile). One program with
+    # and without the lag: two took 2.3-3 s each to compile in the first pdav reproduce
     return jax.jacfwd(both, has_aux=True)(v0)
 
 
@@ -249,12 +250,13 @@ def exact_jacobian(pt: LoopPoint, steps: int | None = None) -> tuple[np.ndarray,
     n, f = pt.implementation.delay_periods
     lag, nb = lay.lag, lay.n_buffer
     u_e = _equilibrium_command(pt.scenario, pt.spin)
-    v0 = np.concatenate([np.zeros(6), u_e, u_e, *((u_e,) if lag else ())])
+    v0 = np.concatenate([np.zeros(6), u_e, u_e, u_e])  # z = u_e: the lag's fixed point (unused without)
     m1 = lay.m1 if lay.split else 0
     Jc, y = _jac(jnp.asarray(v0), _consts(pt), jnp.asarray(pt.period), jnp.asarray(f), jnp.asarray(n == 0),
-                 jnp.asarray(m1), jnp.asarray(lay.m2), lag=lag)  # fmt: skip
+                 jnp.asarray(m1), jnp.asarray(lay.m2), jnp.asarray(lag))  # fmt: skip
     Jc, y = np.asarray(Jc), np.asarray(y)
-    ny = 9 if lag else 6  # (eta1, dw1[, z1]); then u
+    ny = 9 if lag else 6  # the state's rows of Jc, (eta1, dw1[, z1]); its rows 9:12 are u
+    Ju = Jc[9:12]  # noqa: N806
     big = x0.size
     first, last = np.arange(6), np.arange(big - 3, big)  # (eta, dw); z when lagged
     rows = np.concatenate([first, last]) if lag else first
@@ -270,9 +272,9 @@ def exact_jacobian(pt: LoopPoint, steps: int | None = None) -> tuple[np.ndarray,
     for j in range(nb - 1):  # buf1[j] = buf[j + 1]
         M[np.ix_(slot[j], slot[j + 1])] = np.eye(3)
     if nb:
-        M[np.ix_(slot[-1], first)] = Jc[ny:, :6]  # buf1[-1] = u = u(eta, dw)
+        M[np.ix_(slot[-1], first)] = Ju[:, :6]  # buf1[-1] = u = u(eta, dw)
     # F(x_e) - x_e: the chart offsets, the newest slot (u - u_e; the others shift u_e), z
-    res = [y[:6], *((y[ny:] - u_e,) if nb else ()), *((y[6:9] - u_e,) if lag else ())]
+    res = [y[:6], *((y[9:12] - u_e,) if nb else ()), *((y[6:9] - u_e,) if lag else ())]
     return M, float(np.max(np.abs(np.concatenate(res))))
 
 
