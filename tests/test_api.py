@@ -207,7 +207,7 @@ def test_jax_cache_folder_follows_the_environment(monkeypatch, tmp_path):
 def test_every_pdav_program_is_compiled_through_its_one_jit():
     """``jax.jit`` appears only in ``pdav/_jax.py``: every other module compiles through
     ``pdav._jax.jit`` (or ``jit_traced_cache``), so all get pdav's XLA options."""
-    found = []
+    found, users = [], 0
     for path in sorted(SRC.rglob("*.py")):
         if path.name == "_jax.py":
             continue
@@ -215,33 +215,68 @@ def test_every_pdav_program_is_compiled_through_its_one_jit():
             is_jit = isinstance(node, ast.Attribute) and node.attr in ("jit", "filter_jit")
             if is_jit and isinstance(node.value, ast.Name) and node.value.id in ("jax", "eqx", "equinox"):
                 found.append(f"{path.relative_to(SRC)}:{node.lineno}")
+            if isinstance(node, ast.ImportFrom) and node.module in ("jax", "equinox"):
+                if {a.name for a in node.names} & {"jit", "filter_jit"}:
+                    found.append(f"{path.relative_to(SRC)}:{node.lineno}")
+            if isinstance(node, ast.ImportFrom) and node.module == "pdav._jax":
+                users += bool({a.name for a in node.names} & {"jit", "jit_traced_cache"})
     assert not found, f"use pdav._jax.jit instead of jax.jit at {found}"
-    assert "jit" in (SRC / "integrate" / "fixed.py").read_text()  # the scan is not vacuous
+    assert users >= 12  # the scan is not vacuous: the integrators' and analyses' modules
 
 
-def test_xla_options_are_pdavs_where_xla_knows_them_else_its_defaults(monkeypatch):
+def test_pdavs_jit_gives_its_xla_options_or_xla_defaults(monkeypatch):
     import pdav._jax as pj
 
     import jax
 
     try:
-        jax.jit(lambda x: 2.0 * x, compiler_options=pj.CPU_OPTIONS).lower(1.0).compile()
+        jax.jit(lambda x: 2.0 * x, compiler_options=dict(pj.CPU_OPTIONS)).lower(1.0).compile()
         known = jax.default_backend() == "cpu"
     except Exception:  # noqa: BLE001  (an XLA without the option)
         known = False
-    assert pj.compiler_options() == (pj.CPU_OPTIONS if known else None)
+    assert pj.compiler_options() == (dict(pj.CPU_OPTIONS) if known else None)
+    # the options reach the top-level jax.jit of a pdav program, and only that one
+    seen = []
+    real_jit = jax.jit
+
+    def spy(fun, **kwargs):
+        seen.append(kwargs.get("compiler_options"))
+        return real_jit(fun, **kwargs)
+
+    monkeypatch.setattr(pj.jax, "jit", spy)
     f = pj.jit(lambda x, n: x * n, static_argnames=("n",))
-    assert float(f(1.5, n=3)) == 4.5 and f.lower(1.5, n=3).compile() is not None
+    assert seen == [None]  # the nested form, built at once: no options
+    assert float(f(1.5, n=3)) == 4.5 and seen == [None, pj.compiler_options()]
+    g = pj.jit(lambda x: f(x, n=2) + 1.0)  # f inside another program: no options there
+    assert float(g(1.0)) == 3.0 and seen[-1] == pj.compiler_options()
+    monkeypatch.undo()
     # an option this XLA does not have: the probe says so, and programs compile with defaults
     monkeypatch.setattr(pj, "CPU_OPTIONS", {"xla_cpu_no_such_option_in_any_xla": True})
-    pj.compiler_options.cache_clear()
+    pj._xla_takes_options.cache_clear()
     try:
         assert pj.compiler_options() is None
         assert float(pj.jit(lambda x: x + 1.0)(2.0)) == 3.0
     finally:
         monkeypatch.undo()
-        pj.compiler_options.cache_clear()
-    assert pj.compiler_options() == (pj.CPU_OPTIONS if known else None)
+        pj._xla_takes_options.cache_clear()
+    assert pj.compiler_options() == (dict(pj.CPU_OPTIONS) if known else None)
+
+
+def test_the_traced_cache_inside_another_program_takes_closed_over_values(monkeypatch, tmp_path):
+    # no tracer among its arguments, yet inside an outer trace: XLA options may not be given
+    # there ("compiler_options can only be passed to top-level jax.jit"), so it must not cache
+    from pdav._jax import jit, jit_traced_cache
+
+    import jax
+    import jax.numpy as jnp
+
+    pytest.importorskip("flatbuffers")
+    monkeypatch.setenv("PDAV_JAX_CACHE", str(tmp_path))
+    sq = jit_traced_cache(lambda x: x * x)
+    c = jnp.arange(3.0)
+    out = jax.lax.map(lambda _: sq(c), jnp.zeros(2))  # c closed over, not a tracer
+    assert out.tolist() == [[0.0, 1.0, 4.0]] * 2
+    assert float(jit(lambda y: sq(jnp.asarray(2.0)) + y)(1.0)) == 5.0
 
 
 #: Public names that are inputs, not results: the validated parameter sets, and the model's

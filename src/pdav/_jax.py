@@ -1,4 +1,4 @@
-"""JAX, set up once for all of pdav: float64 and the persistent compilation cache.
+"""JAX, set up once for all of pdav: float64, the persistent compilation cache, one ``jit``.
 
 Every pdav module that imports ``jax`` (or diffrax/equinox) imports this module first::
 
@@ -16,8 +16,10 @@ Where: ``$PDAV_JAX_CACHE`` if set (an empty value turns pdav's cache off), else 
 ``$XDG_CACHE_HOME/pdav/jax`` (``~/.cache/pdav/jax``), and none (said once) where that
 cannot be written. Entries are keyed by JAX, jaxlib and
 the compiled program, so a stale entry is never used; deleting the folder is always safe
-(it is not size-capped: JAX's LRU eviction needs the ``filelock`` package, which pdav does
-not depend on; entries are 10-100 kB).
+(it is not size-capped, JAX's default; entries are 10-100 kB).
+
+Every pdav program is compiled through :func:`jit` (or :func:`jit_traced_cache`), which
+gives it pdav's XLA options (:data:`CPU_OPTIONS`, where this XLA takes them).
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ import functools
 import hashlib
 import inspect
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import jax
@@ -71,39 +74,58 @@ if _dir is not None:
 # The XLA options of every program pdav compiles
 # --------------------------------------------------------------------------------------
 
-#: XLA:CPU options for pdav's programs. The MLIR fusion emitters (XLA:CPU's default since
-#: about jaxlib 0.5) compile pdav's programs (small scalar state, the model source unrolled
-#: inside ``lax`` loops) about 1.7x slower than the legacy LLVM emitters, and the programs
-#: run far slower: on jaxlib 0.10.2 (2-core Zen 5), the one-sample map's Jacobian compiled
-#: in 2.6 s against 4.5-5 s, the XLA time of a cold ``pdav reproduce`` in one process was
-#: 13-16 s against 23-26 s, and ``benchmarks/bench_gpu.py --max-log2 10`` on the CPU ran
-#: the batched engine at 1.0-1.4e6 steps/s against 6-8e4. The results agree to rounding
-#: (a few ulps: exp, sin and FMA contraction are emitted differently).
-CPU_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
+#: XLA:CPU options for pdav's programs (read-only). The MLIR fusion emitters (XLA:CPU's
+#: default in recent jaxlibs) compile pdav's programs (small scalar state, the model source
+#: unrolled inside ``lax`` loops) about 1.7x slower than the legacy LLVM emitters, and the
+#: programs run far slower. On jaxlib 0.10.2 (2-core Zen 5, 25 Dec 2026, each pair
+#: alternated in fresh processes, JAX's caches off): the one-sample map's Jacobian compiled
+#: in 1.7-2.7 s against 4.3-5.1 s; a cold ``pdav reproduce`` in one process spent 13-16 s
+#: in XLA against 23-26 s; ``benchmarks/bench_gpu.py --max-log2 12`` ran the batched JAX
+#: engine on the CPU at 0.9-1.5e6 steps/s against 6-8e4 (256-4096 trajectories; the
+#: baseline with these options emptied). Results agree to rounding (a few ulps: exp, sin
+#: and FMA contraction are emitted differently).
+CPU_OPTIONS: Mapping[str, Any] = MappingProxyType({"xla_cpu_use_fusion_emitters": False})
 
 
 @functools.cache
-def compiler_options() -> dict[str, Any] | None:
-    """:data:`CPU_OPTIONS` where JAX runs on the CPU and its XLA knows them, else ``None``.
-
-    Probed once, by compiling a one-operation program with them: an XLA that has dropped
-    (or never had) an option says "No such compile option", and pdav's programs are then
-    compiled with XLA's defaults."""
+def _xla_takes_options() -> bool:
+    """Whether this JAX runs on the CPU and its XLA knows :data:`CPU_OPTIONS`: probed once,
+    by compiling a one-operation program with them. An XLA that has dropped (or never had)
+    an option says "No such compile option"; a JAX before 0.4.36 has no ``compiler_options``
+    argument at all (``TypeError``)."""
     if jax.default_backend() != "cpu":
-        return None
+        return False
     try:
-        jax.jit(lambda x: x + 1.0, compiler_options=CPU_OPTIONS).lower(0.0).compile()
-    except Exception:  # noqa: BLE001  (an XLA without these options: its defaults)
-        return None
-    return dict(CPU_OPTIONS)
+        jax.jit(lambda x: x + 1.0, compiler_options=dict(CPU_OPTIONS)).lower(0.0).compile()
+    except Exception:  # noqa: BLE001  (an XLA or JAX without these options: its defaults)
+        return False
+    return True
+
+
+def compiler_options() -> dict[str, Any] | None:
+    """A copy of :data:`CPU_OPTIONS` where this XLA takes them, else ``None`` (XLA's
+    defaults)."""
+    return dict(CPU_OPTIONS) if _xla_takes_options() else None
+
+
+def _with_options(fun: Callable[..., Any], **kwargs: Any) -> Any:
+    """``jax.jit(fun, **kwargs)`` with :func:`compiler_options` where there are any (the
+    argument is left out otherwise: a JAX before 0.4.36 does not have it)."""
+    opts = compiler_options()
+    return jax.jit(fun, **kwargs) if opts is None else jax.jit(fun, compiler_options=opts, **kwargs)
+
+
+#: ``jax._src.core.trace_state_clean`` (not public, so looked up): whether no JAX trace is
+#: active; ``None`` where JAX no longer has it, and then a call is nested when its arguments
+#: hold a tracer (a tracer only closed over is then missed: JAX says so with a ValueError)
+_TRACE_STATE_CLEAN = getattr(getattr(jax._src, "core", None), "trace_state_clean", None)
 
 
 def _top_level(args: tuple, kwargs: dict) -> bool:
     """Whether a call is outside every JAX trace: XLA options may only be given to a
     top-level ``jit`` (inside another program they are that program's)."""
-    clean = getattr(jax._src.core, "trace_state_clean", None)  # not public: checked for
-    if clean is not None:
-        return bool(clean())
+    if _TRACE_STATE_CLEAN is not None:
+        return bool(_TRACE_STATE_CLEAN())
     leaves = jax.tree_util.tree_leaves((args, kwargs))
     return not any(isinstance(x, jax.core.Tracer) for x in leaves)
 
@@ -111,18 +133,19 @@ def _top_level(args: tuple, kwargs: dict) -> bool:
 class _Jit:
     """:func:`jit` of one function: ``jax.jit`` with :func:`compiler_options`, built at the
     first use (the probe compiles, and importing a pdav module must not); called inside
-    another trace (``jit``, ``vmap``, ``grad``), the plain ``jax.jit``."""
+    another trace (``jit``, ``vmap``, ``grad``), the plain ``jax.jit``. Two threads that
+    call it first at once may each build the jit: the same program, compiled twice at worst."""
 
     def __init__(self, fun: Callable[..., Any], kwargs: dict[str, Any]) -> None:
+        functools.update_wrapper(self, fun)  # first: a wrapped _Jit's attributes must not win
         self._fun = fun
         self._kwargs = kwargs
         self._jitted: Any = None
         self._nested = jax.jit(fun, **kwargs)
-        functools.update_wrapper(self, fun)
 
     def _get(self) -> Any:
         if self._jitted is None:
-            self._jitted = jax.jit(self._fun, compiler_options=compiler_options(), **self._kwargs)
+            self._jitted = _with_options(self._fun, **self._kwargs)
         return self._jitted
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
@@ -168,7 +191,7 @@ def _code_key() -> str:
 @functools.cache
 def _can_serialize() -> bool:
     """``jax.export`` serialization needs the ``flatbuffers`` package; without it the
-    traced-program cache is off (plain ``jax.jit``)."""
+    traced-program cache is off (pdav's :func:`jit`)."""
     try:
         import flatbuffers  # noqa: F401
     except ImportError:
@@ -218,7 +241,7 @@ class _TracedCache:
         static = {n: bound.arguments.pop(n) for n in self._static}
         names = list(bound.arguments)
         leaves, tree = jax.tree_util.tree_flatten(tuple(bound.arguments.values()))
-        if any(isinstance(x, jax.core.Tracer) for x in leaves):  # inside jit/vmap/grad
+        if not _top_level(args, kwargs):  # inside jit/vmap/grad/scan: the outer program's
             return self._jit(*args, **kwargs)
         avals = [jax.api_util.shaped_abstractify(x) for x in leaves]
         spec = repr((
@@ -257,7 +280,7 @@ class _TracedCache:
                 os.replace(tmp, path)
             except OSError:
                 pass  # a read-only cache: this process still uses the program it traced
-        return jax.jit(exp.call, compiler_options=compiler_options())
+        return _with_options(exp.call)
 
 
 def jit_traced_cache(fun: Callable[..., Any] | None = None, *, static_argnames: tuple[str, ...] = ()):
@@ -268,14 +291,14 @@ def jit_traced_cache(fun: Callable[..., Any] | None = None, *, static_argnames: 
     thousand operations under ``jacfwd``) tracing is 0.2-0.7 s a function, most of what
     ``pdav linearize`` spends after importing JAX. Here the traced program is serialized
     with ``jax.export`` on the first call and read back in later processes; the program
-    and so its XLA compilation are the same, so the results are bitwise those of ``jax.jit``
+    and so its XLA compilation are the same, so the results are bitwise those of :func:`jit`
     (a test checks it).
 
     The key holds the function, its static arguments, the shapes, dtypes and weak types of
     the other arguments (leaves of their pytrees), JAX's version and a digest of every
-    pdav source file: a stale program is never used. Called with tracers (inside another
-    ``jit``, ``vmap`` or ``grad``), without a cache folder, or without ``flatbuffers``
-    (which serialization needs), it is plain ``jax.jit``.
+    pdav source file: a stale program is never used. Called inside another trace (``jit``,
+    ``vmap``, ``grad``, a ``lax`` loop), without a cache folder, or without ``flatbuffers``
+    (which serialization needs), it is pdav's :func:`jit`.
     """
     if fun is None:
         return functools.partial(jit_traced_cache, static_argnames=tuple(static_argnames))

@@ -190,10 +190,12 @@ def held_period(
     ``lagged`` (a traced bool, with ``lay.lag`` and no rate limit): ``False`` takes the lag
     out exactly, so that one compilation serves loops with and without it (the one-sample
     map's Jacobian). Each hold's actuator then starts at its own command, and
-    ``c - (c - c) e^(-w_b s)`` is ``c`` and its derivative ``dc``, bit for bit those of the
-    ideal actuator; ``w_b`` is set finite (``inf * 0`` at ``s = 0`` would be NaN). The
-    ``z`` returned is then meaningless."""
+    ``c - (c - c) e^(-w_b s)`` is ``c`` and its derivative ``dc``, bit for bit the ideal
+    actuator's torque (XLA compiles the larger program around it differently, so the map
+    moves by rounding: 6e-16 relative at most over 21 loop points); ``w_b`` is set finite
+    (``inf * 0`` at ``s = 0`` would be NaN). The ``z`` returned is then meaningless."""
     if lagged is not None:
+        assert lay.lag and not lay.rate, "lagged needs the lag's closed form without a rate limit"
         act = act._replace(w_b=jnp.where(lagged, act.w_b, 1.0))
         z = jnp.where(lagged, z, c_a)
     z_f = actuator_state(z, c_a, f, act, lay)

@@ -220,7 +220,7 @@ def _jac(v0, consts, T, f, b_is_u, m1, m2, lagged):
 
     # the value as jacfwd's aux: computed in the same loop as the tangents (a second call
     # of the map would be a second copy of its loop for XLA to compile). One program with
-    # and without the lag: two took 2.3-3 s each to compile in the first pdav reproduce
+    # and without the lag: the first pdav reproduce compiled both, 2.3-3 s each
     return jax.jacfwd(both, has_aux=True)(v0)
 
 
