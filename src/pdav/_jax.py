@@ -234,15 +234,14 @@ class _TracedCache:
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         folder = cache_dir()
-        if folder is None or not _can_serialize():
+        # inside jit/vmap/grad/scan the program is the outer one's: decided before any binding
+        if folder is None or not _can_serialize() or not _top_level(args, kwargs):
             return self._jit(*args, **kwargs)
         bound = self._sig.bind(*args, **kwargs)
         bound.apply_defaults()
         static = {n: bound.arguments.pop(n) for n in self._static}
         names = list(bound.arguments)
         leaves, tree = jax.tree_util.tree_flatten(tuple(bound.arguments.values()))
-        if not _top_level(args, kwargs):  # inside jit/vmap/grad/scan: the outer program's
-            return self._jit(*args, **kwargs)
         avals = [jax.api_util.shaped_abstractify(x) for x in leaves]
         spec = repr((
             self._fun.__module__, self._fun.__qualname__, sorted(static.items()), str(tree),
