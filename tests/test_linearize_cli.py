@@ -99,6 +99,11 @@ def test_stability_sweep_writes_table_netcdf_plot(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
     rows = list(csv.DictReader(open(out / "stability_sweep.csv")))
     assert len(rows) == 6
+    # not computed without --floquet: an empty cell (missing), never the text "nan"
+    assert (
+        all(r["floquet_max_re"] == "" for r in rows)
+        and "nan" not in (out / "stability_sweep.csv").read_text()
+    )
     ds = xr.open_dataset(out / "stability_sweep.nc", engine="h5netcdf")
     assert ds["frozen_re"].shape == (3, 2, 6)
     # the frozen analysis turns the desired equilibrium unstable between 900 and 1200 rad/s

@@ -133,12 +133,20 @@ def parse_range(text: str) -> np.ndarray:
     return vals
 
 
+def _cell(v: Any) -> Any:
+    # a value not computed (the Floquet column without --floquet) is NaN: an empty cell, the
+    # CSV convention for missing (pandas and spreadsheets read it so), not the text "nan"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.10g}"
+    return v
+
+
 def _csv(rows: Sequence[Mapping[str, Any]]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items()})
+        w.writerow({k: _cell(v) for k, v in r.items()})
     return buf.getvalue()
 
 
