@@ -1,4 +1,5 @@
 import ast
+import gc
 import os
 import subprocess
 import sys
@@ -10,6 +11,16 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import pdav._jax  # noqa: E402,F401  (float64 before any test builds arrays; `import pdav` is lazy)
 
 from hypothesis import settings  # noqa: E402
+
+from pdav._gc import FIRST_THRESHOLD  # noqa: E402
+
+# A test worker is one long pdav run: it compiles what the commands compile, in every file,
+# so its heap of long-lived objects grows to 1.5 million. With CPython's default first
+# threshold (700) the collector ran 62 and 44 full collections in the two workers of a cold
+# run (0.8 s each at the end), 92 s of the workers' time in all (25 Dec 2026, the cold
+# fresh-clone run timed with gc.callbacks). The commands' own setting (pdav._gc) for the
+# whole session.
+gc.set_threshold(FIRST_THRESHOLD, *gc.get_threshold()[1:])
 
 # JAX compiles on a function's first call; wall-clock deadlines would measure that, not the test
 settings.register_profile("pdav", deadline=None, max_examples=40)

@@ -11,6 +11,8 @@ import warnings
 
 import typer
 
+from pdav._gc import fewer_collections
+
 # command modules register themselves on import
 from pdav.cli import basin as _basin  # noqa: F401
 from pdav.cli import crosscheck as _crosscheck  # noqa: F401
@@ -160,7 +162,8 @@ def main(argv: list[str] | None = None) -> None:
     def work() -> None:
         code = 1
         try:
-            code = _run(argv)
+            with fewer_collections():
+                code = _run(argv)
         except SystemExit as e:
             code = e.code if isinstance(e.code, int) else 1
         except BaseException as e:  # a bug: one line (PDAV_DEBUG=1 shows the traceback)

@@ -26,6 +26,7 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
+from pdav._gc import fewer_collections
 from pdav.errors import PdavError
 from pdav.model.params import Scenario
 from pdav.report.model import Section
@@ -116,7 +117,7 @@ def _work(name: str, study, sc: Scenario, folder: str) -> tuple[Section, list]:
         _PROGRESS.put(("begin", name))
     # a study's warnings go back with its section, to be shown as the parent shows its own
     # (after the command, one line each), not on the worker's stderr under the bar
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, fewer_collections():
         sec = run_study(study, name, sc, Path(folder), step)
     return sec, [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
 
