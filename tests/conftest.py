@@ -22,6 +22,19 @@ from pdav._gc import FIRST_THRESHOLD  # noqa: E402
 # whole session.
 gc.set_threshold(FIRST_THRESHOLD, *gc.get_threshold()[1:])
 
+
+_LAST_FILE: list = [None]
+
+
+def pytest_runtest_setup(item):
+    # At each new file: collect what the files before left (one collection of what was
+    # made since the last freeze, nothing older), then freeze the rest, which lives on
+    # (modules, compiled kernels, caches), out of every later collection's scan.
+    if item.path != _LAST_FILE[0]:
+        _LAST_FILE[0] = item.path
+        gc.collect()
+        gc.freeze()
+
 # JAX compiles on a function's first call; wall-clock deadlines would measure that, not the test
 settings.register_profile("pdav", deadline=None, max_examples=40)
 settings.load_profile("pdav")
