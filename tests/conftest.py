@@ -29,11 +29,14 @@ _LAST_FILE: list = [None]
 def pytest_runtest_setup(item):
     # At each new file: collect what the files before left (one collection of what was
     # made since the last freeze, nothing older), then freeze the rest, which lives on
-    # (modules, compiled kernels, caches), out of every later collection's scan.
+    # (modules, compiled kernels, caches), out of every later collection's scan. The
+    # threshold alone took the cold run's collector time from 92 s to 46 s, this to 23 s
+    # (the workers' peak memory 2.5-2.7 GB).
     if item.path != _LAST_FILE[0]:
         _LAST_FILE[0] = item.path
         gc.collect()
         gc.freeze()
+
 
 # JAX compiles on a function's first call; wall-clock deadlines would measure that, not the test
 settings.register_profile("pdav", deadline=None, max_examples=40)
@@ -44,34 +47,41 @@ settings.load_profile("pdav")
 #: first (measured per file in a cold run on 25 Dec 2026). With ``--dist loadfile`` and
 #: ``--no-loadscope-reorder`` (pyproject.toml) xdist hands whole files to the workers in
 #: collection order, so these go first: a long file picked up last would
-#: leave the other core idle while it runs.
+#: leave the other core idle while it runs. (Refreshed after the collector's settings above:
+#: the per-file times of a cold run under a timing plugin, the same day.)
 LONGEST_FIRST = (
     "test_vehicle_head.py",
     "test_sweep.py",
     "test_vehicle_motor.py",
     "test_lgvi.py",
-    "test_sampling.py",
     "test_montecarlo.py",
-    "test_one_place.py",
-    "test_hardening_sampled.py",
-    "test_floquet.py",
-    "test_cluster_security.py",
-    "test_manifold.py",
-    "test_hardening_third.py",
-    "test_friction.py",
-    "test_lanes.py",
-    "test_batch.py",
-    "test_api.py",
-    "test_backends.py",
-    "test_design.py",
-    "test_c_export.py",
-    "test_vehicles.py",
     "test_hardening_output.py",
+    "test_lanes.py",
+    "test_design.py",
+    "test_manifold.py",
+    "test_one_place.py",
+    "test_backends.py",
+    "test_batch.py",
+    "test_types.py",
+    "test_friction.py",
+    "test_cluster_security.py",
+    "test_sampling.py",
+    "test_hardening_home.py",
     "test_margins.py",
-    "test_cli_simulate.py",
-    "test_integrate.py",
-    "test_sampled_kernels.py",
     "test_cli_latency.py",
+    "test_c_export.py",
+    "test_floquet.py",
+    "test_hardening_limits.py",
+    "test_time_scales.py",
+    "test_sampled_kernels.py",
+    "test_api.py",
+    "test_reference.py",
+    "test_vehicles.py",
+    "test_plots.py",
+    "test_integrate.py",
+    "test_closed_loop.py",
+    "test_mujoco.py",
+    "test_hardening_third.py",
 )
 
 
