@@ -16,8 +16,7 @@ Nothing is computed differently: the collector only frees unreachable cycles, an
 larger first threshold only frees them later. The thresholds are the process's, so pdav
 sets them only where it owns the process (the command line's ``main``, the report's
 worker processes) and puts the caller's back afterwards; a library call changes nothing.
-CPython 3.13 and later raised the default first threshold themselves (to 2000) for the
-same reason.
+CPython 3.13's own default first threshold is 2000 (3.11's and 3.12's: 700).
 """
 
 from __future__ import annotations
