@@ -5,8 +5,18 @@ import subprocess
 import sys
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One BLAS thread per test worker, as pdav gives its report workers (pdav.report.workers.
+# WORKER_ENV): two workers' OpenBLAS pools of two threads each on two cores spin while they
+# wait for work, taking the other worker's core. NumPy is loaded before this file (by
+# jaxtyping's pytest plugin), so the limit is set through threadpoolctl; the variables are
+# for the processes the tests start (and for SciPy's own OpenBLAS, loaded later). Five
+# BLAS-heavy files (design, sampling, margins, floquet, vehicles) on two workers, warm
+# caches, runs alternated: 30.1-35.4 s of wall time with this against 35.9-38.9 s.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+threadpool_limits(limits=1, user_api="blas")
 
 import pdav._jax  # noqa: E402,F401  (float64 before any test builds arrays; `import pdav` is lazy)
 
